@@ -1,0 +1,9 @@
+//! `binast demo`.
+use clap::Args;
+
+#[derive(Debug, Args)]
+pub struct DemoArgs {}
+
+pub fn run(_a: DemoArgs) -> anyhow::Result<()> {
+    Ok(())
+}

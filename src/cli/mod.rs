@@ -1,0 +1,36 @@
+//! Command-line interface (the only layer that prints).
+
+mod config_cmd;
+mod demo;
+mod physics;
+
+use clap::{Parser, Subcommand};
+
+/// Find candidate binary asteroids in wide-field survey images.
+#[derive(Debug, Parser)]
+#[command(name = "binast", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Print or check the configuration (every threshold of the paper, with its default).
+    Config(config_cmd::ConfigArgs),
+    /// Target-selection physics: Hill radius angles, V relative to Ceres, opposition trails.
+    #[command(subcommand)]
+    Physics(physics::PhysicsCommand),
+    /// Run the whole chain on an embedded synthetic survey (runs what exists so far).
+    Demo(demo::DemoArgs),
+}
+
+/// Parses the command line and runs the command.
+pub fn run() -> anyhow::Result<()> {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Config(a) => config_cmd::run(a),
+        Command::Physics(c) => physics::run(c),
+        Command::Demo(a) => demo::run(a),
+    }
+}

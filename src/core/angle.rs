@@ -1,0 +1,102 @@
+//! Angle conventions (design §3).
+//!
+//! Angles are radians, counter-clockwise from +x (the column axis) towards +y (the row axis) in
+//! image coordinates. Axial quantities — a major axis, a trail direction treated as a line — live
+//! in the half-open interval (−π/2, π/2]. Degrees appear only at the edges (CLI, reports).
+
+use std::f64::consts::{FRAC_PI_2, PI};
+
+/// Wraps an axial angle into (−π/2, π/2].
+///
+/// An axis at angle `a` is the same axis as `a + kπ` for any integer `k`; this returns the
+/// representative in (−π/2, π/2]. Non-finite input returns NaN (never panics).
+///
+/// ```
+/// use binast::core::angle::wrap_half_pi;
+/// use std::f64::consts::PI;
+/// assert!((wrap_half_pi(PI) - 0.0).abs() < 1e-15);
+/// assert_eq!(wrap_half_pi(-PI / 2.0), PI / 2.0);
+/// ```
+pub fn wrap_half_pi(a: f64) -> f64 {
+    if !a.is_finite() {
+        return f64::NAN;
+    }
+    // r in [0, π)
+    let r = a.rem_euclid(PI);
+    // Map [0, π) to (−π/2, π/2]: values above π/2 move down by π.
+    if r > FRAC_PI_2 { r - PI } else { r }
+}
+
+/// Wraps a directed angle into (−π, π].
+pub fn wrap_pi(a: f64) -> f64 {
+    if !a.is_finite() {
+        return f64::NAN;
+    }
+    let r = a.rem_euclid(2.0 * PI);
+    if r > PI { r - 2.0 * PI } else { r }
+}
+
+/// Residual between a measured major-axis angle `theta` and a motion direction `motion`,
+/// both radians: `wrap_half_pi(theta − motion)` (paper §4.1, "residual angle").
+///
+/// The motion direction may be given as a directed angle (any range): an ellipse's major axis
+/// has no sign, so the motion is treated as an axis too. A single trailed source with no noise
+/// has residual 0; the sign says on which side of the trail the major axis lies
+/// (positive = counter-clockwise from the motion).
+pub fn residual_angle(theta: f64, motion: f64) -> f64 {
+    wrap_half_pi(theta - motion)
+}
+
+/// Degrees → radians (for CLI and report edges only).
+pub fn deg_to_rad(d: f64) -> f64 {
+    d.to_radians()
+}
+
+/// Radians → degrees (for CLI and report edges only).
+pub fn rad_to_deg(r: f64) -> f64 {
+    r.to_degrees()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wrap_half_pi_range_and_periodicity() {
+        for k in -2000..=2000 {
+            let a = k as f64 * 0.00731;
+            let w = wrap_half_pi(a);
+            assert!(w > -FRAC_PI_2 && w <= FRAC_PI_2, "{a} -> {w}");
+            // a and w differ by a multiple of π
+            let m = (a - w) / PI;
+            assert!((m - m.round()).abs() < 1e-9, "{a} -> {w}");
+        }
+        assert_eq!(wrap_half_pi(FRAC_PI_2), FRAC_PI_2);
+        assert_eq!(wrap_half_pi(-FRAC_PI_2), FRAC_PI_2);
+        assert!(wrap_half_pi(f64::NAN).is_nan());
+        assert!(wrap_half_pi(f64::INFINITY).is_nan());
+    }
+
+    #[test]
+    fn wrap_pi_range() {
+        for k in -2000..=2000 {
+            let a = k as f64 * 0.0173;
+            let w = wrap_pi(a);
+            assert!(w > -PI && w <= PI);
+            let m = (a - w) / (2.0 * PI);
+            assert!((m - m.round()).abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn residual_ignores_motion_sense() {
+        // Moving towards +x or −x is the same axis.
+        let r1 = residual_angle(0.3, 0.1);
+        let r2 = residual_angle(0.3, 0.1 + PI);
+        assert!((r1 - r2).abs() < 1e-12);
+        assert!((r1 - 0.2).abs() < 1e-12);
+        // Across the wrap: θ just below π/2, motion just above −π/2 → small residual.
+        let r = residual_angle(FRAC_PI_2 - 0.01, -FRAC_PI_2 + 0.01);
+        assert!((r - (-0.02)).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,378 @@
+//! Trailed Gaussian PSF models: a point source moving uniformly during the exposure, and a
+//! binary of two such sources (paper §4.2 simulations; Vereš et al. 2012, PASP 124, 1197).
+//!
+//! Conventions (design §3): pixel (row i, column j) has its centre at (x, y) = (j, i) and covers
+//! [j − ½, j + ½] × [i − ½, i + ½]; angles are radians counter-clockwise from +x; fluxes DN.
+
+use ndarray::ArrayViewMut2;
+use serde::Serialize;
+
+use super::quadrature::{MAX_ORDER, gauss_legendre};
+use crate::core::units::mag_to_flux_ratio;
+
+/// A circular Gaussian PSF whose centre moves uniformly along a straight segment during the
+/// exposure.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct TrailedSource {
+    /// Trail midpoint x (column), px.
+    pub x: f64,
+    /// Trail midpoint y (row), px.
+    pub y: f64,
+    /// Total flux over the exposure, DN.
+    pub flux: f64,
+    /// Gaussian σ of the (seeing) PSF, px.
+    pub sigma: f64,
+    /// Trail length, px (0 = a static point source).
+    pub length: f64,
+    /// Direction of motion, rad.
+    pub angle: f64,
+}
+
+/// Companion of a binary relative to its primary.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Companion {
+    /// Primary–companion separation, px.
+    pub separation: f64,
+    /// Position angle of the companion measured from the trail direction, rad
+    /// (0 = ahead along the motion, +π/2 = 90° counter-clockwise from it).
+    pub position_angle: f64,
+    /// Contrast m_companion − m_primary, mag (≥ 0 for a fainter companion).
+    pub contrast_mag: f64,
+}
+
+impl TrailedSource {
+    /// The Gaussian amplitude A (peak of the untrailed PSF, DN/px) that gives this flux:
+    /// F = 2πσ²A.
+    pub fn untrailed_peak(&self) -> f64 {
+        self.flux / (2.0 * std::f64::consts::PI * self.sigma * self.sigma)
+    }
+
+    /// Splits this source into a primary and a companion that share its total flux
+    /// (F_p = F/(1+q), F_c = qF/(1+q), q = 10^(−0.4 Δm)) and its trail. The primary stays at
+    /// (x, y); the companion sits `separation` px away at `angle + position_angle`.
+    pub fn binary(&self, c: &Companion) -> [TrailedSource; 2] {
+        let q = mag_to_flux_ratio(c.contrast_mag);
+        let pa = self.angle + c.position_angle;
+        let primary = TrailedSource {
+            flux: self.flux / (1.0 + q),
+            ..*self
+        };
+        let companion = TrailedSource {
+            x: self.x + c.separation * pa.cos(),
+            y: self.y + c.separation * pa.sin(),
+            flux: self.flux * q / (1.0 + q),
+            ..*self
+        };
+        [primary, companion]
+    }
+}
+
+/// Surface brightness of a trailed Gaussian at the point (x, y), DN/px² (Vereš et al. 2012,
+/// eq. 3, in our notation):
+///
+/// I(u, v) = F / (2 L σ √(2π)) · exp(−v²/2σ²) · [erf((u + L/2)/(σ√2)) − erf((u − L/2)/(σ√2))]
+///
+/// with (u, v) the offsets from the trail midpoint along and across the motion. For L → 0 it
+/// tends to the circular Gaussian F/(2πσ²)·exp(−r²/2σ²), which is returned for L < 10⁻⁶ σ.
+/// A point value, not a pixel integral: use [`render`] for images.
+pub fn veres_intensity(src: &TrailedSource, x: f64, y: f64) -> f64 {
+    let (s, c) = src.angle.sin_cos();
+    let (dx, dy) = (x - src.x, y - src.y);
+    let u = dx * c + dy * s;
+    let v = -dx * s + dy * c;
+    let sig = src.sigma;
+    if src.length < 1e-6 * sig {
+        let r2 = u * u + v * v;
+        return src.flux / (2.0 * std::f64::consts::PI * sig * sig) * (-r2 / (2.0 * sig * sig)).exp();
+    }
+    let l = src.length;
+    let k = sig * std::f64::consts::SQRT_2;
+    let along = libm::erf((u + l / 2.0) / k) - libm::erf((u - l / 2.0) / k);
+    src.flux / (2.0 * l * sig * (2.0 * std::f64::consts::PI).sqrt())
+        * (-v * v / (2.0 * sig * sig)).exp()
+        * along
+}
+
+/// Accuracy settings of [`render`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct RenderParams {
+    /// Pixels farther than this many σ from every point of the trail are skipped
+    /// (the Gaussian tail beyond 8σ carries 6·10⁻¹⁶ of the flux).
+    pub cutoff_sigma: f64,
+    /// Gauss–Legendre nodes along the trail per σ of trail length; total nodes
+    /// n = 4 + ⌈nodes_per_sigma · L/σ⌉ (at most 64).
+    pub nodes_per_sigma: f64,
+}
+
+impl Default for RenderParams {
+    /// Defaults chosen from the accuracy test `render_matches_exact_axis_aligned_trail`:
+    /// max |error| < 10⁻⁹ of the peak pixel for L/σ ≤ 20.
+    fn default() -> Self {
+        RenderParams {
+            cutoff_sigma: 8.0,
+            nodes_per_sigma: 2.0,
+        }
+    }
+}
+
+/// Adds the pixel-integrated image of `src` to `image` (DN per pixel).
+///
+/// The trail integral is done by Gauss–Legendre quadrature along the motion; at each node the
+/// Gaussian is integrated exactly over every pixel, separably:
+///
+/// pixel(i, j) = F · Σₖ wₖ · ½[erf((j+½−xₖ)/σ√2) − erf((j−½−xₖ)/σ√2)] · ½[erf((i+½−yₖ)/σ√2) − …]
+///
+/// Because each node's pixel integrals sum to exactly 1 over the plane and the weights sum to 1,
+/// the image holds the total flux exactly (to rounding) whenever the stamp contains the trail
+/// plus `cutoff_sigma`·σ; flux falling off the stamp is simply lost. Accuracy against the
+/// exact pixel integral: see [`RenderParams::default`].
+///
+/// Non-positive σ or non-finite parameters add nothing.
+pub fn render(image: &mut ArrayViewMut2<f64>, src: &TrailedSource, p: &RenderParams) {
+    let sig = src.sigma;
+    if !(sig > 0.0 && src.flux.is_finite() && src.x.is_finite() && src.y.is_finite()) {
+        return;
+    }
+    let (ny, nx) = image.dim();
+    if nx == 0 || ny == 0 {
+        return;
+    }
+    let l = if src.length.is_finite() { src.length.max(0.0) } else { 0.0 };
+    let n_nodes = if l == 0.0 {
+        1
+    } else {
+        (4 + (p.nodes_per_sigma * l / sig).ceil() as usize).min(MAX_ORDER)
+    };
+    let (nodes, weights) = gauss_legendre(n_nodes);
+    let (s, c) = src.angle.sin_cos();
+    let reach = p.cutoff_sigma * sig;
+    let half = 0.5 * l;
+    // Bounding box of every pixel that can receive flux.
+    let bx0 = ((src.x - half * c.abs() - reach).floor().max(0.0)) as usize;
+    let bx1 = ((src.x + half * c.abs() + reach).ceil().min(nx as f64 - 1.0)).max(-1.0);
+    let by0 = ((src.y - half * s.abs() - reach).floor().max(0.0)) as usize;
+    let by1 = ((src.y + half * s.abs() + reach).ceil().min(ny as f64 - 1.0)).max(-1.0);
+    if bx1 < bx0 as f64 || by1 < by0 as f64 {
+        return;
+    }
+    let (bx1, by1) = (bx1 as usize, by1 as usize);
+    let k = 1.0 / (sig * std::f64::consts::SQRT_2);
+    let mut gx = vec![0.0; bx1 - bx0 + 1];
+    let mut gy = vec![0.0; by1 - by0 + 1];
+    for (t, w) in nodes.iter().zip(weights) {
+        let xk = src.x + half * t * c;
+        let yk = src.y + half * t * s;
+        pixel_integrals(&mut gx, bx0, xk, k);
+        pixel_integrals(&mut gy, by0, yk, k);
+        // Weights sum to 2 on [−1, 1]; halve to sum to 1.
+        let fw = src.flux * 0.5 * w;
+        for (iy, &gyv) in gy.iter().enumerate() {
+            let a = fw * gyv;
+            if a == 0.0 {
+                continue;
+            }
+            let mut row = image.row_mut(by0 + iy);
+            for (ix, &gxv) in gx.iter().enumerate() {
+                row[bx0 + ix] += a * gxv;
+            }
+        }
+    }
+}
+
+/// Fills `g[m]` with ∫ over pixel (start + m) of a unit 1-D Gaussian centred at `mu`,
+/// k = 1/(σ√2): ½[erf((j + ½ − μ)k) − erf((j − ½ − μ)k)].
+fn pixel_integrals(g: &mut [f64], start: usize, mu: f64, k: f64) {
+    let mut lo = libm::erf((start as f64 - 0.5 - mu) * k);
+    for (m, gm) in g.iter_mut().enumerate() {
+        let hi = libm::erf((start as f64 + m as f64 + 0.5 - mu) * k);
+        *gm = 0.5 * (hi - lo);
+        lo = hi;
+    }
+}
+
+/// Adds a binary (primary + companion, sharing `src`'s total flux and trail) to `image`.
+/// See [`TrailedSource::binary`] for the flux split and geometry.
+pub fn render_binary(
+    image: &mut ArrayViewMut2<f64>,
+    src: &TrailedSource,
+    companion: &Companion,
+    p: &RenderParams,
+) {
+    for part in src.binary(companion) {
+        render(image, &part, p);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ndarray::Array2;
+
+    /// ∫ erf(u) du = u·erf(u) + e^(−u²)/√π.
+    fn erf_antiderivative(u: f64) -> f64 {
+        u * libm::erf(u) + (-u * u).exp() / std::f64::consts::PI.sqrt()
+    }
+
+    /// Exact pixel integral of a trail along +x (angle 0): the x part is
+    /// (1/L)∫ pixel-integrated Gaussian dt, in closed form through ∫erf.
+    fn exact_axis_aligned(nx: usize, ny: usize, src: &TrailedSource) -> Array2<f64> {
+        let s2 = src.sigma * std::f64::consts::SQRT_2;
+        let l = src.length;
+        let gx: Vec<f64> = (0..nx)
+            .map(|j| {
+                // (1/L)∫_{−L/2}^{L/2} ½[erf((j+½−x0−t)/s2) − erf((j−½−x0−t)/s2)] dt
+                let f = |a: f64| {
+                    s2 * (erf_antiderivative((a + l / 2.0) / s2)
+                        - erf_antiderivative((a - l / 2.0) / s2))
+                };
+                let a_hi = j as f64 + 0.5 - src.x;
+                let a_lo = j as f64 - 0.5 - src.x;
+                0.5 * (f(a_hi) - f(a_lo)) / l
+            })
+            .collect();
+        let gy: Vec<f64> = (0..ny)
+            .map(|i| {
+                0.5 * (libm::erf((i as f64 + 0.5 - src.y) / s2)
+                    - libm::erf((i as f64 - 0.5 - src.y) / s2))
+            })
+            .collect();
+        Array2::from_shape_fn((ny, nx), |(i, j)| src.flux * gy[i] * gx[j])
+    }
+
+    #[test]
+    fn render_matches_exact_axis_aligned_trail() {
+        for &(sigma, length) in &[(1.0, 0.5), (1.0, 5.0), (2.1, 2.0), (1.0, 20.0), (3.4, 8.0)] {
+            let src = TrailedSource {
+                x: 30.3,
+                y: 20.7,
+                flux: 1e5,
+                sigma,
+                length,
+                angle: 0.0,
+            };
+            let mut img = Array2::zeros((41, 61));
+            render(&mut img.view_mut(), &src, &RenderParams::default());
+            let exact = exact_axis_aligned(61, 41, &src);
+            let peak = exact.iter().cloned().fold(0.0, f64::max);
+            let err = (&img - &exact).iter().map(|d| d.abs()).fold(0.0, f64::max);
+            assert!(err < 1e-9 * peak, "σ={sigma} L={length}: err {err:e} peak {peak}");
+        }
+    }
+
+    #[test]
+    fn total_flux_is_exact() {
+        for angle in [0.0, 0.37, 1.2, -2.0] {
+            let src = TrailedSource {
+                x: 32.2,
+                y: 31.9,
+                flux: 12345.0,
+                sigma: 1.8,
+                length: 6.0,
+                angle,
+            };
+            let mut img = Array2::zeros((64, 64));
+            render(&mut img.view_mut(), &src, &RenderParams::default());
+            let total: f64 = img.sum();
+            assert!((total / 12345.0 - 1.0).abs() < 1e-12, "{angle}: {total}");
+            let mut bin = Array2::zeros((64, 64));
+            let comp = Companion {
+                separation: 3.0,
+                position_angle: 0.8,
+                contrast_mag: 1.0,
+            };
+            render_binary(&mut bin.view_mut(), &src, &comp, &RenderParams::default());
+            assert!((bin.sum() / 12345.0 - 1.0).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn render_matches_veres_closed_form_at_any_angle() {
+        // Sub-sample the Vereš closed form 16×16 per pixel (midpoint rule, error ∝ h²/σ²·f'')
+        // and compare with the rendered pixel integrals.
+        let src = TrailedSource {
+            x: 15.4,
+            y: 14.8,
+            flux: 1e4,
+            sigma: 1.6,
+            length: 4.5,
+            angle: 0.63,
+        };
+        let mut img = Array2::zeros((31, 31));
+        render(&mut img.view_mut(), &src, &RenderParams::default());
+        let n = 16;
+        let peak = img.iter().cloned().fold(0.0, f64::max);
+        for i in 0..31 {
+            for j in 0..31 {
+                let mut acc = 0.0;
+                for a in 0..n {
+                    for b in 0..n {
+                        let x = j as f64 - 0.5 + (b as f64 + 0.5) / n as f64;
+                        let y = i as f64 - 0.5 + (a as f64 + 0.5) / n as f64;
+                        acc += veres_intensity(&src, x, y);
+                    }
+                }
+                acc /= (n * n) as f64;
+                assert!((acc - img[[i, j]]).abs() < 2e-4 * peak, "({i},{j})");
+            }
+        }
+    }
+
+    #[test]
+    fn veres_tends_to_gaussian_for_short_trails() {
+        let mut src = TrailedSource {
+            x: 0.0,
+            y: 0.0,
+            flux: 1.0,
+            sigma: 1.3,
+            length: 1e-3,
+            angle: 0.4,
+        };
+        let a = veres_intensity(&src, 0.7, -0.4);
+        src.length = 0.0;
+        let b = veres_intensity(&src, 0.7, -0.4);
+        assert!((a / b - 1.0).abs() < 1e-6);
+        assert!((src.untrailed_peak() - veres_intensity(&src, 0.0, 0.0)).abs() < 1e-15);
+    }
+
+    #[test]
+    fn binary_geometry_and_flux_split() {
+        let src = TrailedSource {
+            x: 10.0,
+            y: 10.0,
+            flux: 100.0,
+            sigma: 1.0,
+            length: 2.0,
+            angle: std::f64::consts::FRAC_PI_2,
+        };
+        let [p, c] = src.binary(&Companion {
+            separation: 2.0,
+            position_angle: std::f64::consts::FRAC_PI_2,
+            contrast_mag: 2.5 * 2f64.log10(), // q = 1/2
+        });
+        assert!((p.flux - 200.0 / 3.0).abs() < 1e-9);
+        assert!((c.flux - 100.0 / 3.0).abs() < 1e-9);
+        // Trail along +y; companion 90° CCW of it is along −x.
+        assert!((c.x - 8.0).abs() < 1e-12 && (c.y - 10.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn off_stamp_source_is_harmless() {
+        let src = TrailedSource {
+            x: -500.0,
+            y: 3.0,
+            flux: 1.0,
+            sigma: 1.0,
+            length: 3.0,
+            angle: 0.2,
+        };
+        let mut img = Array2::zeros((8, 8));
+        render(&mut img.view_mut(), &src, &RenderParams::default());
+        assert_eq!(img.sum(), 0.0);
+        let bad = TrailedSource {
+            sigma: 0.0,
+            ..src
+        };
+        render(&mut img.view_mut(), &bad, &RenderParams::default());
+        assert_eq!(img.sum(), 0.0);
+    }
+}

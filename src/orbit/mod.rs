@@ -1,0 +1,13 @@
+//! Target-selection physics (paper §3.1): Hill radius and its angle at opposition, apparent
+//! brightness relative to Ceres, and the opposition non-sidereal rate and trail.
+//!
+//! All orbits here are circular and coplanar with Earth's (the paper's simplification for
+//! delimiting the separation space); distances are au, sizes km, angles arcsec at the edges.
+
+pub mod brightness;
+pub mod hill;
+pub mod motion;
+
+pub use brightness::{CERES, apparent_vmag};
+pub use hill::{HillAngle, SpectralType, hill_angle};
+pub use motion::{OppositionTrail, opposition_rate_arcsec_per_hr, opposition_trail};
