@@ -10,6 +10,8 @@
 //! ```text
 //!   cli (binary)      parse, call, print
 //!     │
+//!   sim               simulated stamps (and, later, baselines and surveys)
+//!     │
 //!   orbit             Hill radius, V relative to Ceres, opposition rates    (paper §3.1)
 //!   kernels           PSF models, noise, moments, cross-track, hex-bins     (paper §4–5)
 //!     │
@@ -24,3 +26,4 @@
 pub mod core;
 pub mod kernels;
 pub mod orbit;
+pub mod sim;

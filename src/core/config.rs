@@ -134,9 +134,6 @@ pub struct CrossTrackParams {
     pub star_clip_quantile: f64,
     /// Minimum stars for a model (paper: 10).
     pub min_model_stars: usize,
-    /// A profile row counts only if at least this fraction of it was rotated in from inside
-    /// the aperture (rows of the rotated square's corners otherwise carry few samples).
-    pub min_row_coverage: f64,
 }
 
 impl Default for CrossTrackParams {
@@ -147,7 +144,6 @@ impl Default for CrossTrackParams {
             smoothing_px: 5,
             star_clip_quantile: 0.90,
             min_model_stars: 10,
-            min_row_coverage: 0.25,
         }
     }
 }
@@ -263,7 +259,6 @@ impl Config {
             }
         };
         unit("crosstrack.star_clip_quantile", c.star_clip_quantile)?;
-        unit("crosstrack.min_row_coverage", c.min_row_coverage)?;
         for &f in &self.major_axis_hits.bin_fractions {
             unit("major_axis_hits.bin_fractions", f)?;
         }

@@ -7,13 +7,15 @@
 //! smooth with a 5-sample moving average. The median, not the mean, because it is more
 //! sensitive to a companion that is not at right angles to the motion (paper §5).
 //!
-//! **Pixels from outside the aperture.** A rotated square's corners map to points outside the
-//! aperture, which `scipy.ndimage.rotate` fills with zeros — zeros that drag the row medians
-//! down by an amount that depends on the angle. Here every output pixel's source position is
-//! computed first, and pixels whose source lies outside the replicated aperture
-//! ([−½, N − ½]² in upscaled pixels) are left out of the median; the fraction kept is
-//! [`Profile::coverage`], and rows below `min_row_coverage` become NaN. So the medians use only
-//! aperture data at every angle.
+//! **Pixels from outside the aperture.** `scipy.ndimage.rotate` of a grid-aligned cutout
+//! fills the rotated square's corners with zeros, and even leaving those pixels out does not
+//! help: rows near the edge then hold a shorter chord of the source, so their medians come from
+//! nearer its core and the profile grows spurious shoulders whose size depends on the angle.
+//! Here the aperture is instead defined in the rotated frame: a square of the same side,
+//! aligned with the motion, sampled from a cutout large enough (side·√2 plus a 3-px margin for
+//! the spline's support) that every output pixel interpolates real image data. Every row then
+//! spans the same along-track extent and no pixel from outside the image data enters a median,
+//! at any angle (test `pixels_from_outside_the_aperture_never_enter_the_medians`).
 //!
 //! **Model and χ².** Star profiles (same aperture, rotated to the target's angle) are each
 //! normalised to unit sum and shifted (linear interpolation) so their centroids sit on the
@@ -38,11 +40,8 @@ use crate::core::config::CrossTrackParams;
 /// A cross-track profile.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Profile {
-    /// Smoothed row medians, one per upscaled row (cross-track offset), NaN where coverage is
-    /// too low.
+    /// Smoothed row medians, one per upscaled row (cross-track offset).
     pub values: Vec<f64>,
-    /// Fraction of each row that came from inside the aperture.
-    pub coverage: Vec<f64>,
     /// Block-replication factor.
     pub upscale: usize,
     /// Aperture side, original pixels (odd).
@@ -66,6 +65,22 @@ impl Profile {
     }
 }
 
+/// Extra original pixels around the rotated aperture, so the mirrored boundary of the spline
+/// prefilter (influence ∝ 0.268^distance in upscaled samples) stays below 10⁻⁸.
+const CUTOUT_MARGIN_PX: isize = 3;
+
+/// Median of a row without NaNs (reorders it).
+fn median_in_place(v: &mut [f64]) -> f64 {
+    let n = v.len();
+    let mid = n / 2;
+    let (lower, &mut hi, _) = v.select_nth_unstable_by(mid, f64::total_cmp);
+    if n % 2 == 1 {
+        hi
+    } else {
+        0.5 * (lower.iter().copied().fold(f64::NEG_INFINITY, f64::max) + hi)
+    }
+}
+
 /// Aperture side in pixels: ⌈factor × FWHM⌉, made odd, at least 3.
 pub fn aperture_side(fwhm_px: f64, factor: f64) -> usize {
     let s = (factor * fwhm_px).ceil().max(3.0) as usize;
@@ -75,8 +90,8 @@ pub fn aperture_side(fwhm_px: f64, factor: f64) -> usize {
 /// Cross-track profile of the source at (`x`, `y`) moving at `motion_angle` (rad), in an
 /// image of seeing `fwhm_px` (see the module docs). `image` is background-subtracted.
 ///
-/// Errors: the aperture does not fit in the image ([`KernelError::ApertureOffImage`]); the
-/// aperture holds non-finite pixels ([`KernelError::NonFinitePixels`]: callers replace or reject
+/// Errors: the rotated aperture's cutout (side·√2 + 6 px) does not fit in the image
+/// ([`KernelError::ApertureOffImage`]); the cutout holds non-finite pixels ([`KernelError::NonFinitePixels`]: callers replace or reject
 /// masked pixels first, since a spline prefilter spreads a NaN over the whole aperture);
 /// invalid parameters.
 pub fn crosstrack_profile(
@@ -102,50 +117,41 @@ pub fn crosstrack_profile(
         });
     }
     let side = aperture_side(fwhm_px, p.aperture_fwhm_factor);
-    let h = (side / 2) as isize;
+    // Half-side of the cutout that holds the rotated aperture plus the spline's margin.
+    let h = ((side as f64 * 0.5 * std::f64::consts::SQRT_2).ceil() as isize) + CUTOUT_MARGIN_PX;
     let (ny, nx) = image.dim();
     let (cx, cy) = (x.round() as isize, y.round() as isize);
     if cx - h < 0 || cy - h < 0 || cx + h >= nx as isize || cy + h >= ny as isize {
         return Err(KernelError::ApertureOffImage { x, y, side });
     }
-    let ap = image.slice(s![cy - h..=cy + h, cx - h..=cx + h]);
-    let bad = ap.iter().filter(|v| !v.is_finite()).count();
+    let cut = image.slice(s![cy - h..=cy + h, cx - h..=cx + h]);
+    let bad = cut.iter().filter(|v| !v.is_finite()).count();
     if bad > 0 {
         return Err(KernelError::NonFinitePixels { count: bad });
     }
     let u = p.upscale.max(1);
-    let n = side * u;
-    let up = Array2::from_shape_fn((n, n), |(i, j)| ap[[i / u, j / u]]);
+    let n_in = cut.nrows() * u;
+    let up = Array2::from_shape_fn((n_in, n_in), |(i, j)| cut[[i / u, j / u]]);
     let coef = prefilter(up.view());
     let coef = coef.view();
 
+    let n = side * u;
+    let c_in = 0.5 * (n_in as f64 - 1.0);
     let c = 0.5 * (n as f64 - 1.0);
     let (sn, cs) = motion_angle.sin_cos();
-    let lo = -0.5;
-    let hi = n as f64 - 0.5;
     let mut raw = vec![f64::NAN; n];
-    let mut coverage = vec![0.0; n];
-    let mut row = Vec::with_capacity(n);
-    for (r, (raw_r, cov_r)) in raw.iter_mut().zip(coverage.iter_mut()).enumerate() {
+    let mut row = vec![0.0; n];
+    for (r, raw_r) in raw.iter_mut().enumerate() {
         let v = r as f64 - c;
-        row.clear();
-        for q in 0..n {
+        for (q, slot) in row.iter_mut().enumerate() {
             let uu = q as f64 - c;
-            // Output (u along motion, v across) ← source position in the upscaled aperture.
-            let sx = c + uu * cs - v * sn;
-            let sy = c + uu * sn + v * cs;
-            if sx >= lo && sx <= hi && sy >= lo && sy <= hi {
-                row.push(interpolate(&coef, sx, sy));
-            }
+            // Output (u along the motion, v across it) ← position in the upscaled cutout.
+            *slot = interpolate(&coef, c_in + uu * cs - v * sn, c_in + uu * sn + v * cs);
         }
-        *cov_r = row.len() as f64 / n as f64;
-        if *cov_r >= p.min_row_coverage && !row.is_empty() {
-            *raw_r = median_finite(&mut row);
-        }
+        *raw_r = median_in_place(&mut row);
     }
     Ok(Profile {
         values: moving_average(&raw, p.smoothing_px),
-        coverage,
         upscale: u,
         aperture_px: side,
         centre_pixel: (cx as usize, cy as usize),

@@ -1,0 +1,197 @@
+//! Cross-track profiles (paper §5): spline interpolation against scipy, rotation without
+//! outside pixels, the star model, and the χ² separation of binaries from singles.
+
+use binast::core::config::CrossTrackParams;
+use binast::kernels::KernelError;
+use binast::kernels::crosstrack::{
+    Profile, StarModel, aperture_side, profile_centroid, build_star_model, crosstrack_profile, fit_target,
+};
+use binast::kernels::noise::NoiseModel;
+use binast::kernels::psf::Companion;
+use binast::kernels::spline::{interpolate, prefilter};
+use binast::kernels::stats::quantile_finite;
+use binast::sim::{StampSpec, noisy_stamp};
+use ndarray::Array2;
+
+#[test]
+fn spline_interpolation_matches_scipy_ndimage() {
+    let text = include_str!("../data/spline_golden.json");
+    let g: serde_json::Value = serde_json::from_str(text).unwrap();
+    let rows: Vec<Vec<f64>> = serde_json::from_value(g["image"].clone()).unwrap();
+    let (ny, nx) = (rows.len(), rows[0].len());
+    let img = Array2::from_shape_fn((ny, nx), |(i, j)| rows[i][j]);
+    let xs: Vec<f64> = serde_json::from_value(g["x"].clone()).unwrap();
+    let ys: Vec<f64> = serde_json::from_value(g["y"].clone()).unwrap();
+    let want: Vec<f64> = serde_json::from_value(g["values"].clone()).unwrap();
+    let coef = prefilter(img.view());
+    for k in 0..xs.len() {
+        let got = interpolate(&coef.view(), xs[k], ys[k]);
+        assert!((got - want[k]).abs() < 1e-12, "point {k}: {got} vs scipy {}", want[k]);
+    }
+}
+
+#[test]
+fn pixels_from_outside_the_aperture_never_enter_the_medians() {
+    // A uniform image: every row median must be the uniform value at every angle. Filling
+    // the rotated-in corners with zeros (scipy's cval) would pull rows near the edges down.
+    let img = Array2::from_elem((40, 40), 7.0);
+    let p = CrossTrackParams::default();
+    for angle in [0.0, 0.3, std::f64::consts::FRAC_PI_4, 1.2, -2.5] {
+        let prof = crosstrack_profile(img.view(), 20.0, 20.0, angle, 5.0, &p).unwrap();
+        for (k, v) in prof.values.iter().enumerate() {
+            assert!((v - 7.0).abs() < 1e-9, "angle {angle} bin {k}: {v}");
+        }
+    }
+    // Every row holds the same number of samples, all interpolated from image data: a round
+    // star centred on a pixel gives a profile centred on the aperture at every angle. (Its
+    // shape does change with angle — row medians of block-replicated pixels are step-like,
+    // paper §5 — which is why stars are rotated to the target's angle before comparison.)
+    let spec = StampSpec {
+        size: 41,
+        fwhm_px: 5.0,
+        trail_px: 0.0,
+        trail_angle: 0.0,
+        amplitude_dn: 1000.0,
+        offset: (0.0, 0.0),
+        companion: None,
+    };
+    let star = binast::sim::render_stamp(&spec);
+    for angle in [0.0, 0.3, std::f64::consts::FRAC_PI_4, 1.2] {
+        let prof = crosstrack_profile(star.view(), 20.0, 20.0, angle, 5.0, &p).unwrap();
+        let c = profile_centroid(&prof.values, 25);
+        assert!((c - 37.0).abs() < 1e-6, "angle {angle}: centroid {c}");
+    }
+}
+
+#[test]
+fn profile_geometry() {
+    let p = CrossTrackParams::default();
+    assert_eq!(aperture_side(5.0, 3.0), 15);
+    assert_eq!(aperture_side(4.2, 3.0), 13);
+    assert_eq!(aperture_side(0.1, 3.0), 3);
+    // A noise-free round star: symmetric profile peaking at the centre, 75 bins of 1/5 px.
+    let spec = StampSpec {
+        size: 41,
+        fwhm_px: 5.0,
+        trail_px: 0.0,
+        trail_angle: 0.0,
+        amplitude_dn: 1000.0,
+        offset: (0.0, 0.0),
+        companion: None,
+    };
+    let img = binast::sim::render_stamp(&spec);
+    let prof = crosstrack_profile(img.view(), 20.0, 20.0, 0.7, 5.0, &p).unwrap();
+    assert_eq!(prof.values.len(), 75);
+    let n = prof.values.len();
+    for k in 0..n {
+        let (a, b) = (prof.values[k], prof.values[n - 1 - k]);
+        assert!((a - b).abs() < 1e-6 * prof.values[n / 2], "bin {k}: {a} vs {b}");
+    }
+    assert_eq!(prof.offset_px(n / 2), 0.0);
+    // Errors, not panics.
+    assert!(matches!(
+        crosstrack_profile(img.view(), 8.0, 20.0, 0.0, 5.0, &p),
+        Err(KernelError::ApertureOffImage { .. })
+    ));
+    let mut holed = img.clone();
+    holed[[30, 10]] = f64::NAN; // outside the aperture, inside its rotation cutout
+    assert!(matches!(
+        crosstrack_profile(holed.view(), 20.0, 20.0, 0.0, 5.0, &p),
+        Err(KernelError::NonFinitePixels { count: 1 })
+    ));
+}
+
+const PS1: NoiseModel = NoiseModel {
+    gain_e_per_dn: 1.3,
+    background_dn: 2000.0,
+};
+const FWHM: f64 = 5.0;
+const MOTION: f64 = 0.4;
+
+fn profile_of(spec: &StampSpec, seed: u64, index: u64) -> Profile {
+    let img = noisy_stamp(spec, &PS1, seed, index);
+    let c = 0.5 * (spec.size as f64 - 1.0);
+    let (x, y) = (c + spec.offset.0, c + spec.offset.1);
+    crosstrack_profile(img.view(), x, y, MOTION, FWHM, &CrossTrackParams::default()).unwrap()
+}
+
+/// Fifteen round field stars, 3 000–20 000 DN, random sub-pixel positions.
+fn star_model(seed: u64) -> StarModel {
+    let stars: Vec<Profile> = (0..15u64)
+        .map(|k| {
+            let spec = StampSpec {
+                size: 41,
+                fwhm_px: FWHM,
+                trail_px: 0.0,
+                trail_angle: 0.0,
+                amplitude_dn: 3000.0 + 1200.0 * k as f64,
+                offset: (((k * 7) % 10) as f64 / 10.0 - 0.45, ((k * 3) % 10) as f64 / 10.0 - 0.45),
+                companion: None,
+            };
+            profile_of(&spec, seed, k)
+        })
+        .collect();
+    build_star_model(&stars, FWHM, &CrossTrackParams::default()).unwrap()
+}
+
+fn target(k: u64, trail_px: f64, companion: Option<Companion>) -> StampSpec {
+    StampSpec {
+        size: 41,
+        fwhm_px: FWHM,
+        trail_px,
+        trail_angle: MOTION,
+        amplitude_dn: 5000.0,
+        offset: (((k * 13) % 10) as f64 / 10.0 - 0.45, ((k * 7) % 10) as f64 / 10.0 - 0.45),
+        companion,
+    }
+}
+
+#[test]
+fn a_round_star_matches_the_star_model_within_noise() {
+    let model = star_model(1);
+    assert!(model.n_kept() >= 13 && model.n_kept() < 15, "kept {}", model.n_kept());
+    // Further stars of the same image, measured like the target, score like the model stars.
+    let mut chi2 = Vec::new();
+    for k in 0..40u64 {
+        let spec = StampSpec {
+            trail_px: 0.0,
+            amplitude_dn: 8000.0,
+            ..target(k, 0.0, None)
+        };
+        chi2.push(fit_target(&profile_of(&spec, 2, k), &model).unwrap().chi2);
+    }
+    let median = quantile_finite(&chi2, 0.5);
+    let star_median = quantile_finite(&model.star_chi2, 0.5);
+    assert!(median < 3.0 * star_median.max(1.0), "median χ² {median}, stars' {star_median}");
+}
+
+#[test]
+fn one_mag_binary_at_one_fwhm_is_far_outside_the_single_distribution() {
+    // Single 2-px-trailed targets (PS1 inner belt) vs the same with a 1-mag companion one FWHM
+    // away across the track. Numbers printed for the record (cargo test -- --nocapture).
+    let model = star_model(3);
+    let singles: Vec<f64> = (0..200u64)
+        .map(|k| fit_target(&profile_of(&target(k, 2.0, None), 4, k), &model).unwrap().chi2)
+        .collect();
+    let companion = Companion {
+        separation: FWHM,
+        position_angle: std::f64::consts::FRAC_PI_2,
+        contrast_mag: 1.0,
+    };
+    let binaries: Vec<f64> = (0..50u64)
+        .map(|k| {
+            fit_target(&profile_of(&target(k, 2.0, Some(companion)), 5, k), &model)
+                .unwrap()
+                .chi2
+        })
+        .collect();
+    let q50 = quantile_finite(&singles, 0.5);
+    let q99 = quantile_finite(&singles, 0.99);
+    let b_min = binaries.iter().cloned().fold(f64::INFINITY, f64::min);
+    let b_med = quantile_finite(&binaries, 0.5);
+    println!(
+        "cross-track χ²: singles median {q50:.2}, 99 % {q99:.2}; 1-mag binary at 1 FWHM: \
+         min {b_min:.1}, median {b_med:.1}"
+    );
+    assert!(b_min > 3.0 * q99, "binary min {b_min} vs single q99 {q99}");
+}

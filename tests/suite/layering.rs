@@ -1,0 +1,115 @@
+//! Layering rules of design §2, checked on the source text: `kernels` is pure numerics (only
+//! `core` from this crate, no file system, no Arrow/DataFusion/FITS), and only the CLI prints.
+
+use std::path::{Path, PathBuf};
+
+fn rust_files(dir: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let p = entry.unwrap().path();
+        if p.is_dir() {
+            out.extend(rust_files(&p));
+        } else if p.extension().is_some_and(|e| e == "rs") {
+            out.push(p);
+        }
+    }
+    out
+}
+
+/// Code lines (comments removed) of a file.
+fn code_lines(p: &Path) -> Vec<(usize, String)> {
+    std::fs::read_to_string(p)
+        .unwrap()
+        .lines()
+        .enumerate()
+        .map(|(i, l)| (i + 1, l.split("//").next().unwrap_or("").to_string()))
+        .collect()
+}
+
+fn src() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("src")
+}
+
+/// Violations of the kernel rules in one file's text.
+fn kernel_violations(name: &str, lines: &[(usize, String)]) -> Vec<String> {
+    const FORBIDDEN: [&str; 12] = [
+        "std::fs", "std::net", "std::process", "File::", "arrow", "parquet", "datafusion",
+        "fitsio", "plotters", "println!", "eprintln!", "print!(",
+    ];
+    let mut bad = Vec::new();
+    for (n, line) in lines {
+        for f in FORBIDDEN {
+            if line.contains(f) {
+                bad.push(format!("{name}:{n}: uses `{f}`"));
+            }
+        }
+        let mut rest = line.as_str();
+        while let Some(k) = rest.find("crate::") {
+            let after = &rest[k + 7..];
+            let ident: String = after.chars().take_while(|c| c.is_alphanumeric() || *c == '_').collect();
+            if ident != "core" && ident != "kernels" {
+                bad.push(format!("{name}:{n}: uses `crate::{ident}`"));
+            }
+            rest = after;
+        }
+    }
+    bad
+}
+
+#[test]
+fn kernels_use_only_core_and_no_io() {
+    let mut bad = Vec::new();
+    for f in rust_files(&src().join("kernels")) {
+        bad.extend(kernel_violations(&f.display().to_string(), &code_lines(&f)));
+    }
+    assert!(bad.is_empty(), "kernel layering violated:\n{}", bad.join("\n"));
+}
+
+#[test]
+fn the_layer_check_can_fail() {
+    // The checker itself must catch each kind of violation.
+    let lines = vec![
+        (1, "use crate::fits::Image;".to_string()),
+        (2, "let f = std::fs::read(p);".to_string()),
+        (3, "use datafusion::prelude::*;".to_string()),
+        (4, "use crate::core::Config; use crate::kernels::psf;".to_string()),
+    ];
+    let v = kernel_violations("x.rs", &lines);
+    assert_eq!(v.len(), 3, "{v:?}");
+}
+
+#[test]
+fn only_the_cli_prints() {
+    let mut bad = Vec::new();
+    for f in rust_files(&src()) {
+        let rel = f.strip_prefix(src()).unwrap().to_string_lossy().to_string();
+        if rel.starts_with("cli") || rel == "main.rs" {
+            continue;
+        }
+        for (n, line) in code_lines(&f) {
+            if line.contains("println!") || line.contains("eprintln!") || line.contains("dbg!(") {
+                bad.push(format!("{rel}:{n}"));
+            }
+        }
+    }
+    assert!(bad.is_empty(), "printing outside the CLI: {bad:?}");
+}
+
+#[test]
+fn core_uses_no_higher_layer() {
+    let mut bad = Vec::new();
+    for f in rust_files(&src().join("core")) {
+        for (n, line) in code_lines(&f) {
+            if let Some(k) = line.find("crate::") {
+                let ident: String = line[k + 7..]
+                    .chars()
+                    .take_while(|c| c.is_alphanumeric() || *c == '_')
+                    .collect();
+                if ident != "core" {
+                    bad.push(format!("{}:{n}: crate::{ident}", f.display()));
+                }
+            }
+        }
+    }
+    assert!(bad.is_empty(), "{bad:?}");
+}

@@ -1,0 +1,9 @@
+//! binast's integration tests, one binary made of modules (as DataFusion does), so the suite
+//! links once.
+
+mod cli;
+mod closed_forms;
+mod crosstrack;
+mod layering;
+mod moments;
+mod util;
