@@ -1,1 +1,81 @@
-fn main() {}
+//! Kernel benchmarks (criterion): windowed moments of a 31×31 stamp with centroid iteration,
+//! a cross-track profile of a 75×75 upscaled aperture, the star model + χ², and trailed-PSF
+//! rendering. `benches/reference/compare.py` runs the numpy/scipy/sep reference on the same
+//! inputs and prints both side by side with their ratio.
+
+use binast::core::config::{CrossTrackParams, MomentParams};
+use binast::kernels::crosstrack::{build_star_model, crosstrack_profile, fit_target};
+use binast::kernels::moments::weighted_moments;
+use binast::kernels::noise::NoiseModel;
+use binast::kernels::psf::{RenderParams, render};
+use binast::sim::{StampSpec, noisy_stamp};
+use criterion::{Criterion, criterion_main};
+use ndarray::Array2;
+use std::hint::black_box;
+
+const PS1: NoiseModel = NoiseModel {
+    gain_e_per_dn: 1.3,
+    background_dn: 2000.0,
+};
+
+fn spec(size: usize) -> StampSpec {
+    StampSpec {
+        size,
+        fwhm_px: 5.0,
+        trail_px: 2.0,
+        trail_angle: 0.4,
+        amplitude_dn: 5000.0,
+        offset: (0.3, -0.2),
+        companion: None,
+    }
+}
+
+fn bench(c: &mut Criterion) {
+    let img = noisy_stamp(&spec(31), &PS1, 1, 0);
+    let mp = MomentParams::default();
+    c.bench_function("moments_31x31", |b| {
+        b.iter(|| weighted_moments(black_box(img.view()), None, 15.0, 15.0, 5.0, &mp).unwrap())
+    });
+
+    let big = noisy_stamp(&spec(41), &PS1, 1, 1);
+    let cp = CrossTrackParams::default();
+    c.bench_function("crosstrack_profile_75x75", |b| {
+        b.iter(|| crosstrack_profile(black_box(big.view()), 20.3, 19.8, 0.4, 5.0, &cp).unwrap())
+    });
+
+    let stars: Vec<_> = (0..15)
+        .map(|k| {
+            let s = StampSpec {
+                trail_px: 0.0,
+                ..spec(41)
+            };
+            let im = noisy_stamp(&s, &PS1, 2, k);
+            crosstrack_profile(im.view(), 20.3, 19.8, 0.4, 5.0, &cp).unwrap()
+        })
+        .collect();
+    let target = crosstrack_profile(big.view(), 20.3, 19.8, 0.4, 5.0, &cp).unwrap();
+    c.bench_function("star_model_15_and_chi2", |b| {
+        b.iter(|| {
+            let m = build_star_model(black_box(&stars), 5.0, &cp).unwrap();
+            fit_target(&target, &m).unwrap()
+        })
+    });
+
+    let src = spec(31).source();
+    let rp = RenderParams::default();
+    let mut out = Array2::zeros((31, 31));
+    c.bench_function("render_trailed_31x31", |b| {
+        b.iter(|| {
+            out.fill(0.0);
+            render(&mut out.view_mut(), black_box(&src), &rp);
+        })
+    });
+}
+
+// criterion_group! generates an undocumented public function.
+#[allow(missing_docs)]
+mod group {
+    criterion::criterion_group!(benches, super::bench);
+}
+use group::benches;
+criterion_main!(benches);

@@ -230,10 +230,22 @@ impl Config {
             return Err(bad("survey.background_dn", s.background_dn, "must be ≥ 0"));
         }
         pos("viability.linearity_dn", self.viability.linearity_dn)?;
-        pos("star_filter.ellipticity_strict", self.star_filter.ellipticity_strict)?;
-        pos("star_filter.ellipticity_loose", self.star_filter.ellipticity_loose)?;
-        pos("contamination.radius_arcsec", self.contamination.radius_arcsec)?;
-        pos("contamination.max_delta_mag", self.contamination.max_delta_mag)?;
+        pos(
+            "star_filter.ellipticity_strict",
+            self.star_filter.ellipticity_strict,
+        )?;
+        pos(
+            "star_filter.ellipticity_loose",
+            self.star_filter.ellipticity_loose,
+        )?;
+        pos(
+            "contamination.radius_arcsec",
+            self.contamination.radius_arcsec,
+        )?;
+        pos(
+            "contamination.max_delta_mag",
+            self.contamination.max_delta_mag,
+        )?;
         let m = &self.moments;
         if m.max_iterations == 0 {
             return Err(bad("moments.max_iterations", 0, "must be ≥ 1"));
@@ -265,7 +277,11 @@ impl Config {
         let q = &self.crosstrack_hits.chi2_quantiles;
         for &v in q {
             if !(v > 0.0 && v < 1.0) {
-                return Err(bad("crosstrack_hits.chi2_quantiles", v, "must lie in (0, 1)"));
+                return Err(bad(
+                    "crosstrack_hits.chi2_quantiles",
+                    v,
+                    "must lie in (0, 1)",
+                ));
             }
         }
         if q.windows(2).any(|w| w[0] >= w[1]) {
@@ -324,9 +340,12 @@ mod tests {
 
     #[test]
     fn out_of_range_value_names_the_key() {
-        let e = Config::from_toml_str("[crosstrack_hits]\nchi2_quantiles = [0.99, 0.9]\n")
-            .unwrap_err();
-        assert!(e.to_string().contains("crosstrack_hits.chi2_quantiles"), "{e}");
+        let e =
+            Config::from_toml_str("[crosstrack_hits]\nchi2_quantiles = [0.99, 0.9]\n").unwrap_err();
+        assert!(
+            e.to_string().contains("crosstrack_hits.chi2_quantiles"),
+            "{e}"
+        );
         let e = Config::from_toml_str("[survey]\nname='x'\npixel_scale_arcsec=-1\nexptime_s=1\ngain_e_per_dn=1\nbackground_dn=1\nlinearity_dn=1\nseeing_fwhm_arcsec=1\n").unwrap_err();
         assert!(e.to_string().contains("survey.pixel_scale_arcsec"), "{e}");
     }

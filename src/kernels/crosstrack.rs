@@ -12,7 +12,7 @@
 //! help: rows near the edge then hold a shorter chord of the source, so their medians come from
 //! nearer its core and the profile grows spurious shoulders whose size depends on the angle.
 //! Here the aperture is instead defined in the rotated frame: a square of the same side,
-//! aligned with the motion, sampled from a cutout large enough (side·√2 plus a 3-px margin for
+//! aligned with the motion, sampled from a cutout large enough (side·√2 plus a 2-px margin for
 //! the spline's support) that every output pixel interpolates real image data. Every row then
 //! spans the same along-track extent and no pixel from outside the image data enters a median,
 //! at any angle (test `pixels_from_outside_the_aperture_never_enter_the_medians`).
@@ -65,9 +65,10 @@ impl Profile {
     }
 }
 
-/// Extra original pixels around the rotated aperture, so the mirrored boundary of the spline
-/// prefilter (influence ∝ 0.268^distance in upscaled samples) stays below 10⁻⁸.
-const CUTOUT_MARGIN_PX: isize = 3;
+/// Extra original pixels around the rotated aperture (beyond the spline's 2-sample support), so
+/// the mirrored boundary of the prefilter, whose influence falls as 0.268^d over d upscaled
+/// samples, reaches the aperture at < 3·10⁻⁶ of the edge values (d ≥ 10 at ×5).
+const CUTOUT_MARGIN_PX: isize = 2;
 
 /// Median of a row without NaNs (reorders it).
 fn median_in_place(v: &mut [f64]) -> f64 {
@@ -90,7 +91,7 @@ pub fn aperture_side(fwhm_px: f64, factor: f64) -> usize {
 /// Cross-track profile of the source at (`x`, `y`) moving at `motion_angle` (rad), in an
 /// image of seeing `fwhm_px` (see the module docs). `image` is background-subtracted.
 ///
-/// Errors: the rotated aperture's cutout (side·√2 + 6 px) does not fit in the image
+/// Errors: the rotated aperture's cutout (side·√2 + 4 px) does not fit in the image
 /// ([`KernelError::ApertureOffImage`]); the cutout holds non-finite pixels ([`KernelError::NonFinitePixels`]: callers replace or reject
 /// masked pixels first, since a spline prefilter spreads a NaN over the whole aperture);
 /// invalid parameters.
@@ -266,7 +267,11 @@ pub fn reduced_chi2(x: &[f64], model: &[f64], sigma: &[f64]) -> (f64, usize) {
             n += 1;
         }
     }
-    if n == 0 { (f64::NAN, 0) } else { (acc / n as f64, n) }
+    if n == 0 {
+        (f64::NAN, 0)
+    } else {
+        (acc / n as f64, n)
+    }
 }
 
 fn normalised_centred(p: &Profile, window: usize) -> Result<Vec<f64>, KernelError> {
@@ -310,7 +315,8 @@ pub fn build_star_model(
     if stars.iter().any(|s| s.values.len() != nbins) {
         return Err(KernelError::ProfileMismatch);
     }
-    let window = ((fwhm_px * stars.first().map_or(1, |s| s.upscale) as f64).round() as usize).max(1);
+    let window =
+        ((fwhm_px * stars.first().map_or(1, |s| s.upscale) as f64).round() as usize).max(1);
     let prepared: Vec<Option<Vec<f64>>> = stars
         .iter()
         .map(|s| normalised_centred(s, window).ok())
@@ -325,10 +331,16 @@ pub fn build_star_model(
     let (med, sig) = median_and_sigma(&usable, nbins);
     let star_chi2: Vec<f64> = prepared
         .iter()
-        .map(|s| s.as_ref().map_or(f64::NAN, |v| reduced_chi2(v, &med, &sig).0))
+        .map(|s| {
+            s.as_ref()
+                .map_or(f64::NAN, |v| reduced_chi2(v, &med, &sig).0)
+        })
         .collect();
     let clip = quantile_finite(&star_chi2, p.star_clip_quantile);
-    let kept: Vec<bool> = star_chi2.iter().map(|&c| c.is_finite() && c <= clip).collect();
+    let kept: Vec<bool> = star_chi2
+        .iter()
+        .map(|&c| c.is_finite() && c <= clip)
+        .collect();
     let kept_profiles: Vec<&Vec<f64>> = prepared
         .iter()
         .zip(&kept)
@@ -377,7 +389,8 @@ pub fn fit_target(target: &Profile, model: &StarModel) -> Result<CrossTrackFit, 
         return Err(KernelError::NonPositiveFlux);
     }
     let shift = 0.5 * (n as f64 - 1.0) - cen;
-    let scaled = |v: &[f64]| -> Vec<f64> { shift_profile(v, shift).iter().map(|x| x * sum).collect() };
+    let scaled =
+        |v: &[f64]| -> Vec<f64> { shift_profile(v, shift).iter().map(|x| x * sum).collect() };
     let m = scaled(&model.profile);
     let sg = scaled(&model.sigma);
     let (chi2, n_bins) = reduced_chi2(&target.values, &m, &sg);

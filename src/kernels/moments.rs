@@ -202,7 +202,8 @@ impl Region {
         let hi_x = (xc + reach).floor();
         let lo_y = (yc - reach).ceil();
         let hi_y = (yc + reach).floor();
-        out.off_stamp = lo_x < 0.0 || lo_y < 0.0 || hi_x > nx as f64 - 1.0 || hi_y > ny as f64 - 1.0;
+        out.off_stamp =
+            lo_x < 0.0 || lo_y < 0.0 || hi_x > nx as f64 - 1.0 || hi_y > ny as f64 - 1.0;
         let rx0 = lo_x.max(self.x0 as f64) as isize - self.x0 as isize;
         let rx1 = hi_x.min((self.x0 + self.w - 1) as f64) as isize - self.x0 as isize;
         let ry0 = lo_y.max(self.y0 as f64) as isize - self.y0 as isize;
@@ -247,7 +248,9 @@ impl Region {
             out.syy += wy * dy * dy * r0;
             out.sxy += wy * dy * r1;
             if let Some(bad) = &self.bad {
-                out.masked |= bad[r * self.w + rx0..r * self.w + rx1 + 1].iter().any(|&b| b);
+                out.masked |= bad[r * self.w + rx0..r * self.w + rx1 + 1]
+                    .iter()
+                    .any(|&b| b);
             }
         }
         out

@@ -84,13 +84,21 @@ mod tests {
         };
         let s = 500.0;
         let mut img = Array2::from_elem((200, 200), s);
-        add_poisson_noise(&mut img.view_mut(), &model, Sky::Subtract, &mut item_rng(7, 0));
+        add_poisson_noise(
+            &mut img.view_mut(),
+            &model,
+            Sky::Subtract,
+            &mut item_rng(7, 0),
+        );
         let n = img.len() as f64;
         let mean = img.sum() / n;
         let var = img.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0);
         let expect_var = (s + 2000.0) / 1.3;
         assert!((mean - s).abs() < 5.0 * 0.22, "{mean}");
-        assert!((var / expect_var - 1.0).abs() < 5.0 * 0.007, "{var} vs {expect_var}");
+        assert!(
+            (var / expect_var - 1.0).abs() < 5.0 * 0.007,
+            "{var} vs {expect_var}"
+        );
     }
 
     #[test]
@@ -115,7 +123,12 @@ mod tests {
         };
         let draw = |seed, index| {
             let mut img = Array2::from_elem((16, 16), 100.0);
-            add_poisson_noise(&mut img.view_mut(), &model, Sky::Subtract, &mut item_rng(seed, index));
+            add_poisson_noise(
+                &mut img.view_mut(),
+                &model,
+                Sky::Subtract,
+                &mut item_rng(seed, index),
+            );
             img
         };
         assert_eq!(draw(3, 42), draw(3, 42));

@@ -83,7 +83,8 @@ pub fn veres_intensity(src: &TrailedSource, x: f64, y: f64) -> f64 {
     let sig = src.sigma;
     if src.length < 1e-6 * sig {
         let r2 = u * u + v * v;
-        return src.flux / (2.0 * std::f64::consts::PI * sig * sig) * (-r2 / (2.0 * sig * sig)).exp();
+        return src.flux / (2.0 * std::f64::consts::PI * sig * sig)
+            * (-r2 / (2.0 * sig * sig)).exp();
     }
     let l = src.length;
     let k = sig * std::f64::consts::SQRT_2;
@@ -137,7 +138,11 @@ pub fn render(image: &mut ArrayViewMut2<f64>, src: &TrailedSource, p: &RenderPar
     if nx == 0 || ny == 0 {
         return;
     }
-    let l = if src.length.is_finite() { src.length.max(0.0) } else { 0.0 };
+    let l = if src.length.is_finite() {
+        src.length.max(0.0)
+    } else {
+        0.0
+    };
     let n_nodes = if l == 0.0 {
         1
     } else {
@@ -255,7 +260,10 @@ mod tests {
             let exact = exact_axis_aligned(61, 41, &src);
             let peak = exact.iter().cloned().fold(0.0, f64::max);
             let err = (&img - &exact).iter().map(|d| d.abs()).fold(0.0, f64::max);
-            assert!(err < 1e-9 * peak, "σ={sigma} L={length}: err {err:e} peak {peak}");
+            assert!(
+                err < 1e-9 * peak,
+                "σ={sigma} L={length}: err {err:e} peak {peak}"
+            );
         }
     }
 
@@ -368,10 +376,7 @@ mod tests {
         let mut img = Array2::zeros((8, 8));
         render(&mut img.view_mut(), &src, &RenderParams::default());
         assert_eq!(img.sum(), 0.0);
-        let bad = TrailedSource {
-            sigma: 0.0,
-            ..src
-        };
+        let bad = TrailedSource { sigma: 0.0, ..src };
         render(&mut img.view_mut(), &bad, &RenderParams::default());
         assert_eq!(img.sum(), 0.0);
     }

@@ -70,7 +70,11 @@ mod tests {
             // ∫ x^d over [−1, 1] = 2/(d+1) for even d, 0 for odd; exact up to d = 2n − 1.
             for d in 0..(2 * n).min(30) {
                 let q: f64 = x.iter().zip(w).map(|(xi, wi)| wi * xi.powi(d as i32)).sum();
-                let exact = if d % 2 == 0 { 2.0 / (d as f64 + 1.0) } else { 0.0 };
+                let exact = if d % 2 == 0 {
+                    2.0 / (d as f64 + 1.0)
+                } else {
+                    0.0
+                };
                 assert!((q - exact).abs() < 1e-13, "n={n} d={d}: {q} vs {exact}");
             }
         }

@@ -11,7 +11,7 @@
 //! `constant` mode uses inside the image). Interpolation evaluates the separable cubic B-spline
 //! at the 4×4 coefficients around a point.
 
-use ndarray::{Array2, ArrayView2, Axis};
+use ndarray::{Array2, ArrayView2};
 
 /// Pole of the cubic B-spline prefilter.
 const POLE: f64 = -0.267_949_192_431_122_7; // √3 − 2
@@ -33,7 +33,7 @@ pub fn prefilter_line(c: &mut [f64]) {
     let iz = 1.0 / z;
     let mut z2n = z.powi(n as i32 - 1);
     let mut sum = c[0] + z2n * c[n - 1];
-    z2n *= z2n * iz;
+    z2n = z2n * z2n * iz;
     for v in c.iter().take(n - 1).skip(1) {
         sum += (zn + z2n) * v;
         zn *= z;
@@ -50,21 +50,123 @@ pub fn prefilter_line(c: &mut [f64]) {
     }
 }
 
-/// B-spline coefficients of an image: [`prefilter_line`] along every row, then every column.
+/// B-spline coefficients of an image: the [`prefilter_line`] filter along every row, then down
+/// every column.
 pub fn prefilter(image: ArrayView2<f64>) -> Array2<f64> {
-    let mut c = image.to_owned();
-    let mut line = Vec::new();
-    for axis in [Axis(1), Axis(0)] {
-        for mut lane in c.lanes_mut(axis) {
-            line.clear();
-            line.extend(lane.iter().copied());
-            prefilter_line(&mut line);
-            for (dst, &src) in lane.iter_mut().zip(&line) {
-                *dst = src;
-            }
-        }
+    let mut c = image.as_standard_layout().into_owned();
+    let (ny, nx) = c.dim();
+    if let Some(data) = c.as_slice_mut() {
+        prefilter_rows(data, nx);
+        prefilter_columns(data, ny, nx);
     }
     c
+}
+
+/// Weights a_k of the mirrored causal initial value c⁺₀ = Σ a_k·s_k (length-n line):
+/// a_0 = 1, a_k = (z^k + z^(2n−2−k)) (0 < k < n−1), a_(n−1) = z^(n−1), all over 1 − z^(2n−2).
+fn causal_init_weights(n: usize) -> Vec<f64> {
+    let z = POLE;
+    let m = n as i32;
+    let denom = 1.0 - z.powi(2 * m - 2);
+    (0..n)
+        .map(|k| {
+            let a = if k == 0 {
+                1.0
+            } else if k == n - 1 {
+                z.powi(m - 1)
+            } else {
+                z.powi(k as i32) + z.powi(2 * m - 2 - k as i32)
+            };
+            a / denom
+        })
+        .collect()
+}
+
+/// Gain of the cubic B-spline prefilter, (1 − z)(1 − 1/z) = 6.
+const GAIN: f64 = 6.0;
+
+/// The line filter on every row of a row-major buffer with rows of `nx` values. Rows go four at a time so
+/// that four independent recursions overlap (one row alone is bound by the recursion's
+/// latency).
+fn prefilter_rows(d: &mut [f64], nx: usize) {
+    if nx < 2 {
+        return;
+    }
+    let z = POLE;
+    let a = causal_init_weights(nx);
+    let f = z / (z * z - 1.0);
+    let mut chunks = d.chunks_exact_mut(4 * nx);
+    for block in &mut chunks {
+        let (r0, rest) = block.split_at_mut(nx);
+        let (r1, rest) = rest.split_at_mut(nx);
+        let (r2, r3) = rest.split_at_mut(nx);
+        let rows = [r0, r1, r2, r3];
+        let mut c = [0.0f64; 4];
+        for (ci, r) in c.iter_mut().zip(rows.iter()) {
+            *ci = GAIN * r.iter().zip(&a).map(|(v, w)| v * w).sum::<f64>();
+        }
+        let [r0, r1, r2, r3] = rows;
+        r0[0] = c[0];
+        r1[0] = c[1];
+        r2[0] = c[2];
+        r3[0] = c[3];
+        for k in 1..nx {
+            r0[k] = GAIN * r0[k] + z * r0[k - 1];
+            r1[k] = GAIN * r1[k] + z * r1[k - 1];
+            r2[k] = GAIN * r2[k] + z * r2[k - 1];
+            r3[k] = GAIN * r3[k] + z * r3[k - 1];
+        }
+        for r in [&mut *r0, &mut *r1, &mut *r2, &mut *r3] {
+            r[nx - 1] = f * (z * r[nx - 2] + r[nx - 1]);
+        }
+        for k in (0..nx - 1).rev() {
+            r0[k] = z * (r0[k + 1] - r0[k]);
+            r1[k] = z * (r1[k + 1] - r1[k]);
+            r2[k] = z * (r2[k + 1] - r2[k]);
+            r3[k] = z * (r3[k + 1] - r3[k]);
+        }
+    }
+    for row in chunks.into_remainder().chunks_exact_mut(nx) {
+        prefilter_line(row);
+    }
+}
+
+/// The line filter down every column of a row-major `ny × nx` buffer, run across whole rows
+/// at a time (independent lanes, contiguous memory: the compiler vectorises it).
+fn prefilter_columns(d: &mut [f64], ny: usize, nx: usize) {
+    if ny < 2 || nx == 0 {
+        return;
+    }
+    let z = POLE;
+    let a = causal_init_weights(ny);
+    let mut init = vec![0.0; nx];
+    for (k, &ak) in a.iter().enumerate() {
+        for (acc, &v) in init.iter_mut().zip(&d[k * nx..(k + 1) * nx]) {
+            *acc += ak * v;
+        }
+    }
+    for (dst, v) in d[..nx].iter_mut().zip(&init) {
+        *dst = GAIN * v;
+    }
+    for k in 1..ny {
+        let (prev, cur) = d[(k - 1) * nx..(k + 1) * nx].split_at_mut(nx);
+        for (c, p) in cur.iter_mut().zip(prev.iter()) {
+            *c = GAIN * *c + z * p;
+        }
+    }
+    let f = z / (z * z - 1.0);
+    {
+        let (prev, last) = d[(ny - 2) * nx..ny * nx].split_at_mut(nx);
+        for (l, p) in last.iter_mut().zip(prev.iter()) {
+            *l = f * (z * p + *l);
+        }
+    }
+    for k in (0..ny - 1).rev() {
+        let (cur, next) = d[k * nx..(k + 2) * nx].split_at_mut(nx);
+        for (c, nxt) in cur.iter_mut().zip(next.iter()) {
+            *c = z * (nxt - *c);
+        }
+    }
 }
 
 /// Cubic B-spline weights for the four samples ⌊x⌋−1 … ⌊x⌋+2, t = x − ⌊x⌋ ∈ [0, 1).
@@ -79,6 +181,14 @@ pub fn bspline_weights(t: f64) -> [f64; 4] {
         (1.0 + 3.0 * t + 3.0 * t2 - 3.0 * t3) / 6.0,
         t3 / 6.0,
     ]
+}
+
+/// ⌊x⌋ as an integer without a libm call (baseline x86-64 has no rounding instruction, and
+/// `f64::floor` becomes a function call in this hot loop). Saturates far outside ±2⁶³.
+#[inline]
+fn fast_floor(x: f64) -> isize {
+    let t = x as isize;
+    if (t as f64) > x { t - 1 } else { t }
 }
 
 /// Mirror an index into 0..n (whole-sample symmetric extension); n ≥ 1.
@@ -98,20 +208,29 @@ pub fn mirror_index(i: isize, n: usize) -> usize {
 /// Value at (x, y) (x = column, y = row, 0-based pixel centres) of the cubic spline with
 /// coefficients `coef` (from [`prefilter`]). Valid anywhere; outside the image the mirrored
 /// extension is evaluated, so callers decide what lies "inside".
+#[inline]
 pub fn interpolate(coef: &ArrayView2<f64>, x: f64, y: f64) -> f64 {
     let (ny, nx) = coef.dim();
-    let fx = x.floor();
-    let fy = y.floor();
-    let wx = bspline_weights(x - fx);
-    let wy = bspline_weights(y - fy);
-    let (ix, iy) = (fx as isize - 1, fy as isize - 1);
+    let fx = fast_floor(x);
+    let fy = fast_floor(y);
+    let wx = bspline_weights(x - fx as f64);
+    let wy = bspline_weights(y - fy as f64);
+    let (ix, iy) = (fx - 1, fy - 1);
     if ix >= 0 && iy >= 0 && (ix as usize) + 3 < nx && (iy as usize) + 3 < ny {
         // Interior: no boundary handling needed.
         let (ix, iy) = (ix as usize, iy as usize);
+        if let Some(flat) = coef.as_slice() {
+            let at = |a: usize| -> f64 {
+                let r = &flat[(iy + a) * nx + ix..(iy + a) * nx + ix + 4];
+                wx[0] * r[0] + wx[1] * r[1] + wx[2] * r[2] + wx[3] * r[3]
+            };
+            return wy[0] * at(0) + wy[1] * at(1) + wy[2] * at(2) + wy[3] * at(3);
+        }
         let mut acc = 0.0;
         for (a, &wya) in wy.iter().enumerate() {
             let row = coef.row(iy + a);
-            let r = wx[0] * row[ix] + wx[1] * row[ix + 1] + wx[2] * row[ix + 2] + wx[3] * row[ix + 3];
+            let r =
+                wx[0] * row[ix] + wx[1] * row[ix + 1] + wx[2] * row[ix + 2] + wx[3] * row[ix + 3];
             acc += wya * r;
         }
         return acc;
@@ -123,7 +242,10 @@ pub fn interpolate(coef: &ArrayView2<f64>, x: f64, y: f64) -> f64 {
     let mut acc = 0.0;
     for (a, &wya) in wy.iter().enumerate() {
         let row = coef.row(mirror_index(iy + a as isize, ny));
-        let r = wx[0] * row[cols[0]] + wx[1] * row[cols[1]] + wx[2] * row[cols[2]] + wx[3] * row[cols[3]];
+        let r = wx[0] * row[cols[0]]
+            + wx[1] * row[cols[1]]
+            + wx[2] * row[cols[2]]
+            + wx[3] * row[cols[3]];
         acc += wya * r;
     }
     acc
@@ -158,10 +280,34 @@ mod tests {
     }
 
     #[test]
+    fn column_pass_equals_line_filter() {
+        // The row-at-a-time column filter must equal prefilter_line on each column.
+        let img = Array2::from_shape_fn((13, 6), |(i, j)| ((i * 7 + j * 5) % 9) as f64 - 4.0);
+        let c = prefilter(img.view());
+        let mut reference = img.clone();
+        for mut row in reference.rows_mut() {
+            let mut v = row.to_vec();
+            prefilter_line(&mut v);
+            row.assign(&ndarray::Array1::from(v));
+        }
+        for mut col in reference.columns_mut() {
+            let mut v = col.to_vec();
+            prefilter_line(&mut v);
+            col.assign(&ndarray::Array1::from(v));
+        }
+        for (a, b) in c.iter().zip(reference.iter()) {
+            assert!((a - b).abs() < 1e-12);
+        }
+    }
+
+    #[test]
     fn mirror_index_reflects() {
         let n = 5;
         let got: Vec<usize> = (-6..12).map(|i| mirror_index(i, n)).collect();
-        assert_eq!(got, vec![2, 3, 4, 3, 2, 1, 0, 1, 2, 3, 4, 3, 2, 1, 0, 1, 2, 3]);
+        assert_eq!(
+            got,
+            vec![2, 3, 4, 3, 2, 1, 0, 1, 2, 3, 4, 3, 2, 1, 0, 1, 2, 3]
+        );
         assert_eq!(mirror_index(-3, 1), 0);
     }
 }

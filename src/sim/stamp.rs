@@ -60,6 +60,11 @@ pub fn render_stamp(spec: &StampSpec) -> Array2<f64> {
 /// random stream (`seed`, `index`) so it is the same whatever the thread count.
 pub fn noisy_stamp(spec: &StampSpec, noise: &NoiseModel, seed: u64, index: u64) -> Array2<f64> {
     let mut img = render_stamp(spec);
-    add_poisson_noise(&mut img.view_mut(), noise, Sky::Subtract, &mut item_rng(seed, index));
+    add_poisson_noise(
+        &mut img.view_mut(),
+        noise,
+        Sky::Subtract,
+        &mut item_rng(seed, index),
+    );
     img
 }

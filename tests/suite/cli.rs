@@ -24,44 +24,135 @@ fn json(args: &[&str]) -> serde_json::Value {
 #[test]
 fn physics_trail_reproduces_the_papers_opposition_trails() {
     // Paper §3.1 (PS1, 45 s): 2 px (0.54″) at 2 au, 1.5 px (0.39″) at 3 au.
-    let t = json(&["physics", "trail", "--a-au", "2", "--survey", "ps1", "--json"]);
-    assert!((t["trail_arcsec"].as_f64().unwrap() - 0.54).abs() < 0.005, "{t}");
+    let t = json(&[
+        "physics", "trail", "--a-au", "2", "--survey", "ps1", "--json",
+    ]);
+    assert!(
+        (t["trail_arcsec"].as_f64().unwrap() - 0.54).abs() < 0.005,
+        "{t}"
+    );
     assert!((t["trail_px"].as_f64().unwrap() - 2.0).abs() < 0.1, "{t}");
-    let t = json(&["physics", "trail", "--a-au", "3", "--exptime-s", "45", "--pixel-scale-arcsec", "0.26", "--json"]);
-    assert!((t["trail_arcsec"].as_f64().unwrap() - 0.39).abs() < 0.005, "{t}");
+    let t = json(&[
+        "physics",
+        "trail",
+        "--a-au",
+        "3",
+        "--exptime-s",
+        "45",
+        "--pixel-scale-arcsec",
+        "0.26",
+        "--json",
+    ]);
+    assert!(
+        (t["trail_arcsec"].as_f64().unwrap() - 0.39).abs() < 0.005,
+        "{t}"
+    );
     assert!((t["trail_px"].as_f64().unwrap() - 1.5).abs() < 0.05, "{t}");
     // Paper §4.2 (LSST, 15 s): 0.18″ at 2 au, 0.13″ at 3 au.
-    let t = json(&["physics", "trail", "--a-au", "2", "--survey", "lsst", "--json"]);
-    assert!((t["trail_arcsec"].as_f64().unwrap() - 0.18).abs() < 0.005, "{t}");
-    let t = json(&["physics", "trail", "--a-au", "3", "--survey", "lsst", "--json"]);
-    assert!((t["trail_arcsec"].as_f64().unwrap() - 0.13).abs() < 0.005, "{t}");
+    let t = json(&[
+        "physics", "trail", "--a-au", "2", "--survey", "lsst", "--json",
+    ]);
+    assert!(
+        (t["trail_arcsec"].as_f64().unwrap() - 0.18).abs() < 0.005,
+        "{t}"
+    );
+    let t = json(&[
+        "physics", "trail", "--a-au", "3", "--survey", "lsst", "--json",
+    ]);
+    assert!(
+        (t["trail_arcsec"].as_f64().unwrap() - 0.13).abs() < 0.005,
+        "{t}"
+    );
 }
 
 #[test]
 fn physics_hill_reproduces_one_arcsec_at_half_hill_for_10_km() {
-    let h = json(&["physics", "hill", "--diameter-km", "10", "--type", "S", "--a-au", "3", "--json"]);
+    let h = json(&[
+        "physics",
+        "hill",
+        "--diameter-km",
+        "10",
+        "--type",
+        "S",
+        "--a-au",
+        "3",
+        "--json",
+    ]);
     let half = h["half_hill_angle_arcsec"].as_f64().unwrap();
     assert!((half - 1.0).abs() < 0.05, "{h}");
-    let h = json(&["physics", "hill", "--diameter-km", "10", "--type", "C", "--a-au", "2", "--json"]);
-    assert!((0.7..1.4).contains(&h["half_hill_angle_arcsec"].as_f64().unwrap()), "{h}");
+    let h = json(&[
+        "physics",
+        "hill",
+        "--diameter-km",
+        "10",
+        "--type",
+        "C",
+        "--a-au",
+        "2",
+        "--json",
+    ]);
+    assert!(
+        (0.7..1.4).contains(&h["half_hill_angle_arcsec"].as_f64().unwrap()),
+        "{h}"
+    );
 }
 
 #[test]
 fn physics_vmag_json_and_text() {
-    let v = json(&["physics", "vmag", "--diameter-km", "10", "--type", "S", "--r-au", "2", "--delta-au", "1", "--json"]);
+    let v = json(&[
+        "physics",
+        "vmag",
+        "--diameter-km",
+        "10",
+        "--type",
+        "S",
+        "--r-au",
+        "2",
+        "--delta-au",
+        "1",
+        "--json",
+    ]);
     assert!((v["vmag"].as_f64().unwrap() - 13.84).abs() < 0.01, "{v}");
     assert_eq!(v["reference_h_mag"].as_f64().unwrap(), 3.34);
-    let (ok, out, _) = binast(&["physics", "vmag", "--diameter-km", "10", "--type", "S", "--r-au", "2", "--delta-au", "1"]);
+    let (ok, out, _) = binast(&[
+        "physics",
+        "vmag",
+        "--diameter-km",
+        "10",
+        "--type",
+        "S",
+        "--r-au",
+        "2",
+        "--delta-au",
+        "1",
+    ]);
     assert!(ok && out.contains("V = 13.84"), "{out}");
 }
 
 #[test]
 fn bad_physics_input_is_a_clear_error() {
-    let (ok, _, err) = binast(&["physics", "hill", "--diameter-km=-3", "--type", "S", "--a-au", "2"]);
+    let (ok, _, err) = binast(&[
+        "physics",
+        "hill",
+        "--diameter-km=-3",
+        "--type",
+        "S",
+        "--a-au",
+        "2",
+    ]);
     assert!(!ok && err.contains("diameter_km"), "{err}");
     let (ok, _, err) = binast(&["physics", "trail", "--a-au", "0.8"]);
     assert!(!ok && err.contains("a_au"), "{err}");
-    let (ok, _, err) = binast(&["physics", "hill", "--diameter-km", "3", "--type", "X", "--a-au", "2"]);
+    let (ok, _, err) = binast(&[
+        "physics",
+        "hill",
+        "--diameter-km",
+        "3",
+        "--type",
+        "X",
+        "--a-au",
+        "2",
+    ]);
     assert!(!ok && err.contains("spectral type"), "{err}");
     let (ok, _, err) = binast(&["physics", "trail", "--a-au", "2", "--survey", "hst"]);
     assert!(!ok && err.contains("unknown survey"), "{err}");
@@ -86,8 +177,15 @@ fn config_defaults_round_trip_and_check() {
     let bad = dir.join("bad.toml");
     std::fs::write(&bad, "[crosstrack]\nupscal = 4\n").unwrap();
     let (ok, _, err) = binast(&["config", "--check", bad.to_str().unwrap()]);
-    assert!(!ok && err.contains("bad.toml") && err.contains("upscal"), "{err}");
-    let (ok, _, err) = binast(&["config", "--check", dir.join("missing.toml").to_str().unwrap()]);
+    assert!(
+        !ok && err.contains("bad.toml") && err.contains("upscal"),
+        "{err}"
+    );
+    let (ok, _, err) = binast(&[
+        "config",
+        "--check",
+        dir.join("missing.toml").to_str().unwrap(),
+    ]);
     assert!(!ok && err.contains("missing.toml"), "{err}");
     std::fs::remove_dir_all(&dir).ok();
 }

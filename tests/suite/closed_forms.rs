@@ -30,7 +30,7 @@ fn elliptical_gaussian_windowed_moments_match_the_analytic_formula() {
     for &(a, b, theta) in &[
         (2.5, 1.8, 0.4),
         (3.0, 2.9, -1.2),
-        (2.2, 1.5, 1.5707963267948966),
+        (2.2, 1.5, std::f64::consts::FRAC_PI_2),
         (2.0, 2.0, 0.0),
     ] {
         let (x0, y0) = (32.3, 31.6);
@@ -59,7 +59,10 @@ fn elliptical_gaussian_windowed_moments_match_the_analytic_formula() {
 fn centroid_iteration_converges_from_an_offset_start() {
     let img = elliptical_gaussian(48, 24.2, 23.7, 2.4, 1.7, 0.7);
     let m = weighted_moments(img.view(), None, 25.0, 23.0, 4.5, &MomentParams::default()).unwrap();
-    assert!((m.x - 24.2).abs() < 1e-4 && (m.y - 23.7).abs() < 1e-4, "{m:?}");
+    assert!(
+        (m.x - 24.2).abs() < 1e-4 && (m.y - 23.7).abs() < 1e-4,
+        "{m:?}"
+    );
     assert!(m.iterations >= 2 && m.iterations <= 16);
     assert!(m.flags.is_empty(), "{:?}", m.flags);
 }
@@ -79,7 +82,12 @@ fn trail_covariance(sigma: f64, l: f64, phi: f64) -> (f64, f64, f64) {
 
 #[test]
 fn trail_variance_is_l_squared_over_12_along_its_axis() {
-    for &(sigma, l, phi) in &[(1.5, 4.0, 0.0), (2.0, 7.5, 0.6), (1.2, 2.0, -1.1), (2.5, 12.0, 2.8)] {
+    for &(sigma, l, phi) in &[
+        (1.5, 4.0, 0.0),
+        (2.0, 7.5, 0.6),
+        (1.2, 2.0, -1.1),
+        (2.5, 12.0, 2.8),
+    ] {
         let src = TrailedSource {
             x: 40.4,
             y: 39.8,
@@ -105,7 +113,12 @@ fn trail_variance_is_l_squared_over_12_along_its_axis() {
 
 #[test]
 fn binary_adds_q_over_one_plus_q_squared_d_squared_along_its_separation() {
-    for &(d, psi, dm) in &[(3.0, 0.0, 0.0), (2.0, 1.0, 1.0), (4.0, -2.2, 3.0), (1.5, 1.5708, 2.0)] {
+    for &(d, psi, dm) in &[
+        (3.0, 0.0, 0.0),
+        (2.0, 1.0, 1.0),
+        (4.0, -2.2, 3.0),
+        (1.5, std::f64::consts::FRAC_PI_2, 2.0),
+    ] {
         let src = TrailedSource {
             x: 40.0,
             y: 40.0,
@@ -127,12 +140,17 @@ fn binary_adds_q_over_one_plus_q_squared_d_squared_along_its_separation() {
         let q = mag_to_flux_ratio(dm);
         let extra = q / (1.0 + q).powi(2) * d * d;
         let (s, c) = (0.3 + psi).sin_cos();
-        let proj = |a: f64, b: f64, ab: f64, s: f64, c: f64| a * c * c + b * s * s + 2.0 * ab * s * c;
+        let proj =
+            |a: f64, b: f64, ab: f64, s: f64, c: f64| a * c * c + b * s * s + 2.0 * ab * s * c;
         let along_b = proj(m.i11, m.i22, m.i12, s, c);
         let along_s = proj(single.i11, single.i22, single.i12, s, c);
         let perp_b = proj(m.i11, m.i22, m.i12, c, -s);
         let perp_s = proj(single.i11, single.i22, single.i12, c, -s);
-        assert!((along_b - along_s - extra).abs() < 1e-8, "Δ {} vs {extra}", along_b - along_s);
+        assert!(
+            (along_b - along_s - extra).abs() < 1e-8,
+            "Δ {} vs {extra}",
+            along_b - along_s
+        );
         assert!((perp_b - perp_s).abs() < 1e-8);
         // Photocentre moves by q/(1+q)·d towards the companion.
         let shift = q / (1.0 + q) * d;

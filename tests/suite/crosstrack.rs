@@ -4,7 +4,8 @@
 use binast::core::config::CrossTrackParams;
 use binast::kernels::KernelError;
 use binast::kernels::crosstrack::{
-    Profile, StarModel, aperture_side, profile_centroid, build_star_model, crosstrack_profile, fit_target,
+    Profile, StarModel, aperture_side, build_star_model, crosstrack_profile, fit_target,
+    profile_centroid,
 };
 use binast::kernels::noise::NoiseModel;
 use binast::kernels::psf::Companion;
@@ -26,7 +27,11 @@ fn spline_interpolation_matches_scipy_ndimage() {
     let coef = prefilter(img.view());
     for k in 0..xs.len() {
         let got = interpolate(&coef.view(), xs[k], ys[k]);
-        assert!((got - want[k]).abs() < 1e-12, "point {k}: {got} vs scipy {}", want[k]);
+        assert!(
+            (got - want[k]).abs() < 1e-12,
+            "point {k}: {got} vs scipy {}",
+            want[k]
+        );
     }
 }
 
@@ -85,7 +90,10 @@ fn profile_geometry() {
     let n = prof.values.len();
     for k in 0..n {
         let (a, b) = (prof.values[k], prof.values[n - 1 - k]);
-        assert!((a - b).abs() < 1e-6 * prof.values[n / 2], "bin {k}: {a} vs {b}");
+        assert!(
+            (a - b).abs() < 1e-6 * prof.values[n / 2],
+            "bin {k}: {a} vs {b}"
+        );
     }
     assert_eq!(prof.offset_px(n / 2), 0.0);
     // Errors, not panics.
@@ -125,7 +133,10 @@ fn star_model(seed: u64) -> StarModel {
                 trail_px: 0.0,
                 trail_angle: 0.0,
                 amplitude_dn: 3000.0 + 1200.0 * k as f64,
-                offset: (((k * 7) % 10) as f64 / 10.0 - 0.45, ((k * 3) % 10) as f64 / 10.0 - 0.45),
+                offset: (
+                    ((k * 7) % 10) as f64 / 10.0 - 0.45,
+                    ((k * 3) % 10) as f64 / 10.0 - 0.45,
+                ),
                 companion: None,
             };
             profile_of(&spec, seed, k)
@@ -141,7 +152,10 @@ fn target(k: u64, trail_px: f64, companion: Option<Companion>) -> StampSpec {
         trail_px,
         trail_angle: MOTION,
         amplitude_dn: 5000.0,
-        offset: (((k * 13) % 10) as f64 / 10.0 - 0.45, ((k * 7) % 10) as f64 / 10.0 - 0.45),
+        offset: (
+            ((k * 13) % 10) as f64 / 10.0 - 0.45,
+            ((k * 7) % 10) as f64 / 10.0 - 0.45,
+        ),
         companion,
     }
 }
@@ -149,7 +163,11 @@ fn target(k: u64, trail_px: f64, companion: Option<Companion>) -> StampSpec {
 #[test]
 fn a_round_star_matches_the_star_model_within_noise() {
     let model = star_model(1);
-    assert!(model.n_kept() >= 13 && model.n_kept() < 15, "kept {}", model.n_kept());
+    assert!(
+        model.n_kept() >= 13 && model.n_kept() < 15,
+        "kept {}",
+        model.n_kept()
+    );
     // Further stars of the same image, measured like the target, score like the model stars.
     let mut chi2 = Vec::new();
     for k in 0..40u64 {
@@ -162,7 +180,10 @@ fn a_round_star_matches_the_star_model_within_noise() {
     }
     let median = quantile_finite(&chi2, 0.5);
     let star_median = quantile_finite(&model.star_chi2, 0.5);
-    assert!(median < 3.0 * star_median.max(1.0), "median χ² {median}, stars' {star_median}");
+    assert!(
+        median < 3.0 * star_median.max(1.0),
+        "median χ² {median}, stars' {star_median}"
+    );
 }
 
 #[test]
@@ -171,7 +192,11 @@ fn one_mag_binary_at_one_fwhm_is_far_outside_the_single_distribution() {
     // away across the track. Numbers printed for the record (cargo test -- --nocapture).
     let model = star_model(3);
     let singles: Vec<f64> = (0..200u64)
-        .map(|k| fit_target(&profile_of(&target(k, 2.0, None), 4, k), &model).unwrap().chi2)
+        .map(|k| {
+            fit_target(&profile_of(&target(k, 2.0, None), 4, k), &model)
+                .unwrap()
+                .chi2
+        })
         .collect();
     let companion = Companion {
         separation: FWHM,

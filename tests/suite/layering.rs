@@ -33,8 +33,18 @@ fn src() -> PathBuf {
 /// Violations of the kernel rules in one file's text.
 fn kernel_violations(name: &str, lines: &[(usize, String)]) -> Vec<String> {
     const FORBIDDEN: [&str; 12] = [
-        "std::fs", "std::net", "std::process", "File::", "arrow", "parquet", "datafusion",
-        "fitsio", "plotters", "println!", "eprintln!", "print!(",
+        "std::fs",
+        "std::net",
+        "std::process",
+        "File::",
+        "arrow",
+        "parquet",
+        "datafusion",
+        "fitsio",
+        "plotters",
+        "println!",
+        "eprintln!",
+        "print!(",
     ];
     let mut bad = Vec::new();
     for (n, line) in lines {
@@ -46,7 +56,10 @@ fn kernel_violations(name: &str, lines: &[(usize, String)]) -> Vec<String> {
         let mut rest = line.as_str();
         while let Some(k) = rest.find("crate::") {
             let after = &rest[k + 7..];
-            let ident: String = after.chars().take_while(|c| c.is_alphanumeric() || *c == '_').collect();
+            let ident: String = after
+                .chars()
+                .take_while(|c| c.is_alphanumeric() || *c == '_')
+                .collect();
             if ident != "core" && ident != "kernels" {
                 bad.push(format!("{name}:{n}: uses `crate::{ident}`"));
             }
@@ -62,7 +75,11 @@ fn kernels_use_only_core_and_no_io() {
     for f in rust_files(&src().join("kernels")) {
         bad.extend(kernel_violations(&f.display().to_string(), &code_lines(&f)));
     }
-    assert!(bad.is_empty(), "kernel layering violated:\n{}", bad.join("\n"));
+    assert!(
+        bad.is_empty(),
+        "kernel layering violated:\n{}",
+        bad.join("\n")
+    );
 }
 
 #[test]
@@ -72,7 +89,10 @@ fn the_layer_check_can_fail() {
         (1, "use crate::fits::Image;".to_string()),
         (2, "let f = std::fs::read(p);".to_string()),
         (3, "use datafusion::prelude::*;".to_string()),
-        (4, "use crate::core::Config; use crate::kernels::psf;".to_string()),
+        (
+            4,
+            "use crate::core::Config; use crate::kernels::psf;".to_string(),
+        ),
     ];
     let v = kernel_violations("x.rs", &lines);
     assert_eq!(v.len(), 3, "{v:?}");

@@ -6,4 +6,5 @@ mod closed_forms;
 mod crosstrack;
 mod layering;
 mod moments;
+mod paper;
 mod util;

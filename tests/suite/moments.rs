@@ -69,7 +69,15 @@ fn fast_moments_equal_the_slow_reference_on_noisy_stamps() {
         assert!(close(fast.i22, i22, 1e-9), "k={k}");
         assert!(close(fast.i12, i12, 1e-9), "k={k}");
         // The default 4σ box changes the shape by far less than photon noise does.
-        let def = weighted_moments(img.view(), None, c, c, spec.fwhm_px, &MomentParams::default()).unwrap();
+        let def = weighted_moments(
+            img.view(),
+            None,
+            c,
+            c,
+            spec.fwhm_px,
+            &MomentParams::default(),
+        )
+        .unwrap();
         assert!((def.shape.e1 - fast.shape.e1).abs() < 2e-3, "k={k}");
         assert!((def.shape.e2 - fast.shape.e2).abs() < 2e-3, "k={k}");
     }
@@ -185,7 +193,10 @@ fn flags_instead_of_panics() {
     let mut img = rendered(41, &source(14.0, 20.0, 1.5, 0.0, 0.0));
     img = img + rendered(41, &source(20.0, 20.0, 1.5, 0.0, 0.0)) * 50.0;
     let m = weighted_moments(img.view(), None, 14.0, 20.0, 3.5, &p).unwrap();
-    assert!(m.flags.contains(MomentFlags::CENTROID_WANDERED) && !m.flags.usable(), "{m:?}");
+    assert!(
+        m.flags.contains(MomentFlags::CENTROID_WANDERED) && !m.flags.usable(),
+        "{m:?}"
+    );
     // Errors for bad arguments.
     assert!(weighted_moments(img.view(), None, 1.0, 1.0, 0.0, &p).is_err());
     assert!(weighted_moments(img.view(), None, f64::NAN, 1.0, 3.0, &p).is_err());

@@ -1,0 +1,39 @@
+//! The paper's statements that the foundation kernels can already reproduce.
+
+use binast::sim::paper_checks;
+
+#[test]
+fn fig6_binary_tilts_the_major_axis_by_about_half_a_radian() {
+    // Paper §4.2, fig. 6: 1-mag contrast, 1.5 px separation, 2 px trail, companion at ±1 rad
+    // from the trail → major-axis orientation ≈ ±0.5 rad; a single asteroid stays at 0.
+    let r = paper_checks::run(200, 7).unwrap();
+    let single = &r.residuals[0].residual;
+    let plus = &r.residuals[1].residual;
+    let minus = &r.residuals[2].residual;
+    assert!(single.median.abs() < 0.03, "{single:?}");
+    assert!(single.q84 - single.q16 < 0.3, "{single:?}");
+    assert!((0.4..0.8).contains(&plus.median), "{plus:?}");
+    assert!((-0.8..-0.4).contains(&minus.median), "{minus:?}");
+    // Separable from singles: the binary's 16–84 % band clears the single's.
+    assert!(plus.q16 > single.q84 && minus.q84 < single.q16);
+    // Cross-track: a 1-mag binary one FWHM across the track is far outside the singles.
+    assert!(r.chi2_binary.q16 > 10.0 * r.chi2_single_q99, "{r:?}");
+}
+
+#[test]
+fn demo_runs_from_the_cli_and_names_what_is_missing() {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_binast"))
+        .args(["demo", "--realisations", "20"])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("Technique (i)") && text.contains("Technique (ii)"), "{text}");
+    assert!(text.contains("Not built yet"), "{text}");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_binast"))
+        .args(["demo", "--realisations", "20", "--json"])
+        .output()
+        .unwrap();
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["realisations"], 20);
+}
