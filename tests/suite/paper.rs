@@ -28,7 +28,10 @@ fn demo_runs_from_the_cli_and_names_what_is_missing() {
         .unwrap();
     assert!(out.status.success());
     let text = String::from_utf8_lossy(&out.stdout);
-    assert!(text.contains("Technique (i)") && text.contains("Technique (ii)"), "{text}");
+    assert!(
+        text.contains("Technique (i)") && text.contains("Technique (ii)"),
+        "{text}"
+    );
     assert!(text.contains("Not built yet"), "{text}");
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_binast"))
         .args(["demo", "--realisations", "20", "--json"])
