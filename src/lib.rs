@@ -27,3 +27,4 @@ pub mod core;
 pub mod kernels;
 pub mod orbit;
 pub mod sim;
+pub mod table;

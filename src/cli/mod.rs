@@ -1,8 +1,11 @@
 //! Command-line interface (the only layer that prints).
 
+mod baseline;
 mod config_cmd;
 mod demo;
 mod physics;
+mod progress;
+mod simulate;
 
 use clap::{Parser, Subcommand};
 
@@ -21,6 +24,11 @@ enum Command {
     /// Target-selection physics: Hill radius angles, V relative to Ceres, opposition trails.
     #[command(subcommand)]
     Physics(physics::PhysicsCommand),
+    /// Monte Carlo baselines of solitary asteroids (technique i) → Parquet.
+    Baseline(baseline::BaselineArgs),
+    /// Simulated stamps and the binary sensitivity of technique (i).
+    #[command(subcommand)]
+    Simulate(simulate::SimulateCommand),
     /// Run the whole chain on an embedded synthetic survey (runs what exists so far).
     Demo(demo::DemoArgs),
 }
@@ -31,6 +39,8 @@ pub fn run() -> anyhow::Result<()> {
     match cli.command {
         Command::Config(a) => config_cmd::run(a),
         Command::Physics(c) => physics::run(c),
+        Command::Baseline(a) => baseline::run(a),
+        Command::Simulate(c) => simulate::run(c),
         Command::Demo(a) => demo::run(a),
     }
 }

@@ -5,6 +5,7 @@
 //! layer used is `core`. Accumulation is in f64. Measurement failures are flags or typed
 //! [`KernelError`]s, never panics (a test in `tests/suite/layering.rs` enforces the layering).
 
+pub mod baseline;
 pub mod crosstrack;
 pub mod hexbin;
 pub mod moments;

@@ -26,6 +26,16 @@ pub struct NoiseModel {
     pub background_dn: f64,
 }
 
+impl From<&crate::core::Survey> for NoiseModel {
+    /// The survey profile's gain and typical sky.
+    fn from(s: &crate::core::Survey) -> Self {
+        NoiseModel {
+            gain_e_per_dn: s.gain_e_per_dn,
+            background_dn: s.background_dn,
+        }
+    }
+}
+
 /// Whether the noisy image keeps the sky level.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Sky {

@@ -1,7 +1,9 @@
 //! Simulation: synthetic stamps of trailed single and binary asteroids (paper §4.2).
 //! Monte Carlo baselines and the synthetic survey build on this layer.
 
+pub mod baseline;
 pub mod paper_checks;
+pub mod sensitivity;
 pub mod stamp;
 
 pub use stamp::{StampSpec, noisy_stamp, render_stamp};

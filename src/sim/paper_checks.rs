@@ -9,13 +9,12 @@ use crate::core::config::{CrossTrackParams, MomentParams};
 use crate::core::error::CoreError;
 use crate::kernels::KernelError;
 use crate::kernels::crosstrack::{Profile, build_star_model, crosstrack_profile, fit_target};
-use crate::kernels::moments::weighted_moments;
 use crate::kernels::noise::NoiseModel;
 use crate::kernels::psf::Companion;
 use crate::kernels::stats::quantile_finite;
 use crate::orbit::{SpectralType, hill_angle, opposition_trail};
 
-use super::stamp::{StampSpec, noisy_stamp};
+use super::stamp::{StampSpec, noisy_stamp, simulate_and_measure};
 
 /// Median and 16/84 % quantiles of a sample.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -110,15 +109,14 @@ fn ps1_noise() -> NoiseModel {
 }
 
 fn residuals(label: &str, companion: Option<Companion>, n: usize, seed: u64) -> ResidualRow {
+    // Fig. 6 cycles sub-pixel positions; `summarise` takes one spec, so run one per position.
     let p = MomentParams::default();
     let (mut r, mut e) = (Vec::with_capacity(n), Vec::with_capacity(n));
+    let mut img = ndarray::Array2::zeros((0, 0));
     for k in 0..n as u64 {
         let spec = fig6_spec(k, companion);
-        let img = noisy_stamp(&spec, &ps1_noise(), seed, k);
-        let c = 0.5 * (spec.size as f64 - 1.0);
-        if let Ok(m) = weighted_moments(img.view(), None, c, c, spec.fwhm_px, &p)
-            && m.flags.usable()
-        {
+        let mut rng = crate::kernels::noise::item_rng(seed, k);
+        if let Some(m) = simulate_and_measure(&spec, Some(&ps1_noise()), &p, &mut rng, &mut img) {
             r.push(residual_angle(m.shape.theta, spec.trail_angle));
             e.push(m.shape.e);
         }

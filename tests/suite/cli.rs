@@ -189,3 +189,127 @@ fn config_defaults_round_trip_and_check() {
     assert!(!ok && err.contains("missing.toml"), "{err}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn baseline_and_sensitivity_from_the_cli() {
+    let dir = std::env::temp_dir().join(format!("binast-cli-bl-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let bl = dir.join("baselines.parquet");
+    let (ok, out, err) = binast(&[
+        "baseline",
+        "--out",
+        bl.to_str().unwrap(),
+        "--amplitudes-dn",
+        "5000",
+        "--fwhm-px",
+        "5",
+        "--iterations",
+        "4000",
+        "--seed",
+        "3",
+        "--threads",
+        "2",
+    ]);
+    assert!(ok, "{err}");
+    assert!(
+        out.contains("wrote") && out.contains("iterations/s"),
+        "{out}"
+    );
+    let (maps, run) = binast::table::baselines::read(&bl).unwrap();
+    assert_eq!(maps.len(), 1);
+    assert_eq!(maps[0].counts.iter().sum::<u64>(), 4000);
+    assert_eq!((run.survey.as_str(), run.seed), ("ps1", 3));
+
+    let sens = dir.join("sens.parquet");
+    let (ok, out, err) = binast(&[
+        "simulate",
+        "sensitivity",
+        "--baselines",
+        bl.to_str().unwrap(),
+        "--out",
+        sens.to_str().unwrap(),
+        "--contrast-mag",
+        "1",
+        "--separation-px",
+        "1.5",
+        "--trail-px",
+        "2",
+        "--position-angle-rad",
+        "1",
+        "--realisations",
+        "50",
+    ]);
+    assert!(ok, "{err}");
+    assert!(out.contains("completeness"), "{out}");
+    let (_, batches) = binast::table::read_parquet(&sens).unwrap();
+    assert_eq!(
+        batches.iter().map(|b| b.num_rows()).sum::<usize>(),
+        2,
+        "one row per hit fraction"
+    );
+
+    // Bad input: a missing baselines file and an impossible iteration count are clear errors.
+    let (ok, _, err) = binast(&[
+        "simulate",
+        "sensitivity",
+        "--baselines",
+        dir.join("nope.parquet").to_str().unwrap(),
+        "--out",
+        sens.to_str().unwrap(),
+    ]);
+    assert!(!ok && err.contains("nope.parquet"), "{err}");
+    let (ok, _, err) = binast(&[
+        "baseline",
+        "--out",
+        bl.to_str().unwrap(),
+        "--iterations",
+        "0",
+    ]);
+    assert!(!ok && err.contains("iterations"), "{err}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn simulate_stamp_prints_spreads_as_json() {
+    let v = json(&[
+        "simulate",
+        "stamp",
+        "--fwhm-px",
+        "5",
+        "--trail-px",
+        "2",
+        "--trail-angle-rad",
+        "0.4",
+        "--companion-sep-px",
+        "1.5",
+        "--companion-angle-rad",
+        "-1",
+        "--contrast-mag",
+        "1",
+        "--realisations",
+        "100",
+        "--json",
+    ]);
+    assert_eq!(v["realisations"], 100);
+    let r = v["residual_rad"]["median"].as_f64().unwrap();
+    assert!((-0.8..-0.4).contains(&r), "{v}");
+    for k in ["e1", "e2", "e", "theta_rad"] {
+        assert!(
+            v[k]["q16"].as_f64().unwrap() <= v[k]["q84"].as_f64().unwrap(),
+            "{k}: {v}"
+        );
+    }
+    let v = json(&[
+        "simulate",
+        "stamp",
+        "--noise",
+        "none",
+        "--realisations",
+        "3",
+        "--json",
+    ]);
+    assert_eq!(
+        v["residual_rad"]["q16"], v["residual_rad"]["q84"],
+        "noise-free: no spread"
+    );
+}

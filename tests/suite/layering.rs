@@ -115,21 +115,45 @@ fn only_the_cli_prints() {
     assert!(bad.is_empty(), "printing outside the CLI: {bad:?}");
 }
 
-#[test]
-fn core_uses_no_higher_layer() {
-    let mut bad = Vec::new();
-    for f in rust_files(&src().join("core")) {
+/// `crate::X` layers named in the code lines of every file under `src/<layer>`.
+fn layers_used(layer: &str) -> Vec<(String, String)> {
+    let mut out = Vec::new();
+    for f in rust_files(&src().join(layer)) {
         for (n, line) in code_lines(&f) {
-            if let Some(k) = line.find("crate::") {
-                let ident: String = line[k + 7..]
+            let mut rest = line.as_str();
+            while let Some(k) = rest.find("crate::") {
+                let after = &rest[k + 7..];
+                let ident: String = after
                     .chars()
                     .take_while(|c| c.is_alphanumeric() || *c == '_')
                     .collect();
-                if ident != "core" {
-                    bad.push(format!("{}:{n}: crate::{ident}", f.display()));
-                }
+                out.push((format!("{}:{n}", f.display()), ident));
+                rest = after;
             }
         }
     }
-    assert!(bad.is_empty(), "{bad:?}");
+    out
+}
+
+fn assert_only(layer: &str, allowed: &[&str]) {
+    let bad: Vec<_> = layers_used(layer)
+        .into_iter()
+        .filter(|(_, ident)| !allowed.contains(&ident.as_str()))
+        .collect();
+    assert!(bad.is_empty(), "{layer} uses layers it may not: {bad:?}");
+}
+
+#[test]
+fn core_uses_no_higher_layer() {
+    assert_only("core", &["core"]);
+}
+
+#[test]
+fn table_uses_only_core_and_kernels() {
+    assert_only("table", &["core", "kernels", "table"]);
+}
+
+#[test]
+fn sim_uses_no_pipeline_query_report_or_cli() {
+    assert_only("sim", &["core", "kernels", "orbit", "table", "sim"]);
 }

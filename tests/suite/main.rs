@@ -1,6 +1,7 @@
 //! binast's integration tests, one binary made of modules (as DataFusion does), so the suite
 //! links once.
 
+mod baseline;
 mod cli;
 mod closed_forms;
 mod crosstrack;

@@ -1,0 +1,275 @@
+//! `binast simulate stamp|sensitivity`.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use binast::core::config::MomentParams;
+use binast::core::{Config, Survey};
+use binast::kernels::noise::NoiseModel;
+use binast::kernels::psf::Companion;
+use binast::sim::sensitivity::{SensitivitySpec, run as run_sensitivity, write};
+use binast::sim::stamp::{StampSpec, summarise};
+use binast::table::baselines;
+use clap::{Args, Subcommand, ValueEnum};
+use serde::Serialize;
+
+use super::progress::with_threads;
+
+#[derive(Debug, Subcommand)]
+pub enum SimulateCommand {
+    /// Simulate one stamp configuration, measure its realisations, print the spreads.
+    Stamp(StampArgs),
+    /// Completeness and false-positive rate of technique (i) over a binary grid.
+    Sensitivity(SensitivityArgs),
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum NoiseKind {
+    /// Noise-free image.
+    None,
+    /// Poisson noise in electrons on source + sky (survey gain and sky).
+    Poisson,
+}
+
+#[derive(Debug, Args)]
+#[command(allow_negative_numbers = true)]
+pub struct StampArgs {
+    /// Seeing FWHM, px.
+    #[arg(long, default_value_t = 5.0)]
+    fwhm_px: f64,
+    /// Trail length, px.
+    #[arg(long, default_value_t = 2.0)]
+    trail_px: f64,
+    /// Trail direction from +x, rad.
+    #[arg(long, default_value_t = 0.0)]
+    trail_angle_rad: f64,
+    /// PSF amplitude (untrailed peak of the total flux), DN.
+    #[arg(long, default_value_t = 5000.0)]
+    peak_dn: f64,
+    /// Companion separation, px (omit for a single asteroid).
+    #[arg(long, requires_all = ["companion_angle_rad", "contrast_mag"])]
+    companion_sep_px: Option<f64>,
+    /// Companion position angle from the trail direction, rad.
+    #[arg(long)]
+    companion_angle_rad: Option<f64>,
+    /// Companion contrast, mag.
+    #[arg(long)]
+    contrast_mag: Option<f64>,
+    /// Noise model.
+    #[arg(long, value_enum, default_value = "poisson")]
+    noise: NoiseKind,
+    /// Noise realisations.
+    #[arg(long, default_value_t = 200)]
+    realisations: usize,
+    /// Run seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Survey profile for gain and sky.
+    #[arg(long, default_value = "ps1")]
+    survey: String,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct SensitivityArgs {
+    /// Baselines table (from `binast baseline`).
+    #[arg(long)]
+    baselines: PathBuf,
+    /// Output Parquet file.
+    #[arg(long)]
+    out: PathBuf,
+    /// Survey profile for gain and sky (should match the baselines').
+    #[arg(long, default_value = "ps1")]
+    survey: String,
+    /// PSF amplitudes, DN.
+    #[arg(long, value_delimiter = ',', default_value = "5000")]
+    amplitudes_dn: Vec<f64>,
+    /// Seeing FWHMs, px.
+    #[arg(long, value_delimiter = ',', default_value = "5")]
+    fwhm_px: Vec<f64>,
+    /// Companion contrasts, mag.
+    #[arg(long, value_delimiter = ',', default_value = "0,1,2,3")]
+    contrast_mag: Vec<f64>,
+    /// Separations, px.
+    #[arg(long, value_delimiter = ',', default_value = "0.5,1,1.5,2,2.5,3")]
+    separation_px: Vec<f64>,
+    /// Trail lengths, px.
+    #[arg(long, value_delimiter = ',', default_value = "0.5,1,1.5,2,2.5,3")]
+    trail_px: Vec<f64>,
+    /// Companion position angles from the trail, rad.
+    #[arg(long, value_delimiter = ',', default_value = "0.7854,1.5708")]
+    position_angle_rad: Vec<f64>,
+    /// Realisations per grid point.
+    #[arg(long, default_value_t = 400)]
+    realisations: u64,
+    /// Run seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Configuration file (hit fractions; defaults: the paper's 10 % and 1 %).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Worker threads (0 = one per core).
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
+}
+
+pub fn run(c: SimulateCommand) -> anyhow::Result<()> {
+    match c {
+        SimulateCommand::Stamp(a) => stamp(a),
+        SimulateCommand::Sensitivity(a) => sensitivity(a),
+    }
+}
+
+fn stamp(a: StampArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(a.fwhm_px >= 1.0, "--fwhm-px must be at least 1");
+    anyhow::ensure!(a.realisations >= 1, "--realisations must be at least 1");
+    let survey = Survey::by_name(&a.survey)?;
+    let companion = a.companion_sep_px.map(|s| Companion {
+        separation: s,
+        position_angle: a.companion_angle_rad.unwrap_or(0.0),
+        contrast_mag: a.contrast_mag.unwrap_or(0.0),
+    });
+    let moments = MomentParams::default();
+    let size = binast::sim::baseline::stamp_size(a.fwhm_px, &moments)
+        + 2 * (a.trail_px / 2.0 + a.companion_sep_px.unwrap_or(0.0)).ceil() as usize;
+    let spec = StampSpec {
+        size,
+        fwhm_px: a.fwhm_px,
+        trail_px: a.trail_px,
+        trail_angle: a.trail_angle_rad,
+        amplitude_dn: a.peak_dn,
+        offset: (0.0, 0.0),
+        companion,
+    };
+    let noise = NoiseModel::from(&survey);
+    let noise = match a.noise {
+        NoiseKind::None => None,
+        NoiseKind::Poisson => Some(&noise),
+    };
+    let summary = summarise(&spec, noise, &moments, a.realisations, a.seed);
+    #[derive(Serialize)]
+    struct Out<'a> {
+        stamp: &'a StampSpec,
+        survey: &'a str,
+        noise: &'a str,
+        #[serde(flatten)]
+        summary: &'a binast::sim::stamp::StampSummary,
+    }
+    let out = Out {
+        stamp: &spec,
+        survey: &survey.name,
+        noise: if noise.is_some() { "poisson" } else { "none" },
+        summary: &summary,
+    };
+    if a.json {
+        println!("{}", serde_json::to_string(&out)?);
+        return Ok(());
+    }
+    println!(
+        "{} realisations ({} usable), FWHM {} px, trail {} px at {} rad, amplitude {} DN{}",
+        summary.realisations,
+        summary.usable,
+        a.fwhm_px,
+        a.trail_px,
+        a.trail_angle_rad,
+        a.peak_dn,
+        companion.map_or(String::new(), |c| format!(
+            ", companion {} px at {} rad from the trail, Δm = {}",
+            c.separation, c.position_angle, c.contrast_mag
+        ))
+    );
+    for (name, s) in [
+        ("e1", &summary.e1),
+        ("e2", &summary.e2),
+        ("e", &summary.e),
+        ("theta (rad, from +x)", &summary.theta_rad),
+        ("residual (rad)", &summary.residual_rad),
+    ] {
+        println!(
+            "  {name:22} median {:+.4}  16–84 %: {:+.4} … {:+.4}",
+            s.median, s.q16, s.q84
+        );
+    }
+    Ok(())
+}
+
+fn sensitivity(a: SensitivityArgs) -> anyhow::Result<()> {
+    let config = match &a.config {
+        Some(p) => Config::from_toml_str(
+            &std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?,
+        )
+        .with_context(|| format!("in {}", p.display()))?,
+        None => Config::default(),
+    };
+    let (maps, run) = baselines::read(&a.baselines)?;
+    let spec = SensitivitySpec {
+        survey: Survey::by_name(&a.survey)?,
+        amplitudes_dn: a.amplitudes_dn,
+        fwhms_px: a.fwhm_px,
+        contrasts_mag: a.contrast_mag,
+        separations_px: a.separation_px,
+        trails_px: a.trail_px,
+        position_angles_rad: a.position_angle_rad,
+        realisations: a.realisations,
+        seed: a.seed,
+        bin_fractions: config.major_axis_hits.bin_fractions.clone(),
+        moments: run.moments.clone(),
+    };
+    let rows = with_threads(a.threads, || run_sensitivity(&spec, &maps))??;
+    write(&a.out, &rows).with_context(|| format!("writing {}", a.out.display()))?;
+    // Completeness at the loosest fraction, averaged over position angles: contrast × sep × trail.
+    let f0 = spec.bin_fractions.first().copied().unwrap_or(0.1);
+    for &amp in &spec.amplitudes_dn {
+        for &fwhm in &spec.fwhms_px {
+            for &dm in &spec.contrasts_mag {
+                println!(
+                    "\ncompleteness at {:.0} % of the mean count, Δm = {dm}, A = {amp} DN, FWHM = {fwhm} px \
+                     (rows: separation px; columns: trail px; mean over position angles)",
+                    100.0 * f0
+                );
+                print!("{:>8}", "sep\\trail");
+                for t in &spec.trails_px {
+                    print!("{t:>7}");
+                }
+                println!();
+                for &s in &spec.separations_px {
+                    print!("{s:>8}");
+                    for &t in &spec.trails_px {
+                        let sel: Vec<f64> = rows
+                            .iter()
+                            .filter(|r| {
+                                r.amplitude_dn == amp
+                                    && r.fwhm_px == fwhm
+                                    && r.contrast_mag == dm
+                                    && r.separation_px == s
+                                    && r.trail_px == t
+                                    && r.bin_fraction == f0
+                            })
+                            .map(|r| r.completeness)
+                            .collect();
+                        print!("{:>7.2}", sel.iter().sum::<f64>() / sel.len().max(1) as f64);
+                    }
+                    println!();
+                }
+            }
+            print!("{:>8}", "FPR");
+            for &t in &spec.trails_px {
+                let fp = rows
+                    .iter()
+                    .find(|r| {
+                        r.amplitude_dn == amp
+                            && r.fwhm_px == fwhm
+                            && r.trail_px == t
+                            && r.bin_fraction == f0
+                    })
+                    .map_or(f64::NAN, |r| r.false_positive_rate);
+                print!("{fp:>7.3}");
+            }
+            println!("   (false-positive rate of single asteroids)");
+        }
+    }
+    println!("\nwrote {} ({} rows)", a.out.display(), rows.len());
+    Ok(())
+}
