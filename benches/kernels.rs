@@ -1,13 +1,14 @@
 //! Kernel benchmarks (criterion): windowed moments of a 31×31 stamp with centroid iteration,
-//! a cross-track profile of a 75×75 upscaled aperture, the star model + χ², and trailed-PSF
-//! rendering. `benches/reference/compare.py` runs the numpy/scipy/sep reference on the same
+//! a cross-track profile of a 75×75 upscaled aperture, the star model + χ², trailed-PSF
+//! rendering, photon noise and one Monte Carlo baseline iteration. `benches/reference/compare.py` runs the numpy/scipy/sep reference on the same
 //! inputs and prints both side by side with their ratio.
 
 use binast::core::config::{CrossTrackParams, MomentParams};
 use binast::kernels::crosstrack::{build_star_model, crosstrack_profile, fit_target};
 use binast::kernels::moments::weighted_moments;
-use binast::kernels::noise::NoiseModel;
+use binast::kernels::noise::{NoiseModel, Sky, add_poisson_noise, item_rng};
 use binast::kernels::psf::{RenderParams, render};
+use binast::sim::baseline::{BaselineSpec, draw_single};
 use binast::sim::{StampSpec, noisy_stamp};
 use criterion::{Criterion, criterion_main};
 use ndarray::Array2;
@@ -58,6 +59,30 @@ fn bench(c: &mut Criterion) {
         b.iter(|| {
             let m = build_star_model(black_box(&stars), 5.0, &cp).unwrap();
             fit_target(&target, &m).unwrap()
+        })
+    });
+
+    let clean = binast::sim::render_stamp(&spec(23));
+    let mut noisy = clean.clone();
+    let mut rng = item_rng(1, 2);
+    c.bench_function("noise_23x23", |b| {
+        b.iter(|| {
+            noisy.assign(&clean);
+            add_poisson_noise(&mut noisy.view_mut(), &PS1, Sky::Subtract, &mut rng);
+        })
+    });
+
+    let bspec = BaselineSpec {
+        amplitudes_dn: vec![5000.0],
+        fwhms_px: vec![5.0],
+        ..BaselineSpec::paper(binast::core::Survey::ps1())
+    };
+    let mut scratch = Array2::zeros((0, 0));
+    let mut i = 0u64;
+    c.bench_function("baseline_iteration_fwhm5", |b| {
+        b.iter(|| {
+            i += 1;
+            draw_single(&bspec, 0, i, 5000.0, 5.0, &mut scratch)
         })
     });
 

@@ -109,7 +109,7 @@ def reference_map(n, amp, fwhm, trail_max, grid, gain, sky, seed):
     nx, ny = grid
     ext = (0.0, trail_max, -np.pi / 2, np.pi / 2)
     counts = np.zeros((nx + 1) * (ny + 1) + nx * ny, dtype=np.int64)
-    size = 2 * int(np.ceil(4.0 * fwhm / FWHM_PER_SIGMA + 2)) + 1
+    size = 2 * int(np.ceil(4.0 * fwhm / FWHM_PER_SIGMA + 1)) + 1
     c = (size - 1) / 2
     for _ in range(n):
         trail = trail_max * rng.random()
@@ -144,7 +144,9 @@ def main():
         t = time.perf_counter()
         subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         t_rust = time.perf_counter() - t
-        ours = pq.read_table(out).to_pandas().sort_values("cell")["count"].to_numpy()
+        t_ours = pq.read_table(out, columns=["cell", "count"])
+        order = np.argsort(t_ours.column("cell").to_numpy())
+        ours = t_ours.column("count").to_numpy()[order]
 
     t = time.perf_counter()
     ref = reference_map(n_ref, args.amplitude, args.fwhm, trail_max, grid, gain, sky, 7)

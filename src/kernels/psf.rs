@@ -177,8 +177,14 @@ pub fn render(image: &mut ArrayViewMut2<f64>, src: &TrailedSource, p: &RenderPar
                 continue;
             }
             let mut row = image.row_mut(by0 + iy);
-            for (ix, &gxv) in gx.iter().enumerate() {
-                row[bx0 + ix] += a * gxv;
+            if let Some(r) = row.as_slice_mut() {
+                for (dst, &gxv) in r[bx0..=bx1].iter_mut().zip(&gx) {
+                    *dst += a * gxv;
+                }
+            } else {
+                for (ix, &gxv) in gx.iter().enumerate() {
+                    row[bx0 + ix] += a * gxv;
+                }
             }
         }
     }

@@ -148,11 +148,14 @@ pub struct SingleDraw {
     pub e: f64,
 }
 
-/// Side of the square stamp for a configuration: the moment box (extent·σ) plus 2 px slack on
-/// each side, odd.
+/// Side of the square stamp for a configuration: the moment box (extent·σ) plus 1 px slack on
+/// each side for the centroid's movement, odd. Noise is the dominant cost of an iteration and
+/// scales with the pixel count, so the stamp holds no pixel the measurement cannot reach (a
+/// centroid that moves further is flagged `WINDOW_OFF_STAMP`, and its box loses only pixels of
+/// weight ≤ e^(−8)).
 pub fn stamp_size(fwhm_px: f64, p: &MomentParams) -> usize {
     let reach = p.extent_sigma * fwhm_to_sigma(fwhm_px);
-    2 * (reach + 2.0).ceil() as usize + 1
+    2 * (reach + 1.0).ceil() as usize + 1
 }
 
 /// Draws and measures asteroid `index` of configuration `config` (see the module docs), using
