@@ -96,13 +96,7 @@ pub fn hill_angle(
     a_au: f64,
 ) -> Result<HillAngle, CoreError> {
     require_positive("diameter_km", diameter_km)?;
-    if !(a_au.is_finite() && a_au > 1.0) {
-        return Err(CoreError::InvalidArgument {
-            name: "a_au",
-            value: a_au,
-            reason: "must be > 1 au for an opposition to exist",
-        });
-    }
+    super::require_outer_orbit(a_au)?;
     let rho = spectral_type.density_g_cm3();
     let m = sphere_mass_kg(diameter_km, rho);
     let r_h = hill_radius_km(a_au, m);

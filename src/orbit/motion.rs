@@ -20,13 +20,7 @@ pub const GAUSS_K: f64 = 0.017_202_098_95;
 /// (Earth moves at k au/day, the body at k/√a; at opposition both velocities are parallel and
 /// perpendicular to the line of sight, which is a − 1 au long.) Fails for `a_au ≤ 1`.
 pub fn opposition_rate_arcsec_per_hr(a_au: f64) -> Result<f64, CoreError> {
-    if !(a_au.is_finite() && a_au > 1.0) {
-        return Err(CoreError::InvalidArgument {
-            name: "a_au",
-            value: a_au,
-            reason: "must be > 1 au for an opposition to exist",
-        });
-    }
+    super::require_outer_orbit(a_au)?;
     let rad_per_day = GAUSS_K * (1.0 - a_au.powf(-0.5)) / (a_au - 1.0);
     Ok(rad_per_day * ARCSEC_PER_RAD / 24.0)
 }

@@ -99,7 +99,7 @@ fn physics_hill_reproduces_one_arcsec_at_half_hill_for_10_km() {
 
 #[test]
 fn physics_vmag_json_and_text() {
-    let v = json(&[
+    let args = [
         "physics",
         "vmag",
         "--diameter-km",
@@ -110,22 +110,11 @@ fn physics_vmag_json_and_text() {
         "2",
         "--delta-au",
         "1",
-        "--json",
-    ]);
+    ];
+    let v = json(&[&args[..], &["--json"]].concat());
     assert!((v["vmag"].as_f64().unwrap() - 13.84).abs() < 0.01, "{v}");
     assert_eq!(v["reference_h_mag"].as_f64().unwrap(), 3.34);
-    let (ok, out, _) = binast(&[
-        "physics",
-        "vmag",
-        "--diameter-km",
-        "10",
-        "--type",
-        "S",
-        "--r-au",
-        "2",
-        "--delta-au",
-        "1",
-    ]);
+    let (ok, out, _) = binast(&args);
     assert!(ok && out.contains("V = 13.84"), "{out}");
 }
 

@@ -35,6 +35,19 @@ fn spline_interpolation_matches_scipy_ndimage() {
     }
 }
 
+/// A noise-free round star (FWHM 5 px, 1000 DN) centred on pixel (20, 20) of a 41-px stamp.
+fn round_star() -> Array2<f64> {
+    binast::sim::render_stamp(&StampSpec {
+        size: 41,
+        fwhm_px: 5.0,
+        trail_px: 0.0,
+        trail_angle: 0.0,
+        amplitude_dn: 1000.0,
+        offset: (0.0, 0.0),
+        companion: None,
+    })
+}
+
 #[test]
 fn pixels_from_outside_the_aperture_never_enter_the_medians() {
     // A uniform image: every row median must be the uniform value at every angle. Filling
@@ -51,16 +64,7 @@ fn pixels_from_outside_the_aperture_never_enter_the_medians() {
     // star centred on a pixel gives a profile centred on the aperture at every angle. (Its
     // shape does change with angle — row medians of block-replicated pixels are step-like,
     // paper §5 — which is why stars are rotated to the target's angle before comparison.)
-    let spec = StampSpec {
-        size: 41,
-        fwhm_px: 5.0,
-        trail_px: 0.0,
-        trail_angle: 0.0,
-        amplitude_dn: 1000.0,
-        offset: (0.0, 0.0),
-        companion: None,
-    };
-    let star = binast::sim::render_stamp(&spec);
+    let star = round_star();
     for angle in [0.0, 0.3, std::f64::consts::FRAC_PI_4, 1.2] {
         let prof = crosstrack_profile(star.view(), 20.0, 20.0, angle, 5.0, &p).unwrap();
         let c = profile_centroid(&prof.values, 25);
@@ -75,16 +79,7 @@ fn profile_geometry() {
     assert_eq!(aperture_side(4.2, 3.0), 13);
     assert_eq!(aperture_side(0.1, 3.0), 3);
     // A noise-free round star: symmetric profile peaking at the centre, 75 bins of 1/5 px.
-    let spec = StampSpec {
-        size: 41,
-        fwhm_px: 5.0,
-        trail_px: 0.0,
-        trail_angle: 0.0,
-        amplitude_dn: 1000.0,
-        offset: (0.0, 0.0),
-        companion: None,
-    };
-    let img = binast::sim::render_stamp(&spec);
+    let img = round_star();
     let prof = crosstrack_profile(img.view(), 20.0, 20.0, 0.7, 5.0, &p).unwrap();
     assert_eq!(prof.values.len(), 75);
     let n = prof.values.len();

@@ -30,6 +30,21 @@ fn src() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("src")
 }
 
+/// The `X` of every `crate::X` in a line.
+fn crate_idents(line: &str) -> Vec<String> {
+    let mut out = Vec::new();
+    let mut rest = line;
+    while let Some(k) = rest.find("crate::") {
+        rest = &rest[k + 7..];
+        out.push(
+            rest.chars()
+                .take_while(|c| c.is_alphanumeric() || *c == '_')
+                .collect(),
+        );
+    }
+    out
+}
+
 /// Violations of the kernel rules in one file's text.
 fn kernel_violations(name: &str, lines: &[(usize, String)]) -> Vec<String> {
     const FORBIDDEN: [&str; 12] = [
@@ -53,17 +68,10 @@ fn kernel_violations(name: &str, lines: &[(usize, String)]) -> Vec<String> {
                 bad.push(format!("{name}:{n}: uses `{f}`"));
             }
         }
-        let mut rest = line.as_str();
-        while let Some(k) = rest.find("crate::") {
-            let after = &rest[k + 7..];
-            let ident: String = after
-                .chars()
-                .take_while(|c| c.is_alphanumeric() || *c == '_')
-                .collect();
+        for ident in crate_idents(line) {
             if ident != "core" && ident != "kernels" {
                 bad.push(format!("{name}:{n}: uses `crate::{ident}`"));
             }
-            rest = after;
         }
     }
     bad
@@ -120,15 +128,8 @@ fn layers_used(layer: &str) -> Vec<(String, String)> {
     let mut out = Vec::new();
     for f in rust_files(&src().join(layer)) {
         for (n, line) in code_lines(&f) {
-            let mut rest = line.as_str();
-            while let Some(k) = rest.find("crate::") {
-                let after = &rest[k + 7..];
-                let ident: String = after
-                    .chars()
-                    .take_while(|c| c.is_alphanumeric() || *c == '_')
-                    .collect();
+            for ident in crate_idents(&line) {
                 out.push((format!("{}:{n}", f.display()), ident));
-                rest = after;
             }
         }
     }
