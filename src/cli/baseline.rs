@@ -5,6 +5,7 @@ use std::time::Instant;
 
 use anyhow::Context;
 use binast::core::Survey;
+use binast::kernels::noise::PoissonMethod;
 use binast::sim::baseline::{BaselineSpec, default_max_trail_px, run_configuration};
 use binast::table::baselines::{BaselineRun, write};
 use clap::Args;
@@ -40,6 +41,10 @@ pub struct BaselineArgs {
     /// Hexagons across trail × residual, e.g. 20x36.
     #[arg(long, default_value = "20x36", value_parser = parse_grid)]
     grid: (usize, usize),
+    /// Poisson noise: `exact`, or `normal` (normal approximation for means of at least
+    /// 1000 electrons, exact below; about twice as fast).
+    #[arg(long, default_value = "exact", value_parser = ["exact", "normal"])]
+    poisson: String,
     /// Worker threads (0 = one per core).
     #[arg(long, default_value_t = 0)]
     threads: usize,
@@ -63,19 +68,26 @@ pub fn run(a: BaselineArgs) -> anyhow::Result<()> {
         seed: a.seed,
         trail_range_px: (a.trail_min_px, max),
         grid_size: a.grid,
+        poisson: if a.poisson == "normal" {
+            PoissonMethod::Normal { min_lambda: 1000.0 }
+        } else {
+            PoissonMethod::Exact
+        },
         ..BaselineSpec::paper(survey)
     };
     spec.validate()?;
     let configs = spec.configurations();
     eprintln!(
-        "baseline: {} configurations × {} iterations, trails {:.2}–{:.2} px, {}×{} hex grid, survey {}",
+        "baseline: {} configurations × {} iterations, trails {:.2}–{:.2} px, {}×{} hex grid, survey {}, \
+         Poisson {}",
         configs.len(),
         spec.iterations,
         spec.trail_range_px.0,
         spec.trail_range_px.1,
         spec.grid_size.0,
         spec.grid_size.1,
-        spec.survey.name
+        spec.survey.name,
+        spec.poisson.label()
     );
     let t0 = Instant::now();
     let pb = bar(spec.iterations * configs.len() as u64, "simulating");
@@ -109,6 +121,7 @@ pub fn run(a: BaselineArgs) -> anyhow::Result<()> {
         gain_e_per_dn: spec.survey.gain_e_per_dn,
         background_dn: spec.survey.background_dn,
         moments: spec.moments.clone(),
+        poisson: spec.poisson,
     };
     write(&a.out, &maps, &run).with_context(|| format!("writing {}", a.out.display()))?;
     let total = spec.iterations * configs.len() as u64;

@@ -216,6 +216,7 @@ fn sensitivity(a: SensitivityArgs) -> anyhow::Result<()> {
         seed: a.seed,
         bin_fractions: config.major_axis_hits.bin_fractions.clone(),
         moments: run.moments.clone(),
+        poisson: run.poisson,
     };
     let rows = with_threads(a.threads, || run_sensitivity(&spec, &maps))??;
     write(&a.out, &rows).with_context(|| format!("writing {}", a.out.display()))?;

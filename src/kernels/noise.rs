@@ -7,7 +7,8 @@
 use ndarray::ArrayViewMut2;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, Poisson};
+use rand_distr::{Distribution, Poisson, StandardNormal};
+use serde::{Deserialize, Serialize};
 
 /// The random stream of item `index` in a run seeded with `seed`: ChaCha8 keyed by the seed,
 /// on stream number `index` (2⁶⁴ independent streams of 2⁶⁸ bytes each).
@@ -45,6 +46,44 @@ pub enum Sky {
     Subtract,
 }
 
+/// How Poisson deviates are drawn.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub enum PoissonMethod {
+    /// Exact Poisson (rand_distr) at every pixel.
+    #[default]
+    Exact,
+    /// For means λ ≥ `min_lambda` electrons, round(λ + √λ·Z) with Z standard normal (clamped
+    /// at 0); exact below. The normal approximation's skewness error is 1/√λ (≤ 3 % at
+    /// λ ≥ 10³) and its cost a third of the exact draw's; whether it changes a result is
+    /// tested, not assumed (`tests/suite/baseline.rs`).
+    Normal {
+        /// Smallest mean, electrons, drawn from the normal approximation.
+        min_lambda: f64,
+    },
+}
+
+impl PoissonMethod {
+    /// A short stable name for tables: `exact` or `normal>=<min_lambda>`.
+    pub fn label(&self) -> String {
+        match self {
+            PoissonMethod::Exact => "exact".to_string(),
+            PoissonMethod::Normal { min_lambda } => format!("normal>={min_lambda}"),
+        }
+    }
+
+    /// Parses a [`PoissonMethod::label`].
+    pub fn from_label(s: &str) -> Option<PoissonMethod> {
+        match s {
+            "exact" => Some(PoissonMethod::Exact),
+            _ => s
+                .strip_prefix("normal>=")
+                .and_then(|v| v.parse().ok())
+                .filter(|v: &f64| *v > 0.0)
+                .map(|min_lambda| PoissonMethod::Normal { min_lambda }),
+        }
+    }
+}
+
 /// Replaces each pixel's expected source signal s (DN, sky excluded) with a Poisson
 /// realisation in electrons of the source plus sky, converted back to DN:
 ///
@@ -58,18 +97,36 @@ pub fn add_poisson_noise<R: Rng>(
     sky: Sky,
     rng: &mut R,
 ) {
+    add_noise(image, model, PoissonMethod::Exact, sky, rng);
+}
+
+/// [`add_poisson_noise`] with a choice of [`PoissonMethod`].
+pub fn add_noise<R: Rng>(
+    image: &mut ArrayViewMut2<f64>,
+    model: &NoiseModel,
+    method: PoissonMethod,
+    sky: Sky,
+    rng: &mut R,
+) {
     let g = model.gain_e_per_dn;
     let b = model.background_dn;
     let offset = match sky {
         Sky::Keep => 0.0,
         Sky::Subtract => b,
     };
+    let min_normal = match method {
+        PoissonMethod::Exact => f64::INFINITY,
+        PoissonMethod::Normal { min_lambda } => min_lambda,
+    };
     for v in image.iter_mut() {
         if !v.is_finite() {
             continue;
         }
         let lambda = g * (*v + b);
-        let electrons = if lambda > 0.0 {
+        let electrons = if lambda >= min_normal {
+            let z: f64 = StandardNormal.sample(rng);
+            (lambda + lambda.sqrt() * z).round().max(0.0)
+        } else if lambda > 0.0 {
             // `Poisson::new` only fails for λ ≤ 0 or non-finite λ, excluded here.
             Poisson::new(lambda).map(|d| d.sample(rng)).unwrap_or(0.0)
         } else {
@@ -109,6 +166,52 @@ mod tests {
             (var / expect_var - 1.0).abs() < 5.0 * 0.007,
             "{var} vs {expect_var}"
         );
+    }
+
+    #[test]
+    fn normal_method_has_poisson_moments_and_stays_exact_below_its_threshold() {
+        let model = NoiseModel {
+            gain_e_per_dn: 1.3,
+            background_dn: 2000.0,
+        };
+        let mut img = Array2::from_elem((300, 300), 500.0);
+        let m = PoissonMethod::Normal { min_lambda: 1000.0 };
+        add_noise(
+            &mut img.view_mut(),
+            &model,
+            m,
+            Sky::Subtract,
+            &mut item_rng(9, 0),
+        );
+        let n = img.len() as f64;
+        let mean = img.sum() / n;
+        let var = img.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0);
+        assert!(
+            (mean - 500.0).abs() < 5.0 * (2500.0f64 / 1.3 / n).sqrt(),
+            "{mean}"
+        );
+        assert!(
+            (var / (2500.0 / 1.3) - 1.0).abs() < 5.0 * (2.0 / n).sqrt(),
+            "{var}"
+        );
+        // Below the threshold the exact sampler runs: same stream, same image.
+        let low = NoiseModel {
+            gain_e_per_dn: 1.0,
+            background_dn: 5.0,
+        };
+        let mut a = Array2::from_elem((20, 20), 3.0);
+        let mut b = a.clone();
+        add_noise(&mut a.view_mut(), &low, m, Sky::Keep, &mut item_rng(1, 2));
+        add_poisson_noise(&mut b.view_mut(), &low, Sky::Keep, &mut item_rng(1, 2));
+        assert_eq!(a, b);
+        assert_eq!(PoissonMethod::Exact.label(), "exact");
+        assert_eq!(m.label(), "normal>=1000");
+        assert_eq!(PoissonMethod::from_label(&m.label()), Some(m));
+        assert_eq!(
+            PoissonMethod::from_label("exact"),
+            Some(PoissonMethod::Exact)
+        );
+        assert_eq!(PoissonMethod::from_label("normal>=x"), None);
     }
 
     #[test]

@@ -22,7 +22,7 @@ use crate::core::units::fwhm_to_sigma;
 use crate::kernels::KernelError;
 use crate::kernels::baseline::BaselineMap;
 use crate::kernels::hexbin::HexGrid;
-use crate::kernels::noise::{NoiseModel, item_rng};
+use crate::kernels::noise::{NoiseModel, PoissonMethod, item_rng};
 use rand::Rng;
 
 use super::stamp::{StampSpec, simulate_and_measure};
@@ -49,6 +49,8 @@ pub struct BaselineSpec {
     pub grid_size: (usize, usize),
     /// Windowed-moment parameters.
     pub moments: MomentParams,
+    /// How the Poisson noise is drawn.
+    pub poisson: PoissonMethod,
 }
 
 impl BaselineSpec {
@@ -65,6 +67,7 @@ impl BaselineSpec {
             trail_range_px: (0.0, max),
             grid_size: (20, 36),
             moments: MomentParams::default(),
+            poisson: PoissonMethod::Exact,
         }
     }
 
@@ -183,11 +186,17 @@ pub fn draw_single(
         companion: None,
     };
     let noise = NoiseModel::from(&spec.survey);
-    let (residual, e) =
-        match simulate_and_measure(&stamp, Some(&noise), &spec.moments, &mut rng, img) {
-            Some(m) => (residual_angle(m.shape.theta, trail_angle), m.shape.e),
-            None => (f64::NAN, f64::NAN),
-        };
+    let (residual, e) = match simulate_and_measure(
+        &stamp,
+        Some(&noise),
+        spec.poisson,
+        &spec.moments,
+        &mut rng,
+        img,
+    ) {
+        Some(m) => (residual_angle(m.shape.theta, trail_angle), m.shape.e),
+        None => (f64::NAN, f64::NAN),
+    };
     SingleDraw {
         trail_px,
         trail_angle,

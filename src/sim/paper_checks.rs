@@ -9,7 +9,7 @@ use crate::core::config::{CrossTrackParams, MomentParams};
 use crate::core::error::CoreError;
 use crate::kernels::KernelError;
 use crate::kernels::crosstrack::{Profile, build_star_model, crosstrack_profile, fit_target};
-use crate::kernels::noise::NoiseModel;
+use crate::kernels::noise::{NoiseModel, PoissonMethod};
 use crate::kernels::psf::Companion;
 use crate::kernels::stats::quantile_finite;
 use crate::orbit::{SpectralType, hill_angle, opposition_trail};
@@ -116,7 +116,14 @@ fn residuals(label: &str, companion: Option<Companion>, n: usize, seed: u64) -> 
     for k in 0..n as u64 {
         let spec = fig6_spec(k, companion);
         let mut rng = crate::kernels::noise::item_rng(seed, k);
-        if let Some(m) = simulate_and_measure(&spec, Some(&ps1_noise()), &p, &mut rng, &mut img) {
+        if let Some(m) = simulate_and_measure(
+            &spec,
+            Some(&ps1_noise()),
+            PoissonMethod::Exact,
+            &p,
+            &mut rng,
+            &mut img,
+        ) {
             r.push(residual_angle(m.shape.theta, spec.trail_angle));
             e.push(m.shape.e);
         }

@@ -21,7 +21,7 @@ use crate::core::config::MomentParams;
 use crate::core::survey::Survey;
 use crate::kernels::KernelError;
 use crate::kernels::baseline::{BaselineMap, choose_baseline};
-use crate::kernels::noise::{NoiseModel, item_rng};
+use crate::kernels::noise::{NoiseModel, PoissonMethod, item_rng};
 use crate::kernels::psf::Companion;
 use crate::table::{TableError, field, schema_metadata, write_parquet_atomic};
 use rand::Rng;
@@ -54,6 +54,8 @@ pub struct SensitivitySpec {
     pub bin_fractions: Vec<f64>,
     /// Windowed-moment parameters (should match the baselines').
     pub moments: MomentParams,
+    /// How the Poisson noise is drawn (should match the baselines').
+    pub poisson: PoissonMethod,
 }
 
 /// One grid point at one hit fraction.
@@ -130,8 +132,14 @@ fn tally(
             companion,
         };
         // An unusable measurement or one off the map counts as no hit (not a detection).
-        let Some(m) = simulate_and_measure(&stamp, Some(&noise), &spec.moments, &mut rng, &mut img)
-        else {
+        let Some(m) = simulate_and_measure(
+            &stamp,
+            Some(&noise),
+            spec.poisson,
+            &spec.moments,
+            &mut rng,
+            &mut img,
+        ) else {
             continue;
         };
         let res = residual_angle(m.shape.theta, angle);

@@ -9,7 +9,9 @@ use crate::core::angle::residual_angle;
 use crate::core::config::MomentParams;
 use crate::core::units::fwhm_to_sigma;
 use crate::kernels::moments::{Moments, weighted_moments};
-use crate::kernels::noise::{NoiseModel, Sky, add_poisson_noise, item_rng};
+use crate::kernels::noise::{
+    NoiseModel, PoissonMethod, Sky, add_noise, add_poisson_noise, item_rng,
+};
 use crate::kernels::psf::{Companion, RenderParams, TrailedSource, render, render_binary};
 
 use super::paper_checks::Spread;
@@ -80,12 +82,13 @@ pub fn noisy_stamp(spec: &StampSpec, noise: &NoiseModel, seed: u64, index: u64) 
     img
 }
 
-/// Renders `spec` into `img` (reused; resized as needed), adds Poisson noise from `rng` when
-/// `noise` is given, and measures windowed moments started at the stamp centre (where an
-/// ephemeris would put the target) with a window of the true FWHM.
+/// Renders `spec` into `img` (reused; resized as needed), adds Poisson noise drawn with
+/// `method` from `rng` when `noise` is given, and measures windowed moments started at the
+/// stamp centre (where an ephemeris would put the target) with a window of the true FWHM.
 pub fn simulate_and_measure<R: Rng>(
     spec: &StampSpec,
     noise: Option<&NoiseModel>,
+    method: PoissonMethod,
     moments: &MomentParams,
     rng: &mut R,
     img: &mut Array2<f64>,
@@ -97,7 +100,7 @@ pub fn simulate_and_measure<R: Rng>(
     }
     spec.render_into(img);
     if let Some(n) = noise {
-        add_poisson_noise(&mut img.view_mut(), n, Sky::Subtract, rng);
+        add_noise(&mut img.view_mut(), n, method, Sky::Subtract, rng);
     }
     let c = 0.5 * (spec.size as f64 - 1.0);
     weighted_moments(img.view(), None, c, c, spec.fwhm_px, moments)
@@ -138,7 +141,14 @@ pub fn summarise(
     let mut usable = 0;
     for i in 0..n as u64 {
         let mut rng = item_rng(seed, i);
-        if let Some(m) = simulate_and_measure(spec, noise, moments, &mut rng, &mut img) {
+        if let Some(m) = simulate_and_measure(
+            spec,
+            noise,
+            PoissonMethod::Exact,
+            moments,
+            &mut rng,
+            &mut img,
+        ) {
             usable += 1;
             let s = m.shape;
             let vals = [

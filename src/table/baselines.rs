@@ -15,6 +15,7 @@ use super::{field, schema_metadata};
 use crate::core::config::MomentParams;
 use crate::kernels::baseline::BaselineMap;
 use crate::kernels::hexbin::HexGrid;
+use crate::kernels::noise::PoissonMethod;
 
 /// Run-level parameters stored with the maps.
 #[derive(Debug, Clone, PartialEq)]
@@ -29,6 +30,8 @@ pub struct BaselineRun {
     pub background_dn: f64,
     /// Moment parameters of the measurement.
     pub moments: MomentParams,
+    /// How the Poisson noise was drawn.
+    pub poisson: PoissonMethod,
 }
 
 /// The table's schema.
@@ -178,6 +181,13 @@ pub fn schema() -> SchemaRef {
                 "sky level of the Poisson noise",
             ),
             field(
+                "poisson_method",
+                Utf8,
+                false,
+                "",
+                "how Poisson deviates were drawn: exact, or normal>=L (normal approximation for means of at least L electrons)",
+            ),
+            field(
                 "moment_max_iterations",
                 UInt32,
                 false,
@@ -256,6 +266,7 @@ pub fn to_batch(maps: &[BaselineMap], run: &BaselineRun) -> Result<RecordBatch, 
         u32s(&|m, _| m.grid.ny as u32),
         f64s(&|_, _| run.gain_e_per_dn),
         f64s(&|_, _| run.background_dn),
+        Arc::new(StringArray::from(vec![run.poisson.label(); n])),
         u32s(&|_, _| mp.max_iterations as u32),
         f64s(&|_, _| mp.tolerance_px),
         f64s(&|_, _| mp.max_shift_fwhm),
@@ -312,6 +323,7 @@ pub fn read(path: &Path) -> Result<(Vec<BaselineMap>, BaselineRun), TableError> 
         ];
         let (gnx, gny) = (u32c("grid_nx")?, u32c("grid_ny")?);
         let (gain, bg) = (f("gain_e_per_dn")?, f("background_dn")?);
+        let poisson = column::<StringArray>(b, "poisson_method", path)?;
         let (mi, mt, ms, me) = (
             u32c("moment_max_iterations")?,
             f("moment_tolerance_px")?,
@@ -325,6 +337,12 @@ pub fn read(path: &Path) -> Result<(Vec<BaselineMap>, BaselineRun), TableError> 
                     seed: seed.value(r),
                     gain_e_per_dn: gain.value(r),
                     background_dn: bg.value(r),
+                    poisson: PoissonMethod::from_label(poisson.value(r)).ok_or_else(|| {
+                        schema_err(format!(
+                            "row {r}: unknown poisson_method `{}`",
+                            poisson.value(r)
+                        ))
+                    })?,
                     moments: MomentParams {
                         max_iterations: mi.value(r) as usize,
                         tolerance_px: mt.value(r),

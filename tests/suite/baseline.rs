@@ -3,7 +3,8 @@
 use binast::core::Survey;
 use binast::core::angle::residual_angle;
 use binast::core::config::MomentParams;
-use binast::kernels::baseline::choose_baseline;
+use binast::kernels::baseline::{BaselineMap, choose_baseline};
+use binast::kernels::noise::PoissonMethod;
 use binast::kernels::psf::Companion;
 use binast::sim::baseline::{BaselineSpec, run_all, run_configuration};
 use binast::sim::stamp::{StampSpec, summarise};
@@ -26,6 +27,7 @@ fn run_record(spec: &BaselineSpec) -> BaselineRun {
         gain_e_per_dn: spec.survey.gain_e_per_dn,
         background_dn: spec.survey.background_dn,
         moments: spec.moments.clone(),
+        poisson: spec.poisson,
     }
 }
 
@@ -166,6 +168,7 @@ fn fig6_binary_is_a_hit_and_singles_rarely_are() {
             let m = binast::sim::stamp::simulate_and_measure(
                 &s,
                 Some(&noise),
+                PoissonMethod::Exact,
                 &MomentParams::default(),
                 &mut rng,
                 &mut img,
@@ -188,4 +191,68 @@ fn fig6_binary_is_a_hit_and_singles_rarely_are() {
         (single_hits as f64 / n as f64) < 0.05,
         "single hits {single_hits}/{n}"
     );
+}
+
+/// Pearson χ² of homogeneity between two count maps over cells with ≥ 10 counts in total
+/// (the rest pooled), and its degrees of freedom.
+fn homogeneity(a: &BaselineMap, b: &BaselineMap) -> (f64, usize) {
+    let (na, nb) = (
+        a.counts.iter().sum::<u64>() as f64,
+        b.counts.iter().sum::<u64>() as f64,
+    );
+    let mut cells: Vec<(f64, f64)> = Vec::new();
+    let mut pooled = (0.0, 0.0);
+    for (&x, &y) in a.counts.iter().zip(&b.counts) {
+        if x + y >= 10 {
+            cells.push((x as f64, y as f64));
+        } else {
+            pooled.0 += x as f64;
+            pooled.1 += y as f64;
+        }
+    }
+    if pooled.0 + pooled.1 > 0.0 {
+        cells.push(pooled);
+    }
+    let n = na + nb;
+    let chi2 = cells
+        .iter()
+        .map(|&(x, y)| {
+            let t = x + y;
+            let (ea, eb) = (t * na / n, t * nb / n);
+            (x - ea).powi(2) / ea + (y - eb).powi(2) / eb
+        })
+        .sum();
+    (chi2, cells.len() - 1)
+}
+
+#[test]
+fn normal_approximation_gives_the_same_map_as_exact_poisson() {
+    // 60 000 singles each way at the paper's brightest, best-seeing PS1 configuration; the χ²
+    // of homogeneity must stay within 4σ of its expectation (dof ± 4√(2·dof)). Different
+    // seeds, so this compares distributions, not realisations. Different seeds of the exact
+    // method pass the same bound (checked alongside as a control).
+    let exact = BaselineSpec {
+        fwhms_px: vec![4.0],
+        ..small_spec(60_000)
+    };
+    let normal = BaselineSpec {
+        seed: 77,
+        poisson: PoissonMethod::Normal { min_lambda: 1000.0 },
+        ..exact.clone()
+    };
+    let control = BaselineSpec {
+        seed: 78,
+        ..exact.clone()
+    };
+    let e = run_all(&exact, &|_| {}).unwrap();
+    let bound = |dof: usize| dof as f64 + 4.0 * (2.0 * dof as f64).sqrt();
+    for other in [normal, control] {
+        let o = run_all(&other, &|_| {}).unwrap();
+        let (chi2, dof) = homogeneity(&e[0], &o[0]);
+        assert!(
+            chi2 < bound(dof),
+            "{:?}: χ² {chi2:.1} on {dof} dof",
+            other.poisson
+        );
+    }
 }
