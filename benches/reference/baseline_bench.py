@@ -30,12 +30,13 @@ def gauss_legendre(n):
 
 
 def render(size, fwhm, trail, angle, amp, offset):
-    """binast's kernels::psf::render: GL nodes along the trail, exact pixel integrals across."""
+    """binast's kernels::psf::render with RenderParams::monte_carlo(): GL nodes along the trail
+    (4 + ceil(L/sigma)), exact pixel integrals across."""
     sig = fwhm / FWHM_PER_SIGMA
     flux = 2 * np.pi * sig * sig * amp
     c = (size - 1) / 2
     x0, y0 = c + offset[0], c + offset[1]
-    n = 1 if trail == 0 else min(4 + int(np.ceil(2.0 * trail / sig)), 64)
+    n = 1 if trail == 0 else min(4 + int(np.ceil(1.0 * trail / sig)), 64)
     nodes, weights = gauss_legendre(n)
     k = 1 / (sig * np.sqrt(2))
     edges = np.arange(size + 1) - 0.5

@@ -225,14 +225,31 @@ impl Region {
             heap_d = vec![0.0; ncol];
             (&mut heap_w[..], &mut heap_d[..])
         };
-        for (k, (w, d)) in wx.iter_mut().zip(dxs.iter_mut()).enumerate() {
-            let dx = (self.x0 + rx0 + k) as f64 - xc;
-            *d = dx;
-            *w = (-dx * dx * inv2s2).exp();
+        // Gaussian weights at unit steps by recurrence, three exponentials per axis instead of
+        // one per sample: w(d + 1) = w(d)·e^(−(2d + 1)/2σ²), with the ratio itself updated by
+        // the constant factor e^(−1/σ²) (relative error ~1e-15 per step).
+        let q = (-2.0 * inv2s2).exp();
+        let dx0 = (self.x0 + rx0) as f64 - xc;
+        let (mut w, mut ratio) = (
+            (-dx0 * dx0 * inv2s2).exp(),
+            (-(2.0 * dx0 + 1.0) * inv2s2).exp(),
+        );
+        for (k, (wk, d)) in wx.iter_mut().zip(dxs.iter_mut()).enumerate() {
+            *d = dx0 + k as f64;
+            *wk = w;
+            w *= ratio;
+            ratio *= q;
         }
+        let dy0 = (self.y0 + ry0) as f64 - yc;
+        let (mut wy_next, mut ratio_y) = (
+            (-dy0 * dy0 * inv2s2).exp(),
+            (-(2.0 * dy0 + 1.0) * inv2s2).exp(),
+        );
         for r in ry0..=ry1 {
             let dy = (self.y0 + r) as f64 - yc;
-            let wy = (-dy * dy * inv2s2).exp();
+            let wy = wy_next;
+            wy_next *= ratio_y;
+            ratio_y *= q;
             let row = &self.data[r * self.w + rx0..r * self.w + rx1 + 1];
             let (mut r0, mut r1, mut r2) = (0.0, 0.0, 0.0);
             for ((&v, &w), &dx) in row.iter().zip(wx.iter()).zip(dxs.iter()) {

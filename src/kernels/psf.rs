@@ -116,6 +116,18 @@ impl Default for RenderParams {
     }
 }
 
+impl RenderParams {
+    /// Fewer trail nodes (one per σ of trail): max |error| < 10⁻⁵ of the peak pixel for
+    /// L/σ ≤ 20 (same test), far below the photon noise of any simulated stamp; used by the
+    /// Monte Carlo baselines, where rendering is a third of the work.
+    pub fn monte_carlo() -> Self {
+        RenderParams {
+            nodes_per_sigma: 1.0,
+            ..RenderParams::default()
+        }
+    }
+}
+
 /// Adds the pixel-integrated image of `src` to `image` (DN per pixel).
 ///
 /// The trail integral is done by Gauss–Legendre quadrature along the motion; at each node the
@@ -261,15 +273,20 @@ mod tests {
                 length,
                 angle: 0.0,
             };
-            let mut img = Array2::zeros((41, 61));
-            render(&mut img.view_mut(), &src, &RenderParams::default());
             let exact = exact_axis_aligned(61, 41, &src);
             let peak = exact.iter().cloned().fold(0.0, f64::max);
-            let err = (&img - &exact).iter().map(|d| d.abs()).fold(0.0, f64::max);
-            assert!(
-                err < 1e-9 * peak,
-                "σ={sigma} L={length}: err {err:e} peak {peak}"
-            );
+            for (p, tol) in [
+                (RenderParams::default(), 1e-9),
+                (RenderParams::monte_carlo(), 1e-5),
+            ] {
+                let mut img = Array2::zeros((41, 61));
+                render(&mut img.view_mut(), &src, &p);
+                let err = (&img - &exact).iter().map(|d| d.abs()).fold(0.0, f64::max);
+                assert!(
+                    err < tol * peak,
+                    "{p:?} σ={sigma} L={length}: err {err:e} peak {peak}"
+                );
+            }
         }
     }
 

@@ -23,6 +23,7 @@ use crate::kernels::KernelError;
 use crate::kernels::baseline::BaselineMap;
 use crate::kernels::hexbin::HexGrid;
 use crate::kernels::noise::{NoiseModel, PoissonMethod, item_rng};
+use crate::kernels::psf::RenderParams;
 use rand::Rng;
 
 use super::stamp::{StampSpec, simulate_and_measure};
@@ -188,6 +189,7 @@ pub fn draw_single(
     let noise = NoiseModel::from(&spec.survey);
     let (residual, e) = match simulate_and_measure(
         &stamp,
+        &RenderParams::monte_carlo(),
         Some(&noise),
         spec.poisson,
         &spec.moments,

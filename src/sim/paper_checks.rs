@@ -11,6 +11,7 @@ use crate::kernels::KernelError;
 use crate::kernels::crosstrack::{Profile, build_star_model, crosstrack_profile, fit_target};
 use crate::kernels::noise::{NoiseModel, PoissonMethod};
 use crate::kernels::psf::Companion;
+use crate::kernels::psf::RenderParams;
 use crate::kernels::stats::quantile_finite;
 use crate::orbit::{SpectralType, hill_angle, opposition_trail};
 
@@ -118,6 +119,7 @@ fn residuals(label: &str, companion: Option<Companion>, n: usize, seed: u64) -> 
         let mut rng = crate::kernels::noise::item_rng(seed, k);
         if let Some(m) = simulate_and_measure(
             &spec,
+            &RenderParams::default(),
             Some(&ps1_noise()),
             PoissonMethod::Exact,
             &p,

@@ -23,6 +23,7 @@ use crate::kernels::KernelError;
 use crate::kernels::baseline::{BaselineMap, choose_baseline};
 use crate::kernels::noise::{NoiseModel, PoissonMethod, item_rng};
 use crate::kernels::psf::Companion;
+use crate::kernels::psf::RenderParams;
 use crate::table::{TableError, field, schema_metadata, write_parquet_atomic};
 use rand::Rng;
 
@@ -134,6 +135,7 @@ fn tally(
         // An unusable measurement or one off the map counts as no hit (not a detection).
         let Some(m) = simulate_and_measure(
             &stamp,
+            &RenderParams::monte_carlo(),
             Some(&noise),
             spec.poisson,
             &spec.moments,

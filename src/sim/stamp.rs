@@ -52,12 +52,11 @@ impl StampSpec {
     }
 
     /// Adds the noise-free, sky-free image of the spec to `img` (DN per pixel).
-    pub fn render_into(&self, img: &mut Array2<f64>) {
+    pub fn render_into(&self, img: &mut Array2<f64>, p: &RenderParams) {
         let src = self.source();
-        let p = RenderParams::default();
         match &self.companion {
-            Some(c) => render_binary(&mut img.view_mut(), &src, c, &p),
-            None => render(&mut img.view_mut(), &src, &p),
+            Some(c) => render_binary(&mut img.view_mut(), &src, c, p),
+            None => render(&mut img.view_mut(), &src, p),
         }
     }
 }
@@ -65,7 +64,7 @@ impl StampSpec {
 /// Noise-free, sky-free image of `spec`, DN per pixel.
 pub fn render_stamp(spec: &StampSpec) -> Array2<f64> {
     let mut img = Array2::zeros((spec.size, spec.size));
-    spec.render_into(&mut img);
+    spec.render_into(&mut img, &RenderParams::default());
     img
 }
 
@@ -82,11 +81,13 @@ pub fn noisy_stamp(spec: &StampSpec, noise: &NoiseModel, seed: u64, index: u64) 
     img
 }
 
-/// Renders `spec` into `img` (reused; resized as needed), adds Poisson noise drawn with
-/// `method` from `rng` when `noise` is given, and measures windowed moments started at the
-/// stamp centre (where an ephemeris would put the target) with a window of the true FWHM.
+/// Renders `spec` into `img` (reused; resized as needed) with `render`, adds Poisson noise
+/// drawn with `method` from `rng` when `noise` is given, and measures windowed moments started
+/// at the stamp centre (where an ephemeris would put the target) with a window of the true
+/// FWHM.
 pub fn simulate_and_measure<R: Rng>(
     spec: &StampSpec,
+    render: &RenderParams,
     noise: Option<&NoiseModel>,
     method: PoissonMethod,
     moments: &MomentParams,
@@ -98,7 +99,7 @@ pub fn simulate_and_measure<R: Rng>(
     } else {
         img.fill(0.0);
     }
-    spec.render_into(img);
+    spec.render_into(img, render);
     if let Some(n) = noise {
         add_noise(&mut img.view_mut(), n, method, Sky::Subtract, rng);
     }
@@ -143,6 +144,7 @@ pub fn summarise(
         let mut rng = item_rng(seed, i);
         if let Some(m) = simulate_and_measure(
             spec,
+            &RenderParams::default(),
             noise,
             PoissonMethod::Exact,
             moments,

@@ -167,6 +167,7 @@ fn fig6_binary_is_a_hit_and_singles_rarely_are() {
             };
             let m = binast::sim::stamp::simulate_and_measure(
                 &s,
+                &binast::kernels::psf::RenderParams::default(),
                 Some(&noise),
                 PoissonMethod::Exact,
                 &MomentParams::default(),

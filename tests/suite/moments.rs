@@ -106,11 +106,16 @@ proptest! {
         sigma in 1.3f64..2.5, length in 0.0f64..5.0, angle in -3.2f64..3.2,
         dx in -4.0f64..4.0, dy in -4.0f64..4.0,
     ) {
+        // A wide box: the default 4σ box gains and loses edge pixels (weight e^-8) as the source
+        // moves, which alone changes e by up to ~1e-5 for trailed sources.
         let fwhm = 2.3548 * sigma;
-        let a = measure(&rendered(48, &source(23.5, 23.5, sigma, length, angle)), 23.5, 23.5, fwhm);
-        let b = measure(
+        let wide = |img: &Array2<f64>, x: f64, y: f64| {
+            weighted_moments(img.view(), None, x, y, fwhm, &wide_params()).unwrap()
+        };
+        let a = wide(&rendered(48, &source(23.5, 23.5, sigma, length, angle)), 23.5, 23.5);
+        let b = wide(
             &rendered(48, &source(23.5 + dx, 23.5 + dy, sigma, length, angle)),
-            23.5 + dx, 23.5 + dy, fwhm,
+            23.5 + dx, 23.5 + dy,
         );
         prop_assert!((a.shape.e1 - b.shape.e1).abs() < 1e-5, "{a:?} {b:?}");
         prop_assert!((a.shape.e2 - b.shape.e2).abs() < 1e-5);
