@@ -8,7 +8,8 @@ on the 2 × cells contingency table, cells with fewer than 10 counts in total po
 
     pip install numpy scipy pyarrow
     cargo build --release
-    python3 benches/reference/baseline_bench.py [--iterations 20000] [--ref-iterations 20000]
+    python3 benches/reference/baseline_bench.py [--iterations 20000] [--ref-iterations 20000] \
+        [--poisson exact|normal]
 """
 import argparse
 import os
@@ -105,7 +106,15 @@ def cell_of(x, y, ext, nx, ny):
     return int((nx + 1) * (ny + 1) + min(int(ix2), nx - 1) * ny + min(int(iy2), ny - 1))
 
 
-def reference_map(n, amp, fwhm, trail_max, grid, gain, sky, seed):
+def poisson_normal(lam, rng, min_lambda=1000.0):
+    """binast's PoissonMethod::Normal: round(λ + √λ·Z) for λ ≥ min_lambda, exact below."""
+    out = rng.poisson(np.where(lam < min_lambda, lam, 0.0)).astype(float)
+    big = lam >= min_lambda
+    out[big] = np.maximum(np.floor(lam[big] + np.sqrt(lam[big]) * rng.standard_normal(big.sum()) + 0.5), 0)
+    return out
+
+
+def reference_map(n, amp, fwhm, trail_max, grid, gain, sky, seed, poisson="exact"):
     rng = np.random.default_rng(seed)
     nx, ny = grid
     ext = (0.0, trail_max, -np.pi / 2, np.pi / 2)
@@ -117,7 +126,9 @@ def reference_map(n, amp, fwhm, trail_max, grid, gain, sky, seed):
         angle = np.pi / 2 * rng.random()
         offset = rng.random(2) - 0.5
         img = render(size, fwhm, trail, angle, amp, offset)
-        img = rng.poisson(gain * (img + sky)) / gain - sky
+        lam = gain * (img + sky)
+        electrons = rng.poisson(lam) if poisson == "exact" else poisson_normal(lam, rng)
+        img = electrons / gain - sky
         theta = moments(img, c, c, fwhm)
         if theta is not None:
             counts[cell_of(trail, wrap_half_pi(theta - angle), ext, nx, ny)] += 1
@@ -131,6 +142,7 @@ def main():
     ap.add_argument("--amplitude", type=float, default=5000.0)
     ap.add_argument("--fwhm", type=float, default=5.0)
     ap.add_argument("--binast", default=None, help="binast binary (default: release build)")
+    ap.add_argument("--poisson", choices=["exact", "normal"], default="exact")
     args = ap.parse_args()
     target = os.environ.get("CARGO_TARGET_DIR", "target")
     exe = args.binast or os.path.join(target, "release", "binast")
@@ -141,7 +153,8 @@ def main():
         out = os.path.join(d, "b.parquet")
         cmd = [exe, "baseline", "--out", out, "--amplitudes-dn", str(args.amplitude),
                "--fwhm-px", str(args.fwhm), "--iterations", str(args.iterations),
-               "--trail-max-px", str(trail_max), "--grid", f"{grid[0]}x{grid[1]}", "--seed", "7"]
+               "--trail-max-px", str(trail_max), "--grid", f"{grid[0]}x{grid[1]}", "--seed", "7",
+               "--poisson", args.poisson]
         t = time.perf_counter()
         subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         t_rust = time.perf_counter() - t
@@ -150,12 +163,12 @@ def main():
         ours = t_ours.column("count").to_numpy()[order]
 
     t = time.perf_counter()
-    ref = reference_map(n_ref, args.amplitude, args.fwhm, trail_max, grid, gain, sky, 7)
+    ref = reference_map(n_ref, args.amplitude, args.fwhm, trail_max, grid, gain, sky, 7, args.poisson)
     t_ref = time.perf_counter() - t
 
     r_rust, r_ref = args.iterations / t_rust, n_ref / t_ref
     print(f"configuration: A = {args.amplitude} DN, FWHM = {args.fwhm} px, trails 0–{trail_max} px, "
-          f"grid {grid[0]}x{grid[1]}, PS1 gain/sky")
+          f"grid {grid[0]}x{grid[1]}, PS1 gain/sky, Poisson {args.poisson}")
     print(f"binast  {args.iterations:>9} iterations  {t_rust:8.2f} s  {r_rust:12.0f} it/s (whole command)")
     print(f"numpy   {n_ref:>9} iterations  {t_ref:8.2f} s  {r_ref:12.0f} it/s")
     print(f"ratio   {r_rust / r_ref:.1f}×")

@@ -125,7 +125,14 @@ pub fn add_noise<R: Rng>(
         let lambda = g * (*v + b);
         let electrons = if lambda >= min_normal {
             let z: f64 = StandardNormal.sample(rng);
-            (lambda + lambda.sqrt() * z).round().max(0.0)
+            let e = lambda + lambda.sqrt() * z;
+            // Round half up by truncation (e ≥ 0 here): `f64::round` is a library call on
+            // baseline x86-64 and showed up in profiles of this loop.
+            if e > 0.0 {
+                (e + 0.5) as u64 as f64
+            } else {
+                0.0
+            }
         } else if lambda > 0.0 {
             // `Poisson::new` only fails for λ ≤ 0 or non-finite λ, excluded here.
             Poisson::new(lambda).map(|d| d.sample(rng)).unwrap_or(0.0)
