@@ -28,7 +28,7 @@ pub fn run(a: DemoArgs) -> anyhow::Result<()> {
         return Ok(());
     }
     println!(
-        "binast demo — foundation stage (seed {}, {} realisations per case)\n",
+        "binast demo — foundation and baselines (seed {}, {} realisations per case)\n",
         a.seed, r.realisations
     );
     println!("Target selection (paper §3.1)");
@@ -50,6 +50,18 @@ pub fn run(a: DemoArgs) -> anyhow::Result<()> {
             row.label, row.residual.median, row.residual.q16, row.residual.q84, row.e.median
         );
     }
+    let h = &r.hits;
+    println!(
+        "  hits against a {}-iteration baseline ({} occupied cells): single {:.1} % / {:.1} %, \
+         ψ = +1 rad binary {:.1} % / {:.1} % (at 10 % / 1 % of the mean count; the paper's \
+         baselines use 10⁶ iterations: `binast baseline`)",
+        h.baseline_iterations,
+        h.nonempty_cells,
+        100.0 * h.single_hit_rate[0],
+        100.0 * h.single_hit_rate[1],
+        100.0 * h.binary_hit_rate[0],
+        100.0 * h.binary_hit_rate[1]
+    );
     println!("\nTechnique (ii): cross-track χ² against a 15-star model (same stamps)");
     println!(
         "  single asteroid:                median {:.2}, 99 % quantile {:.2}",
@@ -60,7 +72,6 @@ pub fn run(a: DemoArgs) -> anyhow::Result<()> {
         r.chi2_binary.median, r.chi2_binary.q16, r.chi2_binary.q84
     );
     println!("\nNot built yet (open issues), so the demo does not yet run them:");
-    println!("  - Monte Carlo baselines, hex-bin maps and hits (technique i)");
     println!("  - FITS ingestion and `binast measure` → Parquet tables");
     println!("  - synthetic PS1-like survey and injection–recovery");
     println!("  - SQL catalog, candidate lists and the report");

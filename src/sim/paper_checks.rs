@@ -15,6 +15,7 @@ use crate::kernels::psf::RenderParams;
 use crate::kernels::stats::quantile_finite;
 use crate::orbit::{SpectralType, hill_angle, opposition_trail};
 
+use super::baseline::{BaselineSpec, run_configuration};
 use super::stamp::{StampSpec, noisy_stamp, simulate_and_measure};
 
 /// Median and 16/84 % quantiles of a sample.
@@ -82,6 +83,23 @@ pub struct PaperChecks {
     pub chi2_single_q99: f64,
     /// χ² of a 1-mag binary one FWHM across the track.
     pub chi2_binary: Spread,
+    /// Technique (i) hits against a Monte Carlo baseline of the same configuration.
+    pub hits: HitCheck,
+}
+
+/// Hit rates of singles and of the fig. 6 binary against a freshly simulated baseline.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct HitCheck {
+    /// Baseline iterations (single asteroids in the map).
+    pub baseline_iterations: u64,
+    /// Non-empty cells of the map.
+    pub nonempty_cells: usize,
+    /// Hit fractions of the mean count (paper: 10 %, 1 %).
+    pub bin_fractions: Vec<f64>,
+    /// Fraction of single asteroids (2 px trail) that are hits, per fraction.
+    pub single_hit_rate: Vec<f64>,
+    /// Fraction of fig. 6 binaries (ψ = +1 rad) that are hits, per fraction.
+    pub binary_hit_rate: Vec<f64>,
 }
 
 /// The PS1-like stamp of the paper's fig. 6 simulations: FWHM 5 px (1.3″), amplitude
@@ -216,7 +234,9 @@ pub fn run(n: usize, seed: u64) -> Result<PaperChecks, PaperCheckError> {
         contrast_mag: 1.0,
     };
     let binaries = chi2(Some(across), seed + 5)?;
+    let hits = hit_check(n, seed + 6)?;
     Ok(PaperChecks {
+        hits,
         trails,
         half_hill_10km,
         realisations: n,
@@ -224,6 +244,56 @@ pub fn run(n: usize, seed: u64) -> Result<PaperChecks, PaperCheckError> {
         chi2_single: Spread::of(&singles),
         chi2_single_q99: quantile_finite(&singles, 0.99),
         chi2_binary: Spread::of(&binaries),
+    })
+}
+
+/// Simulates a 100·n-iteration baseline at the fig. 6 configuration (A 5000 DN, FWHM 5 px) and
+/// looks n singles and n fig. 6 binaries (1 mag, 1.5 px, ψ = +1 rad), all with 2 px trails, up.
+fn hit_check(n: usize, seed: u64) -> Result<HitCheck, KernelError> {
+    let spec = BaselineSpec {
+        amplitudes_dn: vec![5000.0],
+        fwhms_px: vec![5.0],
+        iterations: 100 * n as u64,
+        seed,
+        ..BaselineSpec::paper(crate::core::Survey::ps1())
+    };
+    let map = run_configuration(&spec, 0, 5000.0, 5.0, &|_| {})?;
+    let fractions = vec![0.10, 0.01];
+    let rate = |companion: Option<Companion>, s: u64| -> Vec<f64> {
+        let mut img = ndarray::Array2::zeros((0, 0));
+        let mut hits = vec![0usize; fractions.len()];
+        for k in 0..n as u64 {
+            let stamp = fig6_spec(k, companion);
+            let mut rng = crate::kernels::noise::item_rng(s, k);
+            let m = simulate_and_measure(
+                &stamp,
+                &RenderParams::default(),
+                Some(&ps1_noise()),
+                PoissonMethod::Exact,
+                &spec.moments,
+                &mut rng,
+                &mut img,
+            );
+            let res = m.map(|m| residual_angle(m.shape.theta, stamp.trail_angle));
+            if let Some(l) = res.and_then(|r| map.lookup(stamp.trail_px, r, &fractions)) {
+                for (h, &hit) in hits.iter_mut().zip(&l.hits) {
+                    *h += usize::from(hit);
+                }
+            }
+        }
+        hits.iter().map(|&h| h as f64 / n as f64).collect()
+    };
+    let fig6 = Companion {
+        separation: 1.5,
+        position_angle: 1.0,
+        contrast_mag: 1.0,
+    };
+    Ok(HitCheck {
+        baseline_iterations: map.iterations,
+        nonempty_cells: map.n_nonempty(),
+        single_hit_rate: rate(None, seed + 1),
+        binary_hit_rate: rate(Some(fig6), seed + 2),
+        bin_fractions: fractions,
     })
 }
 

@@ -16,6 +16,9 @@ fn fig6_binary_tilts_the_major_axis_by_about_half_a_radian() {
     assert!((-0.8..-0.4).contains(&minus.median), "{minus:?}");
     // Separable from singles: the binary's 16–84 % band clears the single's.
     assert!(plus.q16 > single.q84 && minus.q84 < single.q16);
+    // Against a baseline: the binary is nearly always a hit, singles rarely.
+    assert!(r.hits.binary_hit_rate[0] > 0.9, "{:?}", r.hits);
+    assert!(r.hits.single_hit_rate[0] < 0.05, "{:?}", r.hits);
     // Cross-track: a 1-mag binary one FWHM across the track is far outside the singles.
     assert!(r.chi2_binary.q16 > 10.0 * r.chi2_single_q99, "{r:?}");
 }
