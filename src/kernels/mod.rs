@@ -7,6 +7,7 @@
 
 pub mod baseline;
 pub mod crosstrack;
+pub mod fwhm;
 pub mod hexbin;
 pub mod moments;
 pub mod noise;

@@ -8,4 +8,5 @@ mod crosstrack;
 mod layering;
 mod moments;
 mod paper;
+mod real_data;
 mod util;

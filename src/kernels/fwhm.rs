@@ -1,0 +1,94 @@
+//! Seeing FWHM as the paper measures it (§3.2): "taking the profiles of the field stars,
+//! measuring the separation in each profile where pixels have DNs at half of the peak, and
+//! determining the median".
+
+use ndarray::ArrayView2;
+
+/// Full width at half maximum of a 1-D, background-subtracted profile around its sample
+/// `peak`: walk outwards to the first sample below half the peak value on each side and
+/// interpolate the crossing linearly. `None` if the peak is not positive or a side never
+/// drops below half (the profile is cut off), or the peak index is out of range.
+pub fn half_max_width(values: &[f64], peak: usize) -> Option<f64> {
+    let top = *values.get(peak)?;
+    if !(top > 0.0) {
+        return None;
+    }
+    let half = 0.5 * top;
+    let crossing = |step: isize| -> Option<f64> {
+        let mut i = peak as isize;
+        loop {
+            let j = i + step;
+            let vj = *values.get(usize::try_from(j).ok()?)?;
+            if !vj.is_finite() {
+                return None;
+            }
+            if vj < half {
+                let vi = values[i as usize];
+                // Linear interpolation between samples i (≥ half) and j (< half).
+                return Some(i as f64 + step as f64 * (vi - half) / (vi - vj));
+            }
+            i = j;
+        }
+    };
+    Some(crossing(1)? - crossing(-1)?)
+}
+
+/// FWHM of a star whose brightest pixel is (`row`, `col`) in a background-subtracted image:
+/// the mean of the half-maximum widths of the row and the column through that pixel, px.
+/// `None` when either width is undefined.
+pub fn star_fwhm(image: ArrayView2<f64>, row: usize, col: usize) -> Option<f64> {
+    let (ny, nx) = image.dim();
+    if row >= ny || col >= nx {
+        return None;
+    }
+    let r: Vec<f64> = image.row(row).to_vec();
+    let c: Vec<f64> = image.column(col).to_vec();
+    Some(0.5 * (half_max_width(&r, col)? + half_max_width(&c, row)?))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::core::units::sigma_to_fwhm;
+    use ndarray::Array2;
+
+    #[test]
+    fn gaussian_profile_gives_its_fwhm() {
+        // Finely sampled Gaussian: linear interpolation is accurate to O(h²).
+        let sigma = 20.0;
+        let v: Vec<f64> = (0..401)
+            .map(|i| (-((i as f64 - 200.0).powi(2)) / (2.0 * sigma * sigma)).exp())
+            .collect();
+        let w = half_max_width(&v, 200).unwrap();
+        assert!((w / sigma_to_fwhm(sigma) - 1.0).abs() < 1e-3, "{w}");
+    }
+
+    #[test]
+    fn triangle_is_exact_and_bad_profiles_are_none() {
+        let v = [0.0, 1.0, 2.0, 3.0, 4.0, 3.0, 2.0, 1.0, 0.0];
+        assert_eq!(half_max_width(&v, 4), Some(4.0));
+        assert_eq!(
+            half_max_width(&[1.0, 2.0, 3.0], 2),
+            None,
+            "cut off on the right"
+        );
+        assert_eq!(
+            half_max_width(&[0.0, -1.0, 0.0], 1),
+            None,
+            "no positive peak"
+        );
+        assert_eq!(half_max_width(&v, 40), None);
+    }
+
+    #[test]
+    fn star_fwhm_of_a_sampled_round_gaussian() {
+        let sigma = 2.0;
+        let img = Array2::from_shape_fn((41, 41), |(i, j)| {
+            let r2 = (i as f64 - 20.0).powi(2) + (j as f64 - 20.0).powi(2);
+            1000.0 * (-r2 / (2.0 * sigma * sigma)).exp()
+        });
+        let f = star_fwhm(img.view(), 20, 20).unwrap();
+        // Coarse sampling (σ = 2 px) with linear interpolation: within 3 %.
+        assert!((f / sigma_to_fwhm(sigma) - 1.0).abs() < 0.03, "{f}");
+    }
+}
