@@ -7,7 +7,7 @@ use anyhow::Context;
 use binast::core::Survey;
 use binast::kernels::noise::PoissonMethod;
 use binast::sim::baseline::{BaselineSpec, default_max_trail_px, run_configuration};
-use binast::table::baselines::{BaselineRun, write};
+use binast::table::baselines::write;
 use clap::Args;
 
 use super::progress::{bar, with_threads};
@@ -115,14 +115,7 @@ pub fn run(a: BaselineArgs) -> anyhow::Result<()> {
             .collect::<Result<Vec<_>, binast::kernels::KernelError>>()
     })??;
     pb.finish_and_clear();
-    let run = BaselineRun {
-        survey: spec.survey.name.clone(),
-        seed: spec.seed,
-        gain_e_per_dn: spec.survey.gain_e_per_dn,
-        background_dn: spec.survey.background_dn,
-        moments: spec.moments.clone(),
-        poisson: spec.poisson,
-    };
+    let run = spec.run_record();
     write(&a.out, &maps, &run).with_context(|| format!("writing {}", a.out.display()))?;
     let total = spec.iterations * configs.len() as u64;
     let secs = t0.elapsed().as_secs_f64();

@@ -23,10 +23,10 @@ use crate::kernels::KernelError;
 use crate::kernels::baseline::BaselineMap;
 use crate::kernels::hexbin::HexGrid;
 use crate::kernels::noise::{NoiseModel, PoissonMethod, item_rng};
-use crate::kernels::psf::RenderParams;
+use crate::table::baselines::BaselineRun;
 use rand::Rng;
 
-use super::stamp::{StampSpec, simulate_and_measure};
+use super::stamp::{StampSpec, random_orientation_draw};
 
 /// Largest number of iterations per configuration (the stream layout reserves 2⁴⁰).
 pub const MAX_ITERATIONS: u64 = 1 << 40;
@@ -81,6 +81,18 @@ impl BaselineSpec {
             self.grid_size.0,
             self.grid_size.1,
         )
+    }
+
+    /// The run-level parameters the baselines table stores.
+    pub fn run_record(&self) -> BaselineRun {
+        BaselineRun {
+            survey: self.survey.name.clone(),
+            seed: self.seed,
+            gain_e_per_dn: self.survey.gain_e_per_dn,
+            background_dn: self.survey.background_dn,
+            moments: self.moments.clone(),
+            poisson: self.poisson,
+        }
     }
 
     /// (amplitude, FWHM) pairs in table order: FWHM outer, amplitude inner.
@@ -175,27 +187,26 @@ pub fn draw_single(
     let mut rng = item_rng(spec.seed, (config << 40) | index);
     let (lo, hi) = spec.trail_range_px;
     let trail_px = lo + (hi - lo) * rng.random::<f64>();
-    let trail_angle = std::f64::consts::FRAC_PI_2 * rng.random::<f64>();
-    let offset = (rng.random::<f64>() - 0.5, rng.random::<f64>() - 0.5);
-    let stamp = StampSpec {
+    let template = StampSpec {
         size: stamp_size(fwhm_px, &spec.moments),
         fwhm_px,
         trail_px,
-        trail_angle,
+        trail_angle: 0.0,
         amplitude_dn,
-        offset,
+        offset: (0.0, 0.0),
         companion: None,
     };
     let noise = NoiseModel::from(&spec.survey);
-    let (residual, e) = match simulate_and_measure(
-        &stamp,
-        &RenderParams::monte_carlo(),
-        Some(&noise),
+    let (stamp, m) = random_orientation_draw(
+        &template,
+        &noise,
         spec.poisson,
         &spec.moments,
         &mut rng,
         img,
-    ) {
+    );
+    let trail_angle = stamp.trail_angle;
+    let (residual, e) = match m {
         Some(m) => (residual_angle(m.shape.theta, trail_angle), m.shape.e),
         None => (f64::NAN, f64::NAN),
     };

@@ -23,12 +23,10 @@ use crate::kernels::KernelError;
 use crate::kernels::baseline::{BaselineMap, choose_baseline};
 use crate::kernels::noise::{NoiseModel, PoissonMethod, item_rng};
 use crate::kernels::psf::Companion;
-use crate::kernels::psf::RenderParams;
 use crate::table::{TableError, field, schema_metadata, write_parquet_atomic};
-use rand::Rng;
 
 use super::baseline::stamp_size;
-use super::stamp::{StampSpec, simulate_and_measure};
+use super::stamp::{StampSpec, random_orientation_draw};
 
 /// The grid to evaluate.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -119,31 +117,27 @@ fn tally(
     let mut abs_residual = Vec::with_capacity(spec.realisations as usize);
     for r in 0..spec.realisations {
         let mut rng = item_rng(spec.seed, stream_base + r);
-        let angle = std::f64::consts::FRAC_PI_2 * rng.random::<f64>();
-        let offset = (rng.random::<f64>() - 0.5, rng.random::<f64>() - 0.5);
-        let size = stamp_size(fwhm, &spec.moments)
-            + 2 * companion.map_or(0, |c| c.separation.ceil() as usize);
-        let stamp = StampSpec {
-            size,
+        let template = StampSpec {
+            size: stamp_size(fwhm, &spec.moments)
+                + 2 * companion.map_or(0, |c| c.separation.ceil() as usize),
             fwhm_px: fwhm,
             trail_px: trail,
-            trail_angle: angle,
+            trail_angle: 0.0,
             amplitude_dn: amplitude,
-            offset,
+            offset: (0.0, 0.0),
             companion,
         };
-        // An unusable measurement or one off the map counts as no hit (not a detection).
-        let Some(m) = simulate_and_measure(
-            &stamp,
-            &RenderParams::monte_carlo(),
-            Some(&noise),
+        let (stamp, m) = random_orientation_draw(
+            &template,
+            &noise,
             spec.poisson,
             &spec.moments,
             &mut rng,
             &mut img,
-        ) else {
-            continue;
-        };
+        );
+        // An unusable measurement or one off the map counts as no hit (not a detection).
+        let Some(m) = m else { continue };
+        let angle = stamp.trail_angle;
         let res = residual_angle(m.shape.theta, angle);
         abs_residual.push(res.abs());
         if let Some(l) = map.lookup(trail, res, &spec.bin_fractions) {

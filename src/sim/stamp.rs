@@ -109,6 +109,37 @@ pub fn simulate_and_measure<R: Rng>(
         .filter(|m| m.flags.usable())
 }
 
+/// The per-asteroid draw of the Monte Carlo studies: `template` with its trail direction
+/// replaced by one uniform in [0, π/2] and its offset by one uniform within the pixel (drawn
+/// from `rng` in that order), then simulated and measured as [`simulate_and_measure`] does
+/// with Monte Carlo rendering accuracy. Returns the stamp drawn and its measurement.
+pub fn random_orientation_draw<R: Rng>(
+    template: &StampSpec,
+    noise: &NoiseModel,
+    poisson: PoissonMethod,
+    moments: &MomentParams,
+    rng: &mut R,
+    img: &mut Array2<f64>,
+) -> (StampSpec, Option<Moments>) {
+    let trail_angle = std::f64::consts::FRAC_PI_2 * rng.random::<f64>();
+    let offset = (rng.random::<f64>() - 0.5, rng.random::<f64>() - 0.5);
+    let stamp = StampSpec {
+        trail_angle,
+        offset,
+        ..*template
+    };
+    let m = simulate_and_measure(
+        &stamp,
+        &RenderParams::monte_carlo(),
+        Some(noise),
+        poisson,
+        moments,
+        rng,
+        img,
+    );
+    (stamp, m)
+}
+
 /// Distribution of shape measurements over noise realisations of one stamp.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct StampSummary {

@@ -21,14 +21,7 @@ fn small_spec(iterations: u64) -> BaselineSpec {
 }
 
 fn run_record(spec: &BaselineSpec) -> BaselineRun {
-    BaselineRun {
-        survey: spec.survey.name.clone(),
-        seed: spec.seed,
-        gain_e_per_dn: spec.survey.gain_e_per_dn,
-        background_dn: spec.survey.background_dn,
-        moments: spec.moments.clone(),
-        poisson: spec.poisson,
-    }
+    spec.run_record()
 }
 
 fn temp(name: &str) -> std::path::PathBuf {
