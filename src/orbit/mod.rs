@@ -1,11 +1,13 @@
 //! Target-selection physics (paper §3.1): Hill radius and its angle at opposition, apparent
-//! brightness relative to Ceres, and the opposition non-sidereal rate and trail.
+//! brightness relative to Ceres, and the opposition non-sidereal rate and trail; and JPL
+//! Horizons ephemerides (`horizons`).
 //!
-//! All orbits here are circular and coplanar with Earth's (the paper's simplification for
+//! The physics uses circular orbits coplanar with Earth's (the paper's simplification for
 //! delimiting the separation space); distances are au, sizes km, angles arcsec at the edges.
 
 pub mod brightness;
 pub mod hill;
+pub mod horizons;
 pub mod motion;
 
 pub use brightness::{CERES, apparent_vmag};

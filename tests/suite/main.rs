@@ -5,6 +5,7 @@ mod baseline;
 mod cli;
 mod closed_forms;
 mod crosstrack;
+mod horizons;
 mod layering;
 mod moments;
 mod paper;
