@@ -8,20 +8,25 @@
 //! ## Map of the crate
 //!
 //! ```text
-//!   cli (binary)      parse, call, print
+//!   cli (binary)      parse, call, print, progress bars
 //!     │
-//!   sim               simulated stamps (and, later, baselines and surveys)
+//!   sim               stamps, Monte Carlo baselines, binary sensitivity    (paper §4.2)
 //!     │
-//!   orbit             Hill radius, V relative to Ceres, opposition rates    (paper §3.1)
-//!   kernels           PSF models, noise, moments, cross-track, hex-bins     (paper §4–5)
+//!   table             Arrow schemas with units, atomic Parquet I/O
 //!     │
-//!   core              angles, units, errors, Config, survey profiles        (design §3)
+//!   orbit             Hill radius, V vs Ceres, opposition rates, Horizons  (paper §3.1)
+//!   kernels           PSF models, noise, moments, cross-track, hex-bins,   (paper §3.2, §4–6)
+//!                     baseline maps and the hit rule, star FWHM
+//!     │
+//!   core              angles, units, errors, Config, survey profiles       (design §3)
 //! ```
 //!
-//! Dependencies point downward only; `kernels` never does I/O. Most users start from
-//! [`kernels::moments::weighted_moments`], [`kernels::crosstrack::crosstrack_profile`] and
-//! [`core::Config`]. Layers for FITS ingestion, Parquet tables, the SQL catalog and reports
-//! arrive with their issues (see `ARCHITECTURE.md`).
+//! Dependencies point downward only (`table` reads `kernels`' plain data types); `kernels`
+//! never does I/O. Most users start from [`kernels::moments::weighted_moments`],
+//! [`kernels::crosstrack::crosstrack_profile`], [`sim::baseline::run_configuration`] with
+//! [`kernels::baseline::BaselineMap::lookup`], and [`core::Config`]. Layers for FITS
+//! ingestion, the per-image pipeline, the SQL catalog and reports arrive with their issues
+//! (see `ARCHITECTURE.md`).
 
 pub mod core;
 pub mod kernels;
