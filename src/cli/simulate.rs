@@ -80,9 +80,9 @@ pub struct SensitivityArgs {
     /// Output Parquet file.
     #[arg(long)]
     out: PathBuf,
-    /// Survey profile for gain and sky (should match the baselines').
-    #[arg(long, default_value = "ps1")]
-    survey: String,
+    /// Survey profile for gain and sky (default: the gain and sky the baselines were made with).
+    #[arg(long)]
+    survey: Option<String>,
     /// PSF amplitudes, DN.
     #[arg(long, value_delimiter = ',', default_value = "5000")]
     amplitudes_dn: Vec<f64>,
@@ -205,7 +205,15 @@ fn sensitivity(a: SensitivityArgs) -> anyhow::Result<()> {
     };
     let (maps, run) = baselines::read(&a.baselines)?;
     let spec = SensitivitySpec {
-        survey: Survey::by_name(&a.survey)?,
+        survey: match &a.survey {
+            Some(name) => Survey::by_name(name)?,
+            // The baselines' own noise: their gain and sky, whatever the profile's name.
+            None => Survey {
+                gain_e_per_dn: run.gain_e_per_dn,
+                background_dn: run.background_dn,
+                ..Survey::by_name(&run.survey).unwrap_or_default()
+            },
+        },
         amplitudes_dn: a.amplitudes_dn,
         fwhms_px: a.fwhm_px,
         contrasts_mag: a.contrast_mag,
