@@ -13,6 +13,7 @@ use clap::Args;
 use super::progress::{bar, with_threads};
 
 #[derive(Debug, Args)]
+#[command(allow_negative_numbers = true)]
 pub struct BaselineArgs {
     /// Output Parquet file (written atomically).
     #[arg(long)]
@@ -76,6 +77,15 @@ pub fn run(a: BaselineArgs) -> anyhow::Result<()> {
         ..BaselineSpec::paper(survey)
     };
     spec.validate()?;
+    // Fail before hours of simulation, not after: the output folder must exist.
+    let folder = a.out.parent().filter(|p| !p.as_os_str().is_empty());
+    if let Some(dir) = folder {
+        anyhow::ensure!(
+            dir.is_dir(),
+            "output folder {} does not exist",
+            dir.display()
+        );
+    }
     let configs = spec.configurations();
     eprintln!(
         "baseline: {} configurations × {} iterations, trails {:.2}–{:.2} px, {}×{} hex grid, survey {}, \

@@ -73,6 +73,7 @@ pub struct StampArgs {
 }
 
 #[derive(Debug, Args)]
+#[command(allow_negative_numbers = true)]
 pub struct SensitivityArgs {
     /// Baselines table (from `binast baseline`).
     #[arg(long)]
@@ -123,8 +124,35 @@ pub fn run(c: SimulateCommand) -> anyhow::Result<()> {
 }
 
 fn stamp(a: StampArgs) -> anyhow::Result<()> {
-    anyhow::ensure!(a.fwhm_px >= 1.0, "--fwhm-px must be at least 1");
+    anyhow::ensure!(
+        a.fwhm_px >= 1.0 && a.fwhm_px.is_finite(),
+        "--fwhm-px must be at least 1"
+    );
     anyhow::ensure!(a.realisations >= 1, "--realisations must be at least 1");
+    anyhow::ensure!(
+        a.trail_px >= 0.0 && a.trail_px.is_finite(),
+        "--trail-px must be ≥ 0"
+    );
+    anyhow::ensure!(
+        a.trail_angle_rad.is_finite(),
+        "--trail-angle-rad must be finite"
+    );
+    anyhow::ensure!(
+        a.peak_dn > 0.0 && a.peak_dn.is_finite(),
+        "--peak-dn must be > 0"
+    );
+    if let Some(sep) = a.companion_sep_px {
+        anyhow::ensure!(
+            sep >= 0.0 && sep.is_finite(),
+            "--companion-sep-px must be ≥ 0"
+        );
+        let finite = a.companion_angle_rad.is_some_and(f64::is_finite)
+            && a.contrast_mag.is_some_and(f64::is_finite);
+        anyhow::ensure!(
+            finite,
+            "--companion-angle-rad and --contrast-mag must be finite"
+        );
+    }
     let survey = Survey::by_name(&a.survey)?;
     let companion = a.companion_sep_px.map(|s| Companion {
         separation: s,

@@ -170,6 +170,52 @@ pub fn run(
             reason: "must be 1..2^32",
         });
     }
+    let check = |name: &'static str, values: &[f64], ok: fn(f64) -> bool, reason: &'static str| {
+        match values.iter().find(|v| !ok(**v)) {
+            Some(&value) => Err(KernelError::InvalidParameter {
+                name,
+                value,
+                reason,
+            }),
+            None => Ok(()),
+        }
+    };
+    check(
+        "amplitude_dn",
+        &spec.amplitudes_dn,
+        |v| v > 0.0 && v.is_finite(),
+        "must be > 0",
+    )?;
+    check(
+        "fwhm_px",
+        &spec.fwhms_px,
+        |v| v >= 1.0 && v.is_finite(),
+        "must be ≥ 1 px",
+    )?;
+    check(
+        "trail_px",
+        &spec.trails_px,
+        |v| v >= 0.0 && v.is_finite(),
+        "must be ≥ 0",
+    )?;
+    check(
+        "separation_px",
+        &spec.separations_px,
+        |v| v >= 0.0 && v.is_finite(),
+        "must be ≥ 0",
+    )?;
+    check(
+        "contrast_mag",
+        &spec.contrasts_mag,
+        f64::is_finite,
+        "must be finite",
+    )?;
+    check(
+        "position_angle_rad",
+        &spec.position_angles_rad,
+        f64::is_finite,
+        "must be finite",
+    )?;
     // Grid points in a fixed order; singles are keyed by (amplitude, FWHM, trail).
     let mut singles = Vec::new();
     let mut binaries = Vec::new();

@@ -237,6 +237,18 @@ fn baseline_and_sensitivity_from_the_cli() {
         "one row per hit fraction"
     );
 
+    let (ok, _, err) = binast(&[
+        "simulate",
+        "sensitivity",
+        "--baselines",
+        bl.to_str().unwrap(),
+        "--out",
+        sens.to_str().unwrap(),
+        "--separation-px",
+        "-1",
+    ]);
+    assert!(!ok && err.contains("separation_px"), "{err}");
+
     // Bad input: a missing baselines file and an impossible iteration count are clear errors.
     let (ok, _, err) = binast(&[
         "simulate",
