@@ -47,16 +47,6 @@ pub fn residual_angle(theta: f64, motion: f64) -> f64 {
     wrap_half_pi(theta - motion)
 }
 
-/// Degrees → radians (for CLI and report edges only).
-pub fn deg_to_rad(d: f64) -> f64 {
-    d.to_radians()
-}
-
-/// Radians → degrees (for CLI and report edges only).
-pub fn rad_to_deg(r: f64) -> f64 {
-    r.to_degrees()
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
