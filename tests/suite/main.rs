@@ -10,4 +10,5 @@ mod layering;
 mod moments;
 mod paper;
 mod real_data;
+mod sextractor;
 mod util;
