@@ -48,8 +48,10 @@ fn windowed_centroids_and_orientation_follow_sextractor() {
             .split_whitespace()
             .map(|t| t.parse().unwrap())
             .collect();
+        // Columns (0-based): XWIN 3, YWIN 4, X2 5, Y2 6, XY 7, FLUX_AUTO 15, FLUX_RADIUS at
+        // fractions 0.1/0.5/0.6 in 17–19, FLAGS 20.
         let (xwin, ywin, x2, y2, xy, flux_auto, r_half, flags) =
-            (v[3], v[4], v[5], v[6], v[7], v[15], v[18], v[20]); // FLUX_RADIUS at 0.1, 0.5, 0.6: [17..20]
+            (v[3], v[4], v[5], v[6], v[7], v[15], v[18], v[20]);
         if flags != 0.0 || flux_auto < 3000.0 || r_half <= 0.5 {
             continue;
         }
