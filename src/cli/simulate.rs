@@ -7,7 +7,9 @@ use binast::core::config::MomentParams;
 use binast::core::{Config, Survey};
 use binast::kernels::noise::NoiseModel;
 use binast::kernels::psf::Companion;
-use binast::sim::sensitivity::{SensitivitySpec, run as run_sensitivity, write};
+use binast::sim::sensitivity::{
+    SensitivitySpec, completeness_grid, false_positive_by_trail, run as run_sensitivity, write,
+};
 use binast::sim::stamp::{StampSpec, summarise};
 use binast::table::baselines;
 use clap::{Args, Subcommand, ValueEnum};
@@ -271,37 +273,22 @@ fn sensitivity(a: SensitivityArgs) -> anyhow::Result<()> {
                     print!("{t:>7}");
                 }
                 println!();
-                for &s in &spec.separations_px {
+                let grid = completeness_grid(
+                    &rows,
+                    (amp, fwhm, dm, f0),
+                    &spec.separations_px,
+                    &spec.trails_px,
+                );
+                for (s, row) in spec.separations_px.iter().zip(grid) {
                     print!("{s:>8}");
-                    for &t in &spec.trails_px {
-                        let sel: Vec<f64> = rows
-                            .iter()
-                            .filter(|r| {
-                                r.amplitude_dn == amp
-                                    && r.fwhm_px == fwhm
-                                    && r.contrast_mag == dm
-                                    && r.separation_px == s
-                                    && r.trail_px == t
-                                    && r.bin_fraction == f0
-                            })
-                            .map(|r| r.completeness)
-                            .collect();
-                        print!("{:>7.2}", sel.iter().sum::<f64>() / sel.len().max(1) as f64);
+                    for c in row {
+                        print!("{c:>7.2}");
                     }
                     println!();
                 }
             }
             print!("{:>8}", "FPR");
-            for &t in &spec.trails_px {
-                let fp = rows
-                    .iter()
-                    .find(|r| {
-                        r.amplitude_dn == amp
-                            && r.fwhm_px == fwhm
-                            && r.trail_px == t
-                            && r.bin_fraction == f0
-                    })
-                    .map_or(f64::NAN, |r| r.false_positive_rate);
+            for fp in false_positive_by_trail(&rows, (amp, fwhm, f0), &spec.trails_px) {
                 print!("{fp:>7.3}");
             }
             println!("   (false-positive rate of single asteroids)");

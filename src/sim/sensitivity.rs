@@ -286,6 +286,63 @@ pub fn run(
     Ok(rows)
 }
 
+/// Completeness at `bin_fraction` for one (amplitude, FWHM, contrast), averaged over the
+/// position angles of the grid: `grid[i][j]` for `separations[i]` and `trails[j]` (NaN where
+/// the grid has no row).
+pub fn completeness_grid(
+    rows: &[SensitivityRow],
+    (amplitude_dn, fwhm_px, contrast_mag, bin_fraction): (f64, f64, f64, f64),
+    separations: &[f64],
+    trails: &[f64],
+) -> Vec<Vec<f64>> {
+    separations
+        .iter()
+        .map(|&s| {
+            trails
+                .iter()
+                .map(|&t| {
+                    let sel: Vec<f64> = rows
+                        .iter()
+                        .filter(|r| {
+                            (r.amplitude_dn, r.fwhm_px, r.contrast_mag, r.bin_fraction)
+                                == (amplitude_dn, fwhm_px, contrast_mag, bin_fraction)
+                                && r.separation_px == s
+                                && r.trail_px == t
+                        })
+                        .map(|r| r.completeness)
+                        .collect();
+                    if sel.is_empty() {
+                        f64::NAN
+                    } else {
+                        sel.iter().sum::<f64>() / sel.len() as f64
+                    }
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// False-positive rate at `bin_fraction` for one (amplitude, FWHM), per trail of `trails`
+/// (NaN where the grid has no row).
+pub fn false_positive_by_trail(
+    rows: &[SensitivityRow],
+    (amplitude_dn, fwhm_px, bin_fraction): (f64, f64, f64),
+    trails: &[f64],
+) -> Vec<f64> {
+    trails
+        .iter()
+        .map(|&t| {
+            rows.iter()
+                .find(|r| {
+                    (r.amplitude_dn, r.fwhm_px, r.bin_fraction)
+                        == (amplitude_dn, fwhm_px, bin_fraction)
+                        && r.trail_px == t
+                })
+                .map_or(f64::NAN, |r| r.false_positive_rate)
+        })
+        .collect()
+}
+
 /// The `sensitivity` table's schema (one row per grid point and hit fraction).
 pub fn schema() -> SchemaRef {
     use DataType::*;

@@ -210,13 +210,18 @@ fn baseline_and_sensitivity_from_the_cli() {
     assert_eq!((run.survey.as_str(), run.seed), ("ps1", 3));
 
     let sens = dir.join("sens.parquet");
-    let (ok, out, err) = binast(&[
-        "simulate",
-        "sensitivity",
-        "--baselines",
-        bl.to_str().unwrap(),
-        "--out",
-        sens.to_str().unwrap(),
+    let sens_cmd = |extra: &[&str]| {
+        let base = [
+            "simulate",
+            "sensitivity",
+            "--baselines",
+            bl.to_str().unwrap(),
+            "--out",
+            sens.to_str().unwrap(),
+        ];
+        binast(&[&base[..], extra].concat())
+    };
+    let (ok, out, err) = sens_cmd(&[
         "--contrast-mag",
         "1",
         "--separation-px",
@@ -237,16 +242,7 @@ fn baseline_and_sensitivity_from_the_cli() {
         "one row per hit fraction"
     );
 
-    let (ok, _, err) = binast(&[
-        "simulate",
-        "sensitivity",
-        "--baselines",
-        bl.to_str().unwrap(),
-        "--out",
-        sens.to_str().unwrap(),
-        "--separation-px",
-        "-1",
-    ]);
+    let (ok, _, err) = sens_cmd(&["--separation-px", "-1"]);
     assert!(!ok && err.contains("separation_px"), "{err}");
 
     // Bad input: a missing baselines file and an impossible iteration count are clear errors.
