@@ -29,7 +29,9 @@
 //! (see `ARCHITECTURE.md`).
 
 pub mod core;
+pub mod fits;
 pub mod kernels;
 pub mod orbit;
+pub mod pipeline;
 pub mod sim;
 pub mod table;

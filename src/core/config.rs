@@ -27,6 +27,10 @@ pub struct Config {
     pub major_axis_hits: MajorAxisHitConfig,
     /// χ² quantile bands of technique (ii) (paper §6).
     pub crosstrack_hits: CrossTrackHitConfig,
+    /// How mask images are read.
+    pub mask: MaskConfig,
+    /// Background estimation and field-star selection in real images.
+    pub detection: DetectionConfig,
 }
 
 /// Image viability (paper §3.2, the three numbered requirements).
@@ -81,6 +85,10 @@ pub struct ContaminationConfig {
     pub radius_arcsec: f64,
     /// Sources fainter than target + this many magnitudes are harmless (paper: 5).
     pub max_delta_mag: f64,
+    /// Catalogue flags (words of the `flags` column, case-insensitive) that mark a source as
+    /// the target itself or a transient, never a contaminant (paper: PS1's "known solar system
+    /// object" and "suspect object").
+    pub ignore_flags: Vec<String>,
 }
 
 impl Default for ContaminationConfig {
@@ -88,6 +96,7 @@ impl Default for ContaminationConfig {
         ContaminationConfig {
             radius_arcsec: 3.0,
             max_delta_mag: 5.0,
+            ignore_flags: vec!["sso".into(), "suspect".into()],
         }
     }
 }
@@ -178,6 +187,80 @@ impl Default for CrossTrackHitConfig {
     fn default() -> Self {
         CrossTrackHitConfig {
             chi2_quantiles: vec![0.90, 0.95, 0.99],
+        }
+    }
+}
+
+/// How mask images are interpreted (see `fits::mask`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MaskConfig {
+    /// For bit masks with `MSKNAMnn` names (PS1): the names whose bits make a pixel bad.
+    /// PS1's own composite `MASK.VALUE` (DETECTOR, FLAT, DARK, BLANK, CTE, SAT, LOW, CR,
+    /// CONV.BAD) by default; if no name resolves, every named bit is bad.
+    pub bad_bit_names: Vec<String>,
+    /// For integer-code masks (DECam DQ): codes that are *good* besides 0.
+    pub good_codes: Vec<i64>,
+}
+
+impl Default for MaskConfig {
+    fn default() -> Self {
+        MaskConfig {
+            bad_bit_names: vec!["MASK.VALUE".into()],
+            good_codes: vec![],
+        }
+    }
+}
+
+/// Background mesh and field-star selection for real images (paper §3.2, §4–5; the paper
+/// gives no numbers for these steps, so the defaults follow SExtractor's and are stated here).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DetectionConfig {
+    /// Background mesh box side, px (SExtractor BACK_SIZE 64).
+    pub back_size_px: usize,
+    /// Median filter over the mesh, boxes (SExtractor BACK_FILTERSIZE 3).
+    pub back_filter: usize,
+    /// Clipping for background statistics, σ.
+    pub clip_sigma: f64,
+    /// Lowest peak of any detection (used for isolation), in background σ.
+    pub detect_snr: f64,
+    /// Lowest peak of a field star above the background, in background σ.
+    pub star_min_snr: f64,
+    /// Lowest peak of the target above the background, in background σ; fainter targets are
+    /// rejected as not detected.
+    pub target_min_snr: f64,
+    /// A star is isolated if no other detection brighter than this fraction of its peak
+    /// lies within `isolation_fwhm` × FWHM.
+    pub isolation_peak_fraction: f64,
+    /// Isolation radius, in seeing FWHM.
+    pub isolation_fwhm: f64,
+    /// Stars closer than this to the target (in FWHM) are not used.
+    pub target_exclusion_fwhm: f64,
+    /// Stars whose half-maximum FWHM differs from the image median by more than this factor
+    /// (either way) are not point sources (galaxies, blends, cosmic rays).
+    pub fwhm_outlier_factor: f64,
+    /// At most this many qualifying stars, the nearest to the target, are measured.
+    pub max_stars: usize,
+    /// Largest image accepted, pixels (guards against corrupt headers).
+    pub max_pixels: usize,
+}
+
+impl Default for DetectionConfig {
+    fn default() -> Self {
+        DetectionConfig {
+            back_size_px: 64,
+            back_filter: 3,
+            clip_sigma: 3.0,
+            detect_snr: 5.0,
+            star_min_snr: 20.0,
+            target_min_snr: 5.0,
+            isolation_peak_fraction: 0.01,
+            isolation_fwhm: 3.0,
+            target_exclusion_fwhm: 5.0,
+            fwhm_outlier_factor: 1.5,
+            max_stars: 30,
+            max_pixels: 1 << 26,
         }
     }
 }
@@ -283,6 +366,40 @@ impl Config {
                     "must lie in (0, 1)",
                 ));
             }
+        }
+        let d = &self.detection;
+        if d.back_size_px < 8 {
+            return Err(bad("detection.back_size_px", d.back_size_px, "must be ≥ 8"));
+        }
+        if d.back_filter == 0 || d.back_filter % 2 == 0 {
+            return Err(bad("detection.back_filter", d.back_filter, "must be odd"));
+        }
+        pos("detection.clip_sigma", d.clip_sigma)?;
+        pos("detection.detect_snr", d.detect_snr)?;
+        pos("detection.star_min_snr", d.star_min_snr)?;
+        pos("detection.target_min_snr", d.target_min_snr)?;
+        unit(
+            "detection.isolation_peak_fraction",
+            d.isolation_peak_fraction,
+        )?;
+        pos("detection.isolation_fwhm", d.isolation_fwhm)?;
+        pos("detection.target_exclusion_fwhm", d.target_exclusion_fwhm)?;
+        if !(d.fwhm_outlier_factor > 1.0) {
+            return Err(bad(
+                "detection.fwhm_outlier_factor",
+                d.fwhm_outlier_factor,
+                "must be > 1",
+            ));
+        }
+        if d.max_stars < self.viability.min_field_stars {
+            return Err(bad(
+                "detection.max_stars",
+                d.max_stars,
+                "must be ≥ viability.min_field_stars",
+            ));
+        }
+        if d.max_pixels == 0 {
+            return Err(bad("detection.max_pixels", 0, "must be ≥ 1"));
         }
         if q.windows(2).any(|w| w[0] >= w[1]) {
             return Err(bad(

@@ -5,8 +5,10 @@
 //! layer used is `core`. Accumulation is in f64. Measurement failures are flags or typed
 //! [`KernelError`]s, never panics (a test in `tests/suite/layering.rs` enforces the layering).
 
+pub mod background;
 pub mod baseline;
 pub mod crosstrack;
+pub mod detect;
 pub mod fwhm;
 pub mod hexbin;
 pub mod moments;

@@ -5,7 +5,9 @@
 //! the schema carries `binast.table` (the table's name) and `binast.version`.
 
 pub mod baselines;
+pub mod columns;
 pub mod io;
+pub mod measurements;
 
 pub use io::{TableError, read_parquet, write_parquet_atomic};
 

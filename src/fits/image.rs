@@ -1,0 +1,228 @@
+//! Reading one image HDU into an `ndarray` of f64 with BSCALE/BZERO applied and undefined
+//! pixels (integer `BLANK`, float NaN) as NaN, plus its [`Header`].
+
+use std::path::{Path, PathBuf};
+
+use fitsio::FitsFile;
+use fitsio::hdu::{FitsHdu, HduInfo};
+use ndarray::Array2;
+
+use super::FitsError;
+use super::header::{Header, read_header};
+
+/// Which HDU of a file holds the image.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum HduSelector {
+    /// The primary HDU if it holds a 2-D image, else the first image extension that does
+    /// (DECam and other multi-extension files keep an empty primary).
+    Auto,
+    /// By 0-based index (0 = primary).
+    Index(usize),
+    /// By `EXTNAME`.
+    Name(String),
+}
+
+impl HduSelector {
+    /// Parses a manifest's `hdu` cell: empty → auto, digits → index, anything else → EXTNAME.
+    pub fn parse(text: &str) -> HduSelector {
+        let t = text.trim();
+        if t.is_empty() {
+            HduSelector::Auto
+        } else if let Ok(i) = t.parse::<usize>() {
+            HduSelector::Index(i)
+        } else {
+            HduSelector::Name(t.to_string())
+        }
+    }
+}
+
+impl std::fmt::Display for HduSelector {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            HduSelector::Auto => write!(f, "auto"),
+            HduSelector::Index(i) => write!(f, "{i}"),
+            HduSelector::Name(n) => write!(f, "{n}"),
+        }
+    }
+}
+
+/// A 2-D image read from a FITS file.
+#[derive(Debug, Clone)]
+pub struct FitsImage {
+    /// Pixel values, rows = y (FITS axis 2), columns = x (axis 1); undefined pixels are NaN.
+    pub data: Array2<f64>,
+    /// The HDU's header values.
+    pub header: Header,
+    /// 0-based index of the HDU read.
+    pub hdu_index: usize,
+    /// The file read.
+    pub path: PathBuf,
+}
+
+/// Reads one image HDU. `max_pixels` bounds the declared size so that a corrupt or hostile
+/// header cannot make the reader allocate without limit; for uncompressed files the declared
+/// data must also fit in the file.
+///
+/// Errors: [`FitsError::Missing`], [`FitsError::Unreadable`] (not FITS, truncated, cfitsio
+/// failure), [`FitsError::BadHdu`] (no such HDU, a table, no 2-D image anywhere),
+/// [`FitsError::BadShape`] (NAXIS ≠ 2, an empty axis, too large).
+pub fn read_image(
+    path: &Path,
+    hdu: &HduSelector,
+    max_pixels: usize,
+) -> Result<FitsImage, FitsError> {
+    let meta = std::fs::metadata(path).map_err(|_| FitsError::Missing {
+        path: path.to_path_buf(),
+    })?;
+    if !meta.is_file() {
+        return Err(FitsError::Unreadable {
+            path: path.to_path_buf(),
+            reason: "not a regular file".into(),
+        });
+    }
+    let unreadable = |e: fitsio::errors::Error| FitsError::Unreadable {
+        path: path.to_path_buf(),
+        reason: e.to_string(),
+    };
+    let (mut f, index, h, shape, header) = open_hdu(path, hdu)?;
+    let bad_shape = |reason: String| FitsError::BadShape {
+        path: path.to_path_buf(),
+        reason,
+    };
+    let dims: Vec<usize> = shape.iter().copied().filter(|&n| n != 1).collect();
+    if shape.len() < 2 || dims.len() > 2 {
+        return Err(bad_shape(format!(
+            "image has NAXIS = {} with axes {:?}; a 2-D image is needed",
+            shape.len(),
+            shape
+        )));
+    }
+    let (ny, nx) = (shape[shape.len() - 2], shape[shape.len() - 1]);
+    if ny == 0 || nx == 0 || shape.contains(&0) {
+        return Err(bad_shape(format!("empty axis in {shape:?}")));
+    }
+    let n = ny.checked_mul(nx).unwrap_or(usize::MAX);
+    if n > max_pixels {
+        return Err(bad_shape(format!(
+            "{nx}×{ny} = {n} pixels exceeds the limit of {max_pixels}"
+        )));
+    }
+    let compressed = {
+        let p = path.to_string_lossy().to_ascii_lowercase();
+        p.ends_with(".gz") || p.ends_with(".fz") || p.ends_with(".z")
+    };
+    let bitpix = header.real("BITPIX").unwrap_or(-64.0).abs() as u64;
+    if !compressed && index == 0 && (n as u64) * (bitpix / 8) + 2880 > meta.len() {
+        return Err(FitsError::Unreadable {
+            path: path.to_path_buf(),
+            reason: format!(
+                "truncated: header declares {nx}×{ny} pixels of {bitpix} bits but the file holds {} bytes",
+                meta.len()
+            ),
+        });
+    }
+    let values: Vec<f64> = h.read_image(&mut f).map_err(unreadable)?;
+    if values.len() != n {
+        return Err(bad_shape(format!("read {} of {n} pixels", values.len())));
+    }
+    let mut data =
+        Array2::from_shape_vec((ny, nx), values).map_err(|e| bad_shape(e.to_string()))?;
+    // Integer images mark undefined pixels with BLANK (before scaling); cfitsio has applied
+    // BSCALE/BZERO, so compare against the scaled value (exact for 8–32-bit integers).
+    if header
+        .text("BITPIX")
+        .and_then(|b| b.parse::<i64>().ok())
+        .is_some_and(|b| b > 0)
+    {
+        if let Some(blank) = header.real("BLANK") {
+            let scaled =
+                header.real("BZERO").unwrap_or(0.0) + header.real("BSCALE").unwrap_or(1.0) * blank;
+            data.mapv_inplace(|v| if v == scaled { f64::NAN } else { v });
+        }
+    }
+    Ok(FitsImage {
+        data,
+        header,
+        hdu_index: index,
+        path: path.to_path_buf(),
+    })
+}
+
+/// The header and shape of an image HDU, without reading its pixels.
+pub fn read_header_only(
+    path: &Path,
+    hdu: &HduSelector,
+) -> Result<(Header, Vec<usize>, usize), FitsError> {
+    if !path.is_file() {
+        return Err(FitsError::Missing {
+            path: path.to_path_buf(),
+        });
+    }
+    let (_, index, _, shape, header) = open_hdu(path, hdu)?;
+    Ok((header, shape, index))
+}
+
+type Opened = (FitsFile, usize, FitsHdu, Vec<usize>, Header);
+
+fn open_hdu(path: &Path, hdu: &HduSelector) -> Result<Opened, FitsError> {
+    let mut f = FitsFile::open(path).map_err(|e| FitsError::Unreadable {
+        path: path.to_path_buf(),
+        reason: e.to_string(),
+    })?;
+    let (index, h) = select_hdu(&mut f, path, hdu)?;
+    let shape = match &h.info {
+        HduInfo::ImageInfo { shape, .. } => shape.clone(),
+        _ => Vec::new(),
+    };
+    let header = read_header(&mut f, &h);
+    Ok((f, index, h, shape, header))
+}
+
+fn select_hdu(
+    f: &mut FitsFile,
+    path: &Path,
+    sel: &HduSelector,
+) -> Result<(usize, FitsHdu), FitsError> {
+    let bad = |reason: String| FitsError::BadHdu {
+        path: path.to_path_buf(),
+        hdu: sel.to_string(),
+        reason,
+    };
+    let is_image = |h: &FitsHdu| match &h.info {
+        HduInfo::ImageInfo { shape, .. } => Some(shape.iter().filter(|&&n| n > 1).count()),
+        _ => None,
+    };
+    match sel {
+        HduSelector::Index(i) => {
+            let h = f.hdu(*i).map_err(|e| bad(e.to_string()))?;
+            is_image(&h).ok_or_else(|| bad("not an image HDU".into()))?;
+            Ok((*i, h))
+        }
+        HduSelector::Name(name) => {
+            let n = f.num_hdus().map_err(|e| bad(e.to_string()))?;
+            for i in 0..n {
+                let h = f.hdu(i).map_err(|e| bad(e.to_string()))?;
+                let extname = h.read_key::<String>(f, "EXTNAME").unwrap_or_default();
+                if extname.trim().eq_ignore_ascii_case(name) {
+                    is_image(&h).ok_or_else(|| bad("not an image HDU".into()))?;
+                    return Ok((i, h));
+                }
+            }
+            Err(bad(format!("no HDU has EXTNAME = {name} ({n} HDUs)")))
+        }
+        HduSelector::Auto => {
+            let n = f.num_hdus().map_err(|e| bad(e.to_string()))?;
+            let mut first_image = None;
+            for i in 0..n {
+                let h = f.hdu(i).map_err(|e| bad(e.to_string()))?;
+                match is_image(&h) {
+                    Some(d) if d >= 2 => return Ok((i, h)),
+                    Some(_) if first_image.is_none() => first_image = Some((i, h)),
+                    _ => {}
+                }
+            }
+            // No 2-D image: hand back the first image HDU so the shape check explains why.
+            first_image.ok_or_else(|| bad(format!("no image HDU among {n}")))
+        }
+    }
+}

@@ -1,0 +1,330 @@
+//! Sky background and its noise, SExtractor style (Bertin & Arnouts 1996, §3.1; as in SEP's
+//! `sep.Background`): statistics in a mesh of `box × box` pixel cells, a median filter over
+//! the mesh, and bilinear interpolation between cell centres.
+//!
+//! In each cell, unmasked finite pixels are σ-clipped about the median: the mean and standard
+//! deviation are iterated on pixels within `clip`·σ of the median (σ starting from
+//! 1.4826 × MAD) until the kept set stops changing (at most 8 passes). The cell's level is
+//! SExtractor's mode estimate `2.5·median − 1.5·mean` when the clipped distribution is nearly
+//! symmetric (|mean − median| < 0.3σ) and the median otherwise (crowded cells). Cells with
+//! fewer than half their pixels usable take the median of the usable cells' values.
+//!
+//! Units are those of the image (DN); σ is per pixel.
+
+use ndarray::{Array2, ArrayView2};
+
+use super::KernelError;
+
+/// A background model.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Background {
+    /// Level per mesh cell (after the median filter), rows × columns of cells.
+    pub mesh_level: Array2<f64>,
+    /// Clipped σ per mesh cell (after the median filter).
+    pub mesh_rms: Array2<f64>,
+    /// Cell side, px.
+    pub box_px: usize,
+    /// Median of the cell levels.
+    pub global_level: f64,
+    /// Median of the cell σ: the image's background noise per pixel.
+    pub global_rms: f64,
+}
+
+/// Median of a slice (reorders it); NaN for an empty slice.
+fn median_mut(v: &mut [f64]) -> f64 {
+    let n = v.len();
+    if n == 0 {
+        return f64::NAN;
+    }
+    let (lo, mid, _) = v.select_nth_unstable_by(n / 2, f64::total_cmp);
+    let hi = *mid;
+    if n % 2 == 1 {
+        hi
+    } else {
+        0.5 * (lo.iter().copied().fold(f64::NEG_INFINITY, f64::max) + hi)
+    }
+}
+
+/// σ-clipped (level, σ) of `v` (see the module docs); `None` for fewer than 3 values.
+pub fn clipped_stats(v: &mut Vec<f64>, clip: f64) -> Option<(f64, f64)> {
+    if v.len() < 3 {
+        return None;
+    }
+    let med = median_mut(v);
+    let mut dev: Vec<f64> = v.iter().map(|x| (x - med).abs()).collect();
+    let mut sigma = 1.4826 * median_mut(&mut dev);
+    let mut centre = med;
+    let mut kept = v.len();
+    let (mut mean, mut std) = (med, sigma);
+    for _ in 0..8 {
+        let lim = clip * sigma.max(f64::MIN_POSITIVE);
+        let (mut n, mut s, mut s2) = (0usize, 0.0, 0.0);
+        for &x in v.iter() {
+            let d = x - centre;
+            if d.abs() <= lim {
+                n += 1;
+                s += d;
+                s2 += d * d;
+            }
+        }
+        if n < 3 {
+            break;
+        }
+        let m = s / n as f64;
+        mean = centre + m;
+        std = (s2 / n as f64 - m * m).max(0.0).sqrt();
+        let done = n == kept;
+        kept = n;
+        sigma = std;
+        if done || sigma == 0.0 {
+            break;
+        }
+        centre = med;
+    }
+    // Median of the kept set, for the mode estimate.
+    let lim = clip * sigma.max(f64::MIN_POSITIVE);
+    v.retain(|x| (x - med).abs() <= lim);
+    let kmed = if v.is_empty() { med } else { median_mut(v) };
+    let level = if std > 0.0 && (mean - kmed).abs() < 0.3 * std {
+        2.5 * kmed - 1.5 * mean
+    } else {
+        kmed
+    };
+    Some((level, std))
+}
+
+/// Median filter of size `k` (odd) over a small 2-D mesh, NaN-aware, edges truncated.
+fn median_filter(m: &Array2<f64>, k: usize) -> Array2<f64> {
+    if k <= 1 {
+        return m.clone();
+    }
+    let (ny, nx) = m.dim();
+    let h = (k / 2) as isize;
+    let mut out = m.clone();
+    let mut buf = Vec::with_capacity(k * k);
+    for i in 0..ny as isize {
+        for j in 0..nx as isize {
+            buf.clear();
+            for a in (i - h).max(0)..=(i + h).min(ny as isize - 1) {
+                for b in (j - h).max(0)..=(j + h).min(nx as isize - 1) {
+                    let v = m[[a as usize, b as usize]];
+                    if v.is_finite() {
+                        buf.push(v);
+                    }
+                }
+            }
+            out[[i as usize, j as usize]] = median_mut(&mut buf);
+        }
+    }
+    out
+}
+
+/// Estimates the background of `image`, ignoring pixels where `bad` is true or the value is
+/// not finite (see the module docs).
+///
+/// Errors: `box_px` < 4, a mask of another shape, or no usable pixel in the image
+/// ([`KernelError::NonFinitePixels`]).
+pub fn estimate_background(
+    image: ArrayView2<f64>,
+    bad: ArrayView2<bool>,
+    box_px: usize,
+    filter: usize,
+    clip: f64,
+) -> Result<Background, KernelError> {
+    if box_px < 4 {
+        return Err(KernelError::InvalidParameter {
+            name: "box_px",
+            value: box_px as f64,
+            reason: "must be ≥ 4",
+        });
+    }
+    if bad.dim() != image.dim() {
+        return Err(KernelError::ShapeMismatch {
+            what: "mask",
+            expected: image.dim(),
+            got: bad.dim(),
+        });
+    }
+    let (ny, nx) = image.dim();
+    let (my, mx) = (ny.div_ceil(box_px), nx.div_ceil(box_px));
+    let mut level = Array2::from_elem((my, mx), f64::NAN);
+    let mut rms = Array2::from_elem((my, mx), f64::NAN);
+    let mut buf = Vec::with_capacity(box_px * box_px);
+    for ci in 0..my {
+        for cj in 0..mx {
+            buf.clear();
+            let (y0, y1) = (ci * box_px, ((ci + 1) * box_px).min(ny));
+            let (x0, x1) = (cj * box_px, ((cj + 1) * box_px).min(nx));
+            for y in y0..y1 {
+                for x in x0..x1 {
+                    let v = image[[y, x]];
+                    if v.is_finite() && !bad[[y, x]] {
+                        buf.push(v);
+                    }
+                }
+            }
+            let area = (y1 - y0) * (x1 - x0);
+            if buf.len() * 2 < area {
+                continue;
+            }
+            if let Some((l, s)) = clipped_stats(&mut buf, clip) {
+                level[[ci, cj]] = l;
+                rms[[ci, cj]] = s;
+            }
+        }
+    }
+    let finite =
+        |m: &Array2<f64>| -> Vec<f64> { m.iter().copied().filter(|v| v.is_finite()).collect() };
+    let mut lv = finite(&level);
+    if lv.is_empty() {
+        return Err(KernelError::NonFinitePixels { count: ny * nx });
+    }
+    let fill_level = median_mut(&mut lv);
+    let fill_rms = median_mut(&mut finite(&rms));
+    level.mapv_inplace(|v| if v.is_finite() { v } else { fill_level });
+    rms.mapv_inplace(|v| if v.is_finite() { v } else { fill_rms });
+    let level = median_filter(&level, filter);
+    let rms = median_filter(&rms, filter);
+    let global_level = median_mut(&mut finite(&level));
+    let global_rms = median_mut(&mut finite(&rms));
+    Ok(Background {
+        mesh_level: level,
+        mesh_rms: rms,
+        box_px,
+        global_level,
+        global_rms,
+    })
+}
+
+impl Background {
+    /// Interpolated level at pixel (x, y): bilinear between cell centres, constant beyond
+    /// the outermost centres.
+    pub fn level_at(&self, x: f64, y: f64) -> f64 {
+        let (my, mx) = self.mesh_level.dim();
+        let b = self.box_px as f64;
+        let coord = |p: f64, n: usize| -> (usize, usize, f64) {
+            let c = (p + 0.5) / b - 0.5;
+            if n == 1 || c <= 0.0 {
+                return (0, 0, 0.0);
+            }
+            let hi = (n - 1) as f64;
+            if c >= hi {
+                return (n - 1, n - 1, 0.0);
+            }
+            let i = c.floor() as usize;
+            (i, i + 1, c - i as f64)
+        };
+        let (i0, i1, fy) = coord(y, my);
+        let (j0, j1, fx) = coord(x, mx);
+        let m = &self.mesh_level;
+        let top = m[[i0, j0]] * (1.0 - fx) + m[[i0, j1]] * fx;
+        let bot = m[[i1, j0]] * (1.0 - fx) + m[[i1, j1]] * fx;
+        top * (1.0 - fy) + bot * fy
+    }
+
+    /// Subtracts the interpolated background from `image` in place.
+    pub fn subtract_from(&self, image: &mut Array2<f64>) {
+        let b = self.box_px;
+        let (ny, nx) = image.dim();
+        let (my, mx) = self.mesh_level.dim();
+        // Row by row: interpolate the mesh to this row once, then along x.
+        let mut row_mesh = vec![0.0; mx];
+        for y in 0..ny {
+            let c = (y as f64 + 0.5) / b as f64 - 0.5;
+            let (i0, i1, fy) = if my == 1 || c <= 0.0 {
+                (0, 0, 0.0)
+            } else if c >= (my - 1) as f64 {
+                (my - 1, my - 1, 0.0)
+            } else {
+                let i = c.floor() as usize;
+                (i, i + 1, c - i as f64)
+            };
+            for (j, r) in row_mesh.iter_mut().enumerate() {
+                *r = self.mesh_level[[i0, j]] * (1.0 - fy) + self.mesh_level[[i1, j]] * fy;
+            }
+            let mut row = image.row_mut(y);
+            for x in 0..nx {
+                let c = (x as f64 + 0.5) / b as f64 - 0.5;
+                let v = if mx == 1 || c <= 0.0 {
+                    row_mesh[0]
+                } else if c >= (mx - 1) as f64 {
+                    row_mesh[mx - 1]
+                } else {
+                    let j = c.floor() as usize;
+                    let f = c - j as f64;
+                    row_mesh[j] * (1.0 - f) + row_mesh[j + 1] * f
+                };
+                row[x] -= v;
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, Normal};
+
+    #[test]
+    fn gaussian_noise_gives_its_mean_and_sigma() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        let n = Normal::new(1000.0, 20.0).unwrap();
+        let img = Array2::from_shape_fn((256, 200), |_| n.sample(&mut rng));
+        let bad = Array2::from_elem((256, 200), false);
+        let bg = estimate_background(img.view(), bad.view(), 64, 3, 3.0).unwrap();
+        assert_eq!(bg.mesh_level.dim(), (4, 4));
+        assert!(
+            (bg.global_level - 1000.0).abs() < 1.0,
+            "{}",
+            bg.global_level
+        );
+        // 3σ clipping of a Gaussian keeps 99.73 %, whose σ is 0.9866 of the true one.
+        assert!(
+            (bg.global_rms / 20.0 - 0.9866).abs() < 0.02,
+            "{}",
+            bg.global_rms
+        );
+    }
+
+    #[test]
+    fn a_gradient_is_followed_and_stars_are_clipped() {
+        let img = Array2::from_shape_fn((128, 256), |(y, x)| {
+            let star = if (x % 32 == 5) && (y % 32 == 7) {
+                5e4
+            } else {
+                0.0
+            };
+            100.0 + 0.5 * x as f64 + 0.01 * ((x * 7 + y * 13) % 17) as f64 + star
+        });
+        let bad = Array2::from_elem(img.dim(), false);
+        let bg = estimate_background(img.view(), bad.view(), 32, 1, 3.0).unwrap();
+        for &(x, y) in &[(48.0, 48.0), (100.0, 70.0), (200.0, 20.0)] {
+            let want = 100.0 + 0.5 * x;
+            assert!(
+                (bg.level_at(x, y) - want).abs() < 1.0,
+                "{x} {y} {}",
+                bg.level_at(x, y)
+            );
+        }
+        let mut sub = img.clone();
+        bg.subtract_from(&mut sub);
+        assert!((sub[[70, 100]] - (img[[70, 100]] - bg.level_at(100.0, 70.0))).abs() < 1e-9);
+    }
+
+    #[test]
+    fn masked_and_nan_pixels_are_ignored() {
+        let mut img = Array2::from_elem((64, 64), 50.0);
+        let mut bad = Array2::from_elem((64, 64), false);
+        for i in 0..64 {
+            img[[i, 3]] = 1e6;
+            bad[[i, 3]] = true;
+            img[[i, 9]] = f64::NAN;
+        }
+        let bg = estimate_background(img.view(), bad.view(), 16, 3, 3.0).unwrap();
+        assert!((bg.global_level - 50.0).abs() < 1e-9);
+        let all_nan = Array2::from_elem((8, 8), f64::NAN);
+        let none = Array2::from_elem((8, 8), false);
+        assert!(estimate_background(all_nan.view(), none.view(), 8, 1, 3.0).is_err());
+    }
+}

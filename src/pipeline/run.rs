@@ -1,0 +1,328 @@
+//! Running the measurement over a manifest: shards, chunks, parallel images, streaming and
+//! atomic writes, and resumption.
+//!
+//! Layout of an output folder (Hive-style partitions, so DataFusion, DuckDB, pandas and
+//! polars read each table folder as one table):
+//!
+//! ```text
+//! OUT/images/shard=I/part-CCCCCC.parquet      one part per chunk of manifest rows
+//! OUT/stars/shard=I/part-CCCCCC.parquet
+//! OUT/major_axis/shard=I/part-CCCCCC.parquet
+//! OUT/crosstrack/shard=I/part-CCCCCC.parquet
+//! OUT/_runs/shard=I-of-N.json                 what produced the shard (checked on --resume)
+//! ```
+//!
+//! Shard `I` of `N` holds the manifest rows with `row % N == I`. They are processed in chunks
+//! of `chunk_rows`; within a chunk images are measured in parallel and the results kept in
+//! manifest order, so the tables do not depend on the thread count. Each part file is written
+//! to a temporary name and renamed; the `images` part is written last, so a chunk whose
+//! `images` part exists is complete, and `--resume` skips exactly those chunks. Memory is
+//! bounded by one chunk's results whatever the manifest's length.
+
+use std::collections::BTreeMap;
+use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::path::{Path, PathBuf};
+
+use datafusion::arrow::array::{Array, StringArray};
+use rayon::prelude::*;
+
+use super::catalog::Catalog;
+use super::manifest::Manifest;
+use super::measure::{Context, ImageResult, measure_image, rejected_row};
+use crate::core::Config;
+use crate::kernels::baseline::BaselineMap;
+use crate::table::measurements::{self, ImageRow};
+use crate::table::{TableError, read_parquet, write_parquet_atomic};
+
+/// The four measurement tables, in the order their parts are written (images last).
+pub const TABLES: [&str; 4] = ["stars", "major_axis", "crosstrack", "images"];
+
+/// Options of one run.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    /// Output folder.
+    pub out: PathBuf,
+    /// This shard's index and the number of shards.
+    pub shard: (usize, usize),
+    /// Continue an interrupted run (skip complete chunks).
+    pub resume: bool,
+    /// Manifest rows per chunk (per part file).
+    pub chunk_rows: usize,
+    /// Permit absolute manifest paths and `..`.
+    pub allow_outside_paths: bool,
+}
+
+/// What a run did.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RunSummary {
+    /// Manifest rows in this shard.
+    pub rows: usize,
+    /// Rows measured in this run.
+    pub measured: usize,
+    /// Rows found complete from an earlier run.
+    pub resumed: usize,
+    /// `images.status` counts over the whole shard.
+    pub status: BTreeMap<String, usize>,
+    /// Rows written per table in this run.
+    pub written: BTreeMap<String, usize>,
+}
+
+/// Why a run could not proceed (per-image problems are rejections, not errors).
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// The output folder holds a run this one must not overwrite or cannot resume.
+    #[error("{path}: {reason}")]
+    Output {
+        /// The file or folder.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
+    /// Writing a table failed (disk full, permissions).
+    #[error(transparent)]
+    Table(#[from] TableError),
+    /// Bad options.
+    #[error("{0}")]
+    Options(String),
+}
+
+/// Fingerprint of everything that determines a shard's output, stored in `_runs/`.
+fn fingerprint(manifest: &Manifest, cfg: &Config, extra: &str, opts: &RunOptions) -> String {
+    let bytes = std::fs::read(&manifest.path).unwrap_or_default();
+    // FNV-1a: a content hash to notice a changed manifest, not a security measure.
+    let mut h: u64 = 0xcbf29ce484222325;
+    for b in bytes {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x100000001b3);
+    }
+    serde_json::json!({
+        "binast": env!("CARGO_PKG_VERSION"),
+        "manifest_fnv1a": format!("{h:016x}"),
+        "manifest_rows": manifest.rows.len(),
+        "shard": opts.shard.0,
+        "shards": opts.shard.1,
+        "chunk_rows": opts.chunk_rows,
+        "inputs": extra,
+        "config": cfg.to_toml_string(),
+    })
+    .to_string()
+}
+
+fn part_path(out: &Path, table: &str, shard: usize, chunk: usize) -> PathBuf {
+    out.join(table)
+        .join(format!("shard={shard}"))
+        .join(format!("part-{chunk:06}.parquet"))
+}
+
+/// Reads the `status` column of a complete chunk's `images` part.
+fn statuses(path: &Path) -> Result<Vec<String>, TableError> {
+    let (_, batches) = read_parquet(path)?;
+    let mut out = Vec::new();
+    for b in batches {
+        let col = b
+            .column_by_name("status")
+            .and_then(|c| c.as_any().downcast_ref::<StringArray>().cloned())
+            .ok_or_else(|| TableError::Schema {
+                path: path.to_path_buf(),
+                reason: "no status column".into(),
+            })?;
+        out.extend((0..col.len()).map(|i| col.value(i).to_string()));
+    }
+    Ok(out)
+}
+
+/// Measures the shard's rows of `manifest` into `opts.out`. `extra_inputs` describes the
+/// catalogue and baselines (paths, sizes) for the run record; `on_image` is called after each
+/// image (from worker threads).
+pub fn run(
+    manifest: &Manifest,
+    cfg: &Config,
+    catalog: Option<&Catalog>,
+    baselines: Option<&[BaselineMap]>,
+    extra_inputs: &str,
+    opts: &RunOptions,
+    on_image: &(dyn Fn(&ImageRow) + Sync),
+) -> Result<RunSummary, RunError> {
+    let (shard, n) = opts.shard;
+    if n == 0 || shard >= n {
+        return Err(RunError::Options(format!(
+            "shard {shard}/{n}: need 0 ≤ i < n"
+        )));
+    }
+    if opts.chunk_rows == 0 {
+        return Err(RunError::Options("chunk rows must be ≥ 1".into()));
+    }
+    let io = |path: &Path, e: std::io::Error| RunError::Output {
+        path: path.to_path_buf(),
+        reason: e.to_string(),
+    };
+    let runs = opts.out.join("_runs");
+    std::fs::create_dir_all(&runs).map_err(|e| io(&runs, e))?;
+    for t in TABLES {
+        let d = opts.out.join(t).join(format!("shard={shard}"));
+        std::fs::create_dir_all(&d).map_err(|e| io(&d, e))?;
+        // Temporary files of a killed run are never complete parts; remove them.
+        if let Ok(rd) = std::fs::read_dir(&d) {
+            for e in rd.flatten() {
+                if e.file_name().to_string_lossy().starts_with('.') {
+                    let _ = std::fs::remove_file(e.path());
+                }
+            }
+        }
+    }
+    let record = runs.join(format!("shard={shard}-of-{n}.json"));
+    let fp = fingerprint(manifest, cfg, extra_inputs, opts);
+    let existing_parts = std::fs::read_dir(opts.out.join("images").join(format!("shard={shard}")))
+        .map(|rd| rd.flatten().count())
+        .unwrap_or(0);
+    match std::fs::read_to_string(&record) {
+        Ok(old) if opts.resume => {
+            if old != fp {
+                return Err(RunError::Output {
+                    path: record,
+                    reason: "the manifest, configuration, inputs or chunking differ from the run being resumed; use a new --out".into(),
+                });
+            }
+        }
+        Ok(_) => {
+            return Err(RunError::Output {
+                path: record,
+                reason: "a run already wrote this shard; pass --resume to continue it or choose another --out".into(),
+            });
+        }
+        Err(_) if existing_parts > 0 => {
+            return Err(RunError::Output {
+                path: opts.out.clone(),
+                reason: "holds measurement parts of an unknown run; choose another --out".into(),
+            });
+        }
+        Err(_) => {
+            let tmp = runs.join(format!(".shard={shard}-of-{n}.json.tmp"));
+            std::fs::write(&tmp, &fp).map_err(|e| io(&tmp, e))?;
+            std::fs::rename(&tmp, &record).map_err(|e| io(&record, e))?;
+        }
+    }
+
+    let mine: Vec<usize> = (0..manifest.rows.len())
+        .filter(|r| r % n == shard)
+        .collect();
+    let ctx = Context {
+        config: cfg,
+        manifest,
+        catalog,
+        baselines,
+        allow_outside_paths: opts.allow_outside_paths,
+    };
+    let defs = (
+        measurements::images(),
+        measurements::stars(),
+        measurements::major_axis(),
+        measurements::crosstrack(),
+    );
+    let mut summary = RunSummary {
+        rows: mine.len(),
+        ..RunSummary::default()
+    };
+    for (chunk, rows) in mine.chunks(opts.chunk_rows).enumerate() {
+        let images_part = part_path(&opts.out, "images", shard, chunk);
+        if images_part.exists() {
+            for s in statuses(&images_part)? {
+                *summary.status.entry(s).or_default() += 1;
+            }
+            summary.resumed += rows.len();
+            continue;
+        }
+        let results: Vec<ImageResult> = rows
+            .par_iter()
+            .map(|&r| {
+                let res = match &manifest.rows[r] {
+                    Ok(m) => catch_unwind(AssertUnwindSafe(|| measure_image(m, &ctx)))
+                        .unwrap_or_else(|p| internal_error(m, p)),
+                    Err(e) => rejected_row(e),
+                };
+                on_image(&res.image);
+                res
+            })
+            .collect();
+        let stars: Vec<_> = results
+            .iter()
+            .flat_map(|r| r.stars.iter().cloned())
+            .collect();
+        let major: Vec<_> = results
+            .iter()
+            .filter_map(|r| r.major_axis.clone())
+            .collect();
+        let cross: Vec<_> = results
+            .iter()
+            .filter_map(|r| r.crosstrack.clone())
+            .collect();
+        let images: Vec<_> = results.into_iter().map(|r| r.image).collect();
+        let arrow = |path: PathBuf| {
+            move |source| TableError::Arrow {
+                path: path.clone(),
+                source,
+            }
+        };
+        let p = part_path(&opts.out, "stars", shard, chunk);
+        write_parquet_atomic(
+            &p,
+            defs.1.schema(),
+            &[defs.1.batch(&stars).map_err(arrow(p.clone()))?],
+        )?;
+        let p = part_path(&opts.out, "major_axis", shard, chunk);
+        write_parquet_atomic(
+            &p,
+            defs.2.schema(),
+            &[defs.2.batch(&major).map_err(arrow(p.clone()))?],
+        )?;
+        let p = part_path(&opts.out, "crosstrack", shard, chunk);
+        write_parquet_atomic(
+            &p,
+            defs.3.schema(),
+            &[defs.3.batch(&cross).map_err(arrow(p.clone()))?],
+        )?;
+        let p = images_part;
+        write_parquet_atomic(
+            &p,
+            defs.0.schema(),
+            &[defs.0.batch(&images).map_err(arrow(p.clone()))?],
+        )?;
+        for (t, k) in [
+            ("images", images.len()),
+            ("stars", stars.len()),
+            ("major_axis", major.len()),
+            ("crosstrack", cross.len()),
+        ] {
+            *summary.written.entry(t.to_string()).or_default() += k;
+        }
+        for im in &images {
+            *summary.status.entry(im.status.clone()).or_default() += 1;
+        }
+        summary.measured += images.len();
+    }
+    Ok(summary)
+}
+
+/// The `images` row of an image whose measurement panicked (a bug, reported, not fatal).
+fn internal_error(
+    m: &super::manifest::ManifestRow,
+    p: Box<dyn std::any::Any + Send>,
+) -> ImageResult {
+    let msg = p
+        .downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| p.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "unknown panic".into());
+    ImageResult {
+        image: ImageRow {
+            row: m.row as i64,
+            image_id: m.image_id.clone(),
+            target_id: Some(m.target_id.clone()),
+            path: Some(m.image_path.clone()),
+            status: "internal_error".into(),
+            reason: Some(format!("binast bug while measuring this image: {msg}")),
+            ..ImageRow::default()
+        },
+        ..ImageResult::default()
+    }
+}
