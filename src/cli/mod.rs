@@ -3,6 +3,8 @@
 mod baseline;
 mod config_cmd;
 mod demo;
+mod manifest_cmd;
+mod measure;
 mod physics;
 mod progress;
 mod simulate;
@@ -26,6 +28,10 @@ enum Command {
     Physics(physics::PhysicsCommand),
     /// Monte Carlo baselines of solitary asteroids (technique i) → Parquet.
     Baseline(baseline::BaselineArgs),
+    /// Build a manifest from images and JPL Horizons ephemerides.
+    Manifest(manifest_cmd::ManifestArgs),
+    /// Measure every manifest image → images, stars, major_axis, crosstrack tables.
+    Measure(measure::MeasureArgs),
     /// Simulated stamps and the binary sensitivity of technique (i).
     #[command(subcommand)]
     Simulate(simulate::SimulateCommand),
@@ -40,6 +46,8 @@ pub fn run() -> anyhow::Result<()> {
         Command::Config(a) => config_cmd::run(a),
         Command::Physics(c) => physics::run(c),
         Command::Baseline(a) => baseline::run(a),
+        Command::Manifest(a) => manifest_cmd::run(a),
+        Command::Measure(a) => measure::run_cmd(a),
         Command::Simulate(c) => simulate::run(c),
         Command::Demo(a) => demo::run(a),
     }

@@ -5,5 +5,6 @@ pub mod baseline;
 pub mod paper_checks;
 pub mod sensitivity;
 pub mod stamp;
+pub mod warp;
 
 pub use stamp::{StampSpec, noisy_stamp, render_stamp};

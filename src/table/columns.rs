@@ -123,8 +123,6 @@ pub fn f64_list_type() -> DataType {
 
 /// `col!(name, kind, nullable, unit, description, |row| expr)` → a [`Column`]; `kind` is one
 /// of `f64 i64 i32 u32 bool str ts list` and `expr` gives an `Option` of the matching value.
-#[macro_export]
-#[doc(hidden)]
 macro_rules! col {
     (@dt f64) => { datafusion::arrow::datatypes::DataType::Float64 };
     (@dt i64) => { datafusion::arrow::datatypes::DataType::Int64 };
@@ -144,8 +142,9 @@ macro_rules! col {
     (@b list) => { $crate::table::columns::build::f64_lists };
     ($name:literal, $kind:ident, $nullable:literal, $unit:literal, $desc:literal, |$r:ident| $e:expr) => {
         $crate::table::columns::Column {
-            field: $crate::table::columns::def($name, $crate::col!(@dt $kind), $nullable, $unit, $desc),
-            build: |rows| ($crate::col!(@b $kind))(rows.iter().map(|$r| $e)),
+            field: $crate::table::columns::def($name, $crate::table::columns::col!(@dt $kind), $nullable, $unit, $desc),
+            build: |rows| ($crate::table::columns::col!(@b $kind))(rows.iter().map(|$r| $e)),
         }
     };
 }
+pub(crate) use col;

@@ -3,8 +3,7 @@
 //! `crosstrack` (technique ii). Rows are plain structs filled by the pipeline; the column
 //! lists below are the single source of each table's schema.
 
-use crate::col;
-use crate::table::columns::TableDef;
+use crate::table::columns::{TableDef, col};
 
 /// One row of `images`.
 #[derive(Debug, Clone, Default, PartialEq)]

@@ -156,5 +156,18 @@ fn table_uses_only_core_and_kernels() {
 
 #[test]
 fn sim_uses_no_pipeline_query_report_or_cli() {
-    assert_only("sim", &["core", "kernels", "orbit", "table", "sim"]);
+    assert_only("sim", &["core", "fits", "kernels", "orbit", "table", "sim"]);
+}
+
+#[test]
+fn fits_uses_only_core() {
+    assert_only("fits", &["core", "fits"]);
+}
+
+#[test]
+fn pipeline_uses_no_sim_query_report_or_cli() {
+    assert_only(
+        "pipeline",
+        &["core", "fits", "kernels", "orbit", "table", "pipeline"],
+    );
 }

@@ -9,6 +9,7 @@ mod horizons;
 mod layering;
 mod moments;
 mod paper;
+mod pipeline;
 mod real_data;
 mod sextractor;
 mod util;

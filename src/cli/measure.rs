@@ -1,0 +1,174 @@
+//! `binast measure`: manifest + FITS images → images, stars, major_axis, crosstrack tables.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::sync::Mutex;
+use std::time::Instant;
+
+use anyhow::Context;
+use binast::core::Config;
+use binast::pipeline::{Catalog, Manifest, RunOptions, run};
+use binast::table::baselines;
+use clap::Args;
+
+use super::progress::{bar, with_threads};
+
+#[derive(Debug, Args)]
+pub struct MeasureArgs {
+    /// Manifest (CSV or Parquet), one row per image.
+    #[arg(long)]
+    manifest: PathBuf,
+    /// Output folder for the tables (Hive-partitioned by shard).
+    #[arg(long)]
+    out: PathBuf,
+    /// Static-source catalogue (CSV: ra, dec, mag, flags) for the contamination check.
+    #[arg(long)]
+    catalog: Option<PathBuf>,
+    /// Baselines table (`binast baseline`) for technique (i) bin counts.
+    #[arg(long)]
+    baselines: Option<PathBuf>,
+    /// Configuration (TOML; defaults for anything not given).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Worker threads (0 = one per core).
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
+    /// Measure only shard I of N (rows with row % N == I), e.g. 3/16.
+    #[arg(long, default_value = "0/1", value_parser = parse_shard)]
+    shard: (usize, usize),
+    /// Continue an interrupted run in the same --out (complete chunks are kept).
+    #[arg(long)]
+    resume: bool,
+    /// Manifest rows per written part (and per resumable chunk).
+    #[arg(long, default_value_t = 256)]
+    chunk_rows: usize,
+    /// Permit absolute paths and `..` in the manifest.
+    #[arg(long)]
+    allow_outside_paths: bool,
+}
+
+fn parse_shard(s: &str) -> Result<(usize, usize), String> {
+    let (a, b) = s.split_once('/').ok_or("expected I/N, e.g. 0/4")?;
+    let p = |v: &str| v.trim().parse::<usize>().map_err(|e| format!("`{v}`: {e}"));
+    let (i, n) = (p(a)?, p(b)?);
+    if n == 0 || i >= n {
+        return Err(format!("shard {i}/{n}: need 0 ≤ I < N"));
+    }
+    Ok((i, n))
+}
+
+/// Loads a configuration file, or the defaults.
+pub fn load_config(path: Option<&PathBuf>) -> anyhow::Result<Config> {
+    match path {
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("cannot read {}", p.display()))?;
+            Ok(Config::from_toml_str(&text).with_context(|| format!("in {}", p.display()))?)
+        }
+        None => Ok(Config::default()),
+    }
+}
+
+pub fn run_cmd(a: MeasureArgs) -> anyhow::Result<()> {
+    let cfg = load_config(a.config.as_ref())?;
+    let manifest = Manifest::read(&a.manifest)?;
+    if !manifest.unknown_columns.is_empty() {
+        eprintln!(
+            "binast: note: manifest columns not used: {}",
+            manifest.unknown_columns.join(", ")
+        );
+    }
+    let bad_rows = manifest.rows.iter().filter(|r| r.is_err()).count();
+    if bad_rows > 0 {
+        eprintln!(
+            "binast: {bad_rows} manifest row(s) fail validation; each becomes a `bad_manifest_row` images row:"
+        );
+        for e in manifest
+            .rows
+            .iter()
+            .filter_map(|r| r.as_ref().err())
+            .take(10)
+        {
+            eprintln!("  {}: {e}", a.manifest.display());
+        }
+    }
+    let catalog = a
+        .catalog
+        .as_ref()
+        .map(|p| Catalog::read_csv(p))
+        .transpose()?;
+    let maps = a
+        .baselines
+        .as_ref()
+        .map(|p| baselines::read(p).map(|(m, _)| m))
+        .transpose()?;
+    let describe = |p: &Option<PathBuf>| {
+        p.as_ref().map_or("-".to_string(), |p| {
+            let len = std::fs::metadata(p).map(|m| m.len()).unwrap_or(0);
+            format!("{}:{len}", p.display())
+        })
+    };
+    let extra = format!(
+        "catalog={} baselines={}",
+        describe(&a.catalog),
+        describe(&a.baselines)
+    );
+    let opts = RunOptions {
+        out: a.out.clone(),
+        shard: a.shard,
+        resume: a.resume,
+        chunk_rows: a.chunk_rows,
+        allow_outside_paths: a.allow_outside_paths,
+    };
+    let n_shard = (0..manifest.rows.len())
+        .filter(|r| r % a.shard.1 == a.shard.0)
+        .count();
+    let pb = bar(n_shard as u64, "measuring");
+    let rejected: Mutex<BTreeMap<String, usize>> = Mutex::new(BTreeMap::new());
+    let t0 = Instant::now();
+    let summary = with_threads(a.threads, || {
+        run(
+            &manifest,
+            &cfg,
+            catalog.as_ref(),
+            maps.as_deref(),
+            &extra,
+            &opts,
+            &|row| {
+                pb.inc(1);
+                if row.status != "ok" {
+                    if let Ok(mut m) = rejected.lock() {
+                        *m.entry(row.status.clone()).or_default() += 1;
+                        let total: usize = m.values().sum();
+                        pb.set_message(format!("measuring ({total} rejected)"));
+                    }
+                }
+            },
+        )
+    })??;
+    pb.finish_and_clear();
+    let dt = t0.elapsed().as_secs_f64();
+    println!(
+        "measured {} image(s) in {dt:.1} s ({:.1} images/s){}; shard {}/{} holds {} manifest row(s)",
+        summary.measured,
+        summary.measured as f64 / dt.max(1e-9),
+        if summary.resumed > 0 {
+            format!(", {} kept from the interrupted run", summary.resumed)
+        } else {
+            String::new()
+        },
+        a.shard.0,
+        a.shard.1,
+        summary.rows
+    );
+    println!("status:");
+    for (s, k) in &summary.status {
+        println!("  {s:24} {k}");
+    }
+    println!("rows written this run:");
+    for (t, k) in &summary.written {
+        println!("  {t:24} {k}");
+    }
+    println!("tables in {}", a.out.display());
+    Ok(())
+}
