@@ -144,6 +144,17 @@ impl Header {
         keys.iter().find_map(|k| self.real(k).map(|v| (*k, v)))
     }
 
+    /// Copies each of `keys` that `self` lacks from `parent`.
+    pub fn inherit(&mut self, parent: &Header, keys: &[&str]) {
+        for k in keys {
+            if !self.contains(k) {
+                if let Some(v) = parent.values.get(*k) {
+                    self.values.insert(k.to_string(), v.clone());
+                }
+            }
+        }
+    }
+
     /// All keywords and raw values, in keyword order.
     pub fn iter(&self) -> impl Iterator<Item = (&str, &str)> {
         self.values.iter().map(|(k, v)| (k.as_str(), v.as_str()))

@@ -10,6 +10,27 @@ use ndarray::Array2;
 use super::FitsError;
 use super::header::{Header, read_header};
 
+/// Keywords an extension takes from the primary header when it lacks them.
+const INHERITED: &[&str] = &[
+    "EXPTIME",
+    "EXPOSURE",
+    "MJD-OBS",
+    "MJD-END",
+    "FILTER",
+    "FPA.FILTERID",
+    "FPA.FILTER",
+    "GAIN",
+    "SATURATE",
+    "FPA.ZP",
+    "MAGZERO",
+    "MAGZPT",
+    "ZPT",
+    "FWHM",
+    "OBJECT",
+    "RADESYS",
+    "EQUINOX",
+];
+
 /// Which HDU of a file holds the image.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum HduSelector {
@@ -101,7 +122,7 @@ pub fn read_image(
     if ny == 0 || nx == 0 || shape.contains(&0) {
         return Err(bad_shape(format!("empty axis in {shape:?}")));
     }
-    let n = ny.checked_mul(nx).unwrap_or(usize::MAX);
+    let n = ny.saturating_mul(nx);
     if n > max_pixels {
         return Err(bad_shape(format!(
             "{nx}×{ny} = {n} pixels exceeds the limit of {max_pixels}"
@@ -174,7 +195,15 @@ fn open_hdu(path: &Path, hdu: &HduSelector) -> Result<Opened, FitsError> {
         HduInfo::ImageInfo { shape, .. } => shape.clone(),
         _ => Vec::new(),
     };
-    let header = read_header(&mut f, &h);
+    let mut header = read_header(&mut f, &h);
+    if index > 0 {
+        // Multi-extension files (DECam, GPC1 chips) keep exposure-level keywords in the
+        // primary header (the FITS INHERIT convention); take those the extension lacks.
+        if let Ok(p) = f.primary_hdu() {
+            let primary = read_header(&mut f, &p);
+            header.inherit(&primary, INHERITED);
+        }
+    }
     Ok((f, index, h, shape, header))
 }
 

@@ -15,9 +15,11 @@
 //! in (−π/2, π/2]. For a Gaussian source of covariance C the window turns C into
 //! (C⁻¹ + σ_w⁻²·𝟙)⁻¹: same axes (θ is unbiased), smaller e.
 //!
-//! Input is background-subtracted, in any linear unit. Masked and non-finite pixels are
-//! excluded from every sum (weight 0) and raise [`MomentFlags::MASKED_IN_WINDOW`]: the
-//! measurement is then biased, which the flag tells the caller. Failures are flags, never
+//! Input is background-subtracted, in any linear unit. A masked or non-finite pixel takes the
+//! value of the pixel symmetric to it about the starting position when that one is good
+//! (SExtractor's `MASK_TYPE CORRECT`: for a source symmetric about its centre the moments are
+//! then unchanged), and is excluded (weight 0) otherwise; either way
+//! [`MomentFlags::MASKED_IN_WINDOW`] is raised, since the measurement may be biased. Failures are flags, never
 //! panics; a flagged-unusable measurement carries NaN shape values.
 
 use bitflags::bitflags;
@@ -159,6 +161,7 @@ impl Region {
         mask: Option<&ArrayView2<bool>>,
         xr: (f64, f64),
         yr: (f64, f64),
+        centre: (f64, f64),
     ) -> Option<Region> {
         let (ny, nx) = image.dim();
         let x0 = xr.0.floor().max(0.0);
@@ -180,6 +183,51 @@ impl Region {
                     bad.get_or_insert_with(|| vec![false; w * h])[data.len()] = true;
                 }
                 data.push(if is_bad { 0.0 } else { v });
+            }
+        }
+        // Symmetric replacement: a bad pixel p takes the value at 2c − p, bilinearly
+        // interpolated from good pixels (nearest good one if some of the four are bad).
+        if let Some(b) = &bad {
+            let orig = data.clone();
+            for k in 0..data.len() {
+                if !b[k] {
+                    continue;
+                }
+                let (i, j) = ((y0 + k / w) as f64, (x0 + k % w) as f64);
+                let (my, mx) = (
+                    2.0 * centre.1 - i - y0 as f64,
+                    2.0 * centre.0 - j - x0 as f64,
+                );
+                let (fy, fx) = (my.floor(), mx.floor());
+                let (ty, tx) = (my - fy, mx - fx);
+                let mut acc = 0.0;
+                let mut wsum = 0.0;
+                let mut nearest = (f64::INFINITY, 0.0);
+                for (dy, dx) in [(0.0, 0.0), (0.0, 1.0), (1.0, 0.0), (1.0, 1.0)] {
+                    let (yy, xx) = (fy + dy, fx + dx);
+                    if yy < 0.0 || xx < 0.0 || yy >= h as f64 || xx >= w as f64 {
+                        continue;
+                    }
+                    let m = yy as usize * w + xx as usize;
+                    if b[m] {
+                        continue;
+                    }
+                    let wt = (if dy == 0.0 { 1.0 - ty } else { ty })
+                        * (if dx == 0.0 { 1.0 - tx } else { tx });
+                    acc += wt * orig[m];
+                    wsum += wt;
+                    let d = (yy - my).hypot(xx - mx);
+                    if d < nearest.0 {
+                        nearest = (d, orig[m]);
+                    }
+                }
+                data[k] = if wsum > 0.999_999 {
+                    acc / wsum
+                } else if nearest.0 < 1.5 {
+                    nearest.1
+                } else {
+                    0.0
+                };
             }
         }
         Some(Region {
@@ -327,38 +375,57 @@ pub fn weighted_moments(
         iterations: 0,
         flags: MomentFlags::empty(),
     };
-    let Some(region) = Region::new(
-        &image,
-        mask.as_ref(),
-        (x0 - margin, x0 + margin),
-        (y0 - margin, y0 + margin),
-    ) else {
+    let region_about = |c: (f64, f64)| {
+        Region::new(
+            &image,
+            mask.as_ref(),
+            (x0 - margin, x0 + margin),
+            (y0 - margin, y0 + margin),
+            c,
+        )
+    };
+    let Some(mut region) = region_about((x0, y0)) else {
         result.flags = MomentFlags::WINDOW_OFF_STAMP | MomentFlags::NON_POSITIVE_FLUX;
         return Ok(result);
     };
-
-    let (mut xc, mut yc) = (x0, y0);
-    let mut converged = false;
-    let mut flags = MomentFlags::empty();
-    for it in 0..p.max_iterations.max(1) {
-        let s = region.sums(xc, yc, sigma, reach, stamp);
-        result.iterations = it as u32 + 1;
-        if !(s.s0 > 0.0) {
-            break; // flagged below from the final sums
+    let iterate = |region: &Region, start: (f64, f64)| {
+        let (mut xc, mut yc) = start;
+        let mut converged = false;
+        let mut flags = MomentFlags::empty();
+        let mut iterations = 0;
+        for it in 0..p.max_iterations.max(1) {
+            let s = region.sums(xc, yc, sigma, reach, stamp);
+            iterations = it as u32 + 1;
+            if !(s.s0 > 0.0) {
+                break; // flagged below from the final sums
+            }
+            let dx = 2.0 * s.sx / s.s0;
+            let dy = 2.0 * s.sy / s.s0;
+            if (xc + dx - x0).hypot(yc + dy - y0) > cap {
+                flags |= MomentFlags::CENTROID_WANDERED;
+                break;
+            }
+            xc += dx;
+            yc += dy;
+            if dx.hypot(dy) < p.tolerance_px {
+                converged = true;
+                break;
+            }
         }
-        let dx = 2.0 * s.sx / s.s0;
-        let dy = 2.0 * s.sy / s.s0;
-        if (xc + dx - x0).hypot(yc + dy - y0) > cap {
-            flags |= MomentFlags::CENTROID_WANDERED;
-            break;
-        }
-        xc += dx;
-        yc += dy;
-        if dx.hypot(dy) < p.tolerance_px {
-            converged = true;
-            break;
+        (xc, yc, converged, flags, iterations)
+    };
+    let (mut xc, mut yc, mut converged, mut flags, mut its) = iterate(&region, (x0, y0));
+    // Masked pixels were filled by symmetry about the start; if the centroid moved, fill them
+    // again about the centroid and iterate once more from there.
+    if region.bad.is_some() && (xc - x0).hypot(yc - y0) > 0.01 && xc.is_finite() && yc.is_finite() {
+        if let Some(r) = region_about((xc, yc)) {
+            region = r;
+            let again = iterate(&region, (xc, yc));
+            (xc, yc, converged, flags) = (again.0, again.1, again.2, again.3);
+            its += again.4;
         }
     }
+    result.iterations = its;
     let s = region.sums(xc, yc, sigma, reach, stamp);
     if !converged && !flags.contains(MomentFlags::CENTROID_WANDERED) && s.s0 > 0.0 {
         flags |= MomentFlags::NOT_CONVERGED;

@@ -2,6 +2,10 @@
 //! target and its ephemeris at mid-exposure. Rows that fail validation are kept as
 //! [`RowError`]s (line, column, reason) so that every row still becomes one `images` row.
 
+// A row error is data (it becomes an `images` row), built once per bad row: its size does not
+// matter, and boxing it would only add noise.
+#![allow(clippy::result_large_err)]
+
 use std::collections::HashMap;
 use std::path::{Component, Path, PathBuf};
 

@@ -11,5 +11,6 @@ mod moments;
 mod paper;
 mod pipeline;
 mod real_data;
+mod real_fits;
 mod sextractor;
 mod util;

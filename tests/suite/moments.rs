@@ -194,6 +194,23 @@ fn flags_instead_of_panics() {
     img[[14, 16]] = f64::NAN;
     let m = weighted_moments(img.view(), None, 15.0, 15.0, 3.5, &p).unwrap();
     assert!(m.flags.contains(MomentFlags::MASKED_IN_WINDOW) && m.x.is_finite());
+    // A cosmic ray on masked pixels of a centred, point-symmetric source changes nothing:
+    // masked pixels take their mirror images' values (SExtractor MASK_TYPE CORRECT).
+    let clean = rendered(31, &source(15.0, 15.0, 1.5, 3.0, 0.7));
+    let mut hit = clean.clone();
+    let mut mask = Array2::from_elem((31, 31), false);
+    for (i, j) in [(16, 17), (17, 17), (17, 18), (12, 10)] {
+        hit[[i, j]] += 5e3;
+        mask[[i, j]] = true;
+    }
+    let a = weighted_moments(clean.view(), None, 15.0, 15.0, 3.5, &p).unwrap();
+    let b = weighted_moments(hit.view(), Some(mask.view()), 15.0, 15.0, 3.5, &p).unwrap();
+    assert!(b.flags.contains(MomentFlags::MASKED_IN_WINDOW));
+    assert!((a.shape.e - b.shape.e).abs() < 1e-9 && (a.shape.theta - b.shape.theta).abs() < 1e-9);
+    assert!(
+        (a.x - b.x).abs() < 1e-9 && (a.y - b.y).abs() < 1e-9,
+        "{a:?} {b:?}"
+    );
     // A brighter neighbour pulls the centroid away: flagged as wandering.
     let mut img = rendered(41, &source(14.0, 20.0, 1.5, 0.0, 0.0));
     img = img + rendered(41, &source(20.0, 20.0, 1.5, 0.0, 0.0)) * 50.0;

@@ -1,0 +1,276 @@
+//! The FITS layer and the pipeline on real images: a PS1 stack cutout (headers with HIERARCH
+//! keywords, old-style PC00i00j WCS), a DECam CCD with weight and data-quality mask (TPV WCS,
+//! a masked cosmic ray), and — where `../shared/data` is present — PS1 GPC1 warp cutouts with
+//! variance images, MSKNAMnn mask-bit names and NaN warp edges (GPL data, not copied).
+
+use std::path::{Path, PathBuf};
+
+use binast::core::Config;
+use binast::fits::mask::{MaskKind, apply_mask, mask_kind, named_bits};
+use binast::fits::{HduSelector, ImageMeta, Wcs, read_image};
+use binast::kernels::detect::{isolated, local_maxima};
+use binast::kernels::moments::weighted_moments;
+use binast::pipeline::{Manifest, RunOptions, run};
+use ndarray::Array2;
+
+use crate::pipeline::{floats, read_table, scratch, strings};
+
+fn data(rel: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data")
+        .join(rel)
+}
+
+const DECAM: &str = "decam/c4d_170316_062107_ooi_z_ls9.N2.fits.gz";
+const DECAM_MASK: &str = "decam/c4d_170316_062107_ood_z_ls9.N2.fits.gz";
+const DECAM_WEIGHT: &str = "decam/c4d_170316_062107_oow_z_ls9.N2.fits.gz";
+
+#[test]
+fn ps1_stack_headers_and_wcs_read_right() {
+    let img = read_image(&data("ps1/PS1_r.fits.gz"), &HduSelector::Auto, 1 << 20).unwrap();
+    assert_eq!(img.data.dim(), (240, 240));
+    assert_eq!(img.hdu_index, 0);
+    let meta = ImageMeta::from_header(&img.header);
+    assert_eq!(meta.exptime_s, Some((720.0, "EXPTIME")));
+    assert_eq!(meta.mjd_start, Some(56028.9480366837));
+    // HIERARCH FPA.FILTERID = 'r.00000', HIERARCH CELL.GAIN, HIERARCH FPA.ZP.
+    assert_eq!(meta.filter.as_deref(), Some("r"));
+    assert_eq!(meta.gain, Some(1.101578));
+    assert_eq!(meta.zero_point, Some(25.0));
+    let wcs = Wcs::from_header(&img.header).unwrap();
+    assert_eq!(wcs.form, "PC00i00j+CDELT");
+    assert!(wcs.ignored.is_none());
+    assert!((wcs.pixel_scale_arcsec() - 0.25).abs() < 1e-6);
+    // CRPIX is far outside the cutout (−571, 25134): the reference pixel maps to CRVAL …
+    let (ra, dec) = wcs.pixel_to_world(-572.0, 25133.0);
+    assert!(
+        (ra - 28.0).abs() < 1e-9 && (dec - 2.0).abs() < 1e-9,
+        "{ra} {dec}"
+    );
+    // … and PC001001 = −1: RA grows to −x (east left), Dec to +y.
+    let (r0, d0) = wcs.pixel_to_world(120.0, 120.0);
+    let (r1, d1) = wcs.pixel_to_world(121.0, 121.0);
+    assert!(r1 < r0 && d1 > d0);
+    let [east, north] = wcs.jacobian(r0, d0).unwrap();
+    assert!(
+        (east[0] + 4.0).abs() < 1e-2 && east[1].abs() < 1e-2,
+        "{east:?}"
+    );
+    assert!((north[1] - 4.0).abs() < 1e-2, "{north:?}");
+}
+
+#[test]
+fn decam_mask_and_weight_are_honoured() {
+    let img = read_image(&data(DECAM), &HduSelector::Auto, 1 << 20).unwrap();
+    assert_eq!(
+        img.hdu_index, 1,
+        "empty primary, image in the first extension"
+    );
+    assert_eq!(img.data.dim(), (251, 245));
+    let by_name = read_image(&data(DECAM), &HduSelector::Name("N2".into()), 1 << 20).unwrap();
+    assert_eq!(by_name.data, img.data);
+    let dq = read_image(&data(DECAM_MASK), &HduSelector::Auto, 1 << 20).unwrap();
+    let cfg = Config::default();
+    let kind = mask_kind(&dq.header, &img.header, &cfg.mask);
+    assert_eq!(kind, MaskKind::Codes);
+    assert!(named_bits(&dq.header).is_empty());
+    let cr: Vec<(usize, usize)> = dq
+        .data
+        .indexed_iter()
+        .filter(|(_, v)| **v == 5.0)
+        .map(|(p, _)| p)
+        .collect();
+    assert!(
+        cr.len() >= 5,
+        "the cosmic-ray streak is flagged 5 ({} px)",
+        cr.len()
+    );
+    let mut bad = Array2::from_elem(img.data.dim(), false);
+    apply_mask(&mut bad, &dq.data, &kind, &cfg.mask);
+    assert!(cr.iter().all(|&p| bad[p]));
+
+    // Paste the real cosmic ray (its excess over the local median) beside a clean star: masked,
+    // the star's moments do not move; unmasked, they do.
+    let sky = {
+        let mut v: Vec<f64> = img.data.iter().copied().filter(|v| v.is_finite()).collect();
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let sub = img.data.mapv(|v| v - sky);
+    let (cy, cx) = cr[cr.len() / 2];
+    let _ = (cy, cx);
+    // The brightest clean, isolated star of moderate peak, well away from the cosmic ray.
+    let peaks = local_maxima(sub.view(), bad.view(), 500.0, 20);
+    let iso = isolated(&peaks, 15.0, 0.02);
+    let star = peaks
+        .iter()
+        .zip(&iso)
+        .filter(|(p, i)| {
+            **i && p.value < 3e3
+                && (p.y as f64 - cy as f64).hypot(p.x as f64 - cx as f64) > 30.0
+                && !bad
+                    .slice(ndarray::s![p.y - 10..=p.y + 10, p.x - 10..=p.x + 10])
+                    .iter()
+                    .any(|&b| b)
+        })
+        .map(|(p, _)| *p)
+        .max_by(|a, b| a.value.total_cmp(&b.value))
+        .expect("a clean star");
+    let (sy, sx) = (star.y, star.x);
+    let fwhm = 3.69;
+    let p = &cfg.moments;
+    let clean =
+        weighted_moments(sub.view(), Some(bad.view()), sx as f64, sy as f64, fwhm, p).unwrap();
+    let (mut pasted, mut pbad) = (sub.clone(), bad.clone());
+    // The streak's brightest pixel lands 5 px from the star; pixels within 3.5 px of the
+    // star's centre are left out, so the cosmic ray lies on the wing, as most do.
+    let &(by, bx) = cr
+        .iter()
+        .max_by(|a, b| sub[**a].total_cmp(&sub[**b]))
+        .unwrap();
+    for &(y, x) in &cr {
+        let ty = y as isize - by as isize + sy as isize;
+        let tx = x as isize - bx as isize + sx as isize + 5;
+        if ty < 0 || tx < 0 || ty >= 251 || tx >= 245 {
+            continue;
+        }
+        let (ty, tx) = (ty as usize, tx as usize);
+        if (ty as f64 - sy as f64).hypot(tx as f64 - sx as f64) < 3.5 {
+            continue;
+        }
+        pasted[[ty, tx]] += sub[[y, x]].max(0.0);
+        pbad[[ty, tx]] = true;
+    }
+    let masked = weighted_moments(
+        pasted.view(),
+        Some(pbad.view()),
+        sx as f64,
+        sy as f64,
+        fwhm,
+        p,
+    )
+    .unwrap();
+    let unmasked = weighted_moments(
+        pasted.view(),
+        Some(bad.view()),
+        sx as f64,
+        sy as f64,
+        fwhm,
+        p,
+    )
+    .unwrap();
+    let de = |m: &binast::kernels::moments::Moments| (m.shape.e - clean.shape.e).abs();
+    println!(
+        "DECam N2 star at ({sx}, {sy}): e clean {:.4}, with the cosmic ray masked {:.4}, unmasked {:.4}",
+        clean.shape.e, masked.shape.e, unmasked.shape.e
+    );
+    assert!(
+        de(&masked) < 0.01 && (masked.x - clean.x).abs() < 0.05,
+        "masked CR moved the moments"
+    );
+    assert!(
+        de(&unmasked) > 3.0 * de(&masked),
+        "the pasted cosmic ray should matter when unmasked"
+    );
+
+    let w = read_image(&data(DECAM_WEIGHT), &HduSelector::Auto, 1 << 20).unwrap();
+    assert_eq!(w.data.dim(), img.data.dim());
+}
+
+#[test]
+fn decam_ccd_through_the_pipeline_gives_the_header_fwhm() {
+    let dir = scratch("decam");
+    for f in [DECAM, DECAM_MASK, DECAM_WEIGHT] {
+        std::fs::copy(data(f), dir.join(Path::new(f).file_name().unwrap())).unwrap();
+    }
+    let img = read_image(&data(DECAM), &HduSelector::Auto, 1 << 20).unwrap();
+    let wcs = Wcs::from_header(&img.header).unwrap();
+    assert!(wcs.ignored.as_deref().unwrap_or("").contains("TPV"));
+    let (ra, dec) = wcs.pixel_to_world(122.0, 125.0);
+    let name = |f: &str| {
+        Path::new(f)
+            .file_name()
+            .unwrap()
+            .to_string_lossy()
+            .into_owned()
+    };
+    let text = format!(
+        "image_path,target_id,ra_deg,dec_deg,dra_cosdec_arcsec_per_hr,ddec_arcsec_per_hr,mask_path,weight_path\n\
+         {},X,{ra},{dec},30,10,{},{}\n",
+        name(DECAM),
+        name(DECAM_MASK),
+        name(DECAM_WEIGHT)
+    );
+    std::fs::write(dir.join("m.csv"), text).unwrap();
+    let m = Manifest::read(&dir.join("m.csv")).unwrap();
+    // A 245×251 sub-image: fewer than the paper's 10 stars are expected, so ask for 4.
+    let mut cfg = Config::default();
+    cfg.viability.min_field_stars = 4;
+    let opts = RunOptions {
+        out: dir.join("out"),
+        shard: (0, 1),
+        resume: false,
+        chunk_rows: 16,
+        allow_outside_paths: false,
+    };
+    run(&m, &cfg, None, None, "", &opts, &|_| {}).unwrap();
+    let images = read_table(&dir.join("out/images"));
+    let fwhm = floats(&images, "fwhm_px")[0].unwrap();
+    let head = floats(&images, "header_fwhm_px")[0].unwrap();
+    let status = strings(&images, "status");
+    println!("DECam N2 through measure: FWHM {fwhm:.2} px (header {head:.2}), status {status:?}");
+    assert!(
+        (fwhm / head - 1.0).abs() < 0.10,
+        "FWHM {fwhm} vs header {head}"
+    );
+    assert_eq!(strings(&images, "mask_kind"), ["codes"]);
+    assert!(strings(&images, "wcs_note")[0].contains("TPV"));
+    // (122, 125) is blank sky: the pipeline says so by name.
+    assert_eq!(status, ["target_not_detected"]);
+}
+
+#[test]
+fn ps1_warps_from_shared_data_when_present() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../shared/data/real/ps1_warp_cutout_H1413_tractor");
+    let Ok(rd) = std::fs::read_dir(&dir) else {
+        println!("shared PS1 warps not present; skipped");
+        return;
+    };
+    let mut sci: Vec<PathBuf> = rd
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.to_string_lossy().ends_with("_sci.fits"))
+        .collect();
+    sci.sort();
+    let mut nan_counts = Vec::new();
+    for p in &sci {
+        let img = read_image(p, &HduSelector::Auto, 1 << 20).unwrap();
+        assert_eq!(img.data.dim(), (49, 49));
+        let meta = ImageMeta::from_header(&img.header);
+        assert!(meta.exptime_s.is_some() && meta.mjd_start.is_some() && meta.zero_point.is_some());
+        assert!(["r", "z"].contains(&meta.filter.as_deref().unwrap()));
+        let bits = named_bits(&img.header);
+        assert_eq!(bits.len(), 18);
+        assert_eq!(
+            mask_kind(&img.header, &img.header, &Config::default().mask),
+            MaskKind::Bits { bits: 8575 }
+        );
+        let wcs = Wcs::from_header(&img.header).unwrap();
+        assert_eq!(wcs.form, "PC00i00j+CDELT");
+        assert!((wcs.pixel_scale_arcsec() - 0.2).abs() < 1e-6);
+        let var = read_image(
+            &PathBuf::from(p.to_string_lossy().replace("_sci", "_var")),
+            &HduSelector::Auto,
+            1 << 20,
+        )
+        .unwrap();
+        assert_eq!(var.data.dim(), img.data.dim());
+        nan_counts.push(img.data.iter().filter(|v| v.is_nan()).count());
+    }
+    println!("PS1 warp NaN pixels per epoch: {nan_counts:?}");
+    assert!(
+        nan_counts.contains(&822),
+        "one epoch has 822 NaN pixels at a warp edge: {nan_counts:?}"
+    );
+}
