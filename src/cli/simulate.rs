@@ -23,6 +23,33 @@ pub enum SimulateCommand {
     Stamp(StampArgs),
     /// Completeness and false-positive rate of technique (i) over a binary grid.
     Sensitivity(SensitivityArgs),
+    /// A folder of synthetic PS1-like warps (FITS) with a manifest, for `measure`.
+    Warps(WarpsArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct WarpsArgs {
+    /// Output folder (created).
+    #[arg(long)]
+    out: PathBuf,
+    /// Number of images.
+    #[arg(long, default_value_t = 20)]
+    images: usize,
+    /// Image side, px (PS1 warps: 1400).
+    #[arg(long, default_value_t = 1400)]
+    size: usize,
+    /// Field stars per image.
+    #[arg(long, default_value_t = 300)]
+    stars: usize,
+    /// Survey profile (ps1 or lsst).
+    #[arg(long, default_value = "ps1")]
+    survey: String,
+    /// Run seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Worker threads (0 = one per core).
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -122,6 +149,7 @@ pub fn run(c: SimulateCommand) -> anyhow::Result<()> {
     match c {
         SimulateCommand::Stamp(a) => stamp(a),
         SimulateCommand::Sensitivity(a) => sensitivity(a),
+        SimulateCommand::Warps(a) => warps(a),
     }
 }
 
@@ -295,5 +323,34 @@ fn sensitivity(a: SensitivityArgs) -> anyhow::Result<()> {
         }
     }
     println!("\nwrote {} ({} rows)", a.out.display(), rows.len());
+    Ok(())
+}
+
+fn warps(a: WarpsArgs) -> anyhow::Result<()> {
+    use binast::sim::warps::{WarpSetSpec, write_warp_set};
+    anyhow::ensure!(a.images > 0, "--images must be at least 1");
+    anyhow::ensure!(a.size >= 64, "--size must be at least 64 px");
+    let spec = WarpSetSpec {
+        images: a.images,
+        size: a.size,
+        stars: a.stars,
+        survey: binast::core::Survey::by_name(&a.survey)?,
+        seed: a.seed,
+    };
+    std::fs::create_dir_all(&a.out)
+        .with_context(|| format!("cannot create {}", a.out.display()))?;
+    let pb = super::progress::bar(a.images as u64, "writing warps");
+    let t0 = std::time::Instant::now();
+    super::progress::with_threads(a.threads, || write_warp_set(&spec, &a.out, &|| pb.inc(1)))??;
+    pb.finish_and_clear();
+    println!(
+        "{} warp(s) of {}×{} px with {} stars each in {:.1} s → {}",
+        a.images,
+        a.size,
+        a.size,
+        a.stars,
+        t0.elapsed().as_secs_f64(),
+        a.out.join("manifest.csv").display()
+    );
     Ok(())
 }

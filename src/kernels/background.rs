@@ -222,39 +222,37 @@ impl Background {
         top * (1.0 - fy) + bot * fy
     }
 
-    /// Subtracts the interpolated background from `image` in place.
+    /// Subtracts the interpolated background from `image` in place (the same values as
+    /// [`Background::level_at`] at every pixel centre).
     pub fn subtract_from(&self, image: &mut Array2<f64>) {
-        let b = self.box_px;
         let (ny, nx) = image.dim();
         let (my, mx) = self.mesh_level.dim();
-        // Row by row: interpolate the mesh to this row once, then along x.
+        // Interpolation index and weight along each axis, computed once.
+        let axis = |n: usize, m: usize| -> Vec<(usize, usize, f64)> {
+            let b = self.box_px as f64;
+            (0..n)
+                .map(|p| {
+                    let c = (p as f64 + 0.5) / b - 0.5;
+                    if m == 1 || c <= 0.0 {
+                        (0, 0, 0.0)
+                    } else if c >= (m - 1) as f64 {
+                        (m - 1, m - 1, 0.0)
+                    } else {
+                        let i = c.floor() as usize;
+                        (i, i + 1, c - i as f64)
+                    }
+                })
+                .collect()
+        };
+        let (ax, ay) = (axis(nx, mx), axis(ny, my));
         let mut row_mesh = vec![0.0; mx];
-        for y in 0..ny {
-            let c = (y as f64 + 0.5) / b as f64 - 0.5;
-            let (i0, i1, fy) = if my == 1 || c <= 0.0 {
-                (0, 0, 0.0)
-            } else if c >= (my - 1) as f64 {
-                (my - 1, my - 1, 0.0)
-            } else {
-                let i = c.floor() as usize;
-                (i, i + 1, c - i as f64)
-            };
+        for (y, &(i0, i1, fy)) in ay.iter().enumerate() {
             for (j, r) in row_mesh.iter_mut().enumerate() {
                 *r = self.mesh_level[[i0, j]] * (1.0 - fy) + self.mesh_level[[i1, j]] * fy;
             }
             let mut row = image.row_mut(y);
-            for x in 0..nx {
-                let c = (x as f64 + 0.5) / b as f64 - 0.5;
-                let v = if mx == 1 || c <= 0.0 {
-                    row_mesh[0]
-                } else if c >= (mx - 1) as f64 {
-                    row_mesh[mx - 1]
-                } else {
-                    let j = c.floor() as usize;
-                    let f = c - j as f64;
-                    row_mesh[j] * (1.0 - f) + row_mesh[j + 1] * f
-                };
-                row[x] -= v;
+            for (v, &(j0, j1, f)) in row.iter_mut().zip(&ax) {
+                *v -= row_mesh[j0] * (1.0 - f) + row_mesh[j1] * f;
             }
         }
     }

@@ -6,5 +6,6 @@ pub mod paper_checks;
 pub mod sensitivity;
 pub mod stamp;
 pub mod warp;
+pub mod warps;
 
 pub use stamp::{StampSpec, noisy_stamp, render_stamp};

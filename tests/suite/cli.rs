@@ -310,3 +310,131 @@ fn simulate_stamp_prints_spreads_as_json() {
         "noise-free: no spread"
     );
 }
+
+/// `binast manifest` places a synthetic warp on the real Ceres ephemeris, and `binast
+/// measure` turns the manifest into the four tables, accounting for every row.
+#[test]
+fn manifest_then_measure_from_the_command_line() {
+    use binast::orbit::horizons;
+    let dir = crate::pipeline::scratch("cli-manifest");
+    let eph_path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data/horizons/ceres_ephemerides_range.txt");
+    let eph = horizons::parse(&std::fs::read_to_string(&eph_path).unwrap()).unwrap();
+    // Mid-exposure at JD 2459745.5 (between two tabulated days).
+    let mid_jd = 2459745.5;
+    let at = eph.at(mid_jd).unwrap();
+    let mut w = crate::pipeline::warp(0.4, true, 21);
+    w.centre_deg = (at.ra_deg + 4.0 / 3600.0, at.dec_deg);
+    w.mjd = mid_jd - 2_400_000.5 - w.exptime_s / 2.0 / 86400.0;
+    w.target = Some(binast::sim::warp::TargetSpec {
+        ra_deg: at.ra_deg,
+        dec_deg: at.dec_deg,
+        dra_cosdec_arcsec_per_hr: at.dra_cosdec_arcsec_per_hr,
+        ddec_arcsec_per_hr: at.ddec_arcsec_per_hr,
+        amplitude_dn: 4000.0,
+        companion: None,
+    });
+    std::fs::create_dir_all(dir.join("warps")).unwrap();
+    w.write(&dir.join("warps/a.fits"), 3, 0).unwrap();
+    // A second epoch outside the ephemeris span is reported, not placed.
+    let mut late = w.clone();
+    late.mjd += 400.0;
+    late.write(&dir.join("warps/b.fits"), 3, 1).unwrap();
+    let pattern = format!("{}/warps/*.fits", dir.display());
+    let manifest = dir.join("manifest.csv");
+    let (ok, out, err) = binast(&[
+        "manifest",
+        "--images",
+        &pattern,
+        "--horizons",
+        eph_path.to_str().unwrap(),
+        "--out",
+        manifest.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    assert!(out.contains("1 placed, 1 not placed"), "{out}");
+    assert!(
+        out.contains("b.fits") && out.contains("outside every ephemeris"),
+        "{out}"
+    );
+    let m = binast::pipeline::Manifest::read(&manifest).unwrap();
+    let r = m.rows[0].as_ref().unwrap();
+    assert_eq!(r.image_path, "warps/a.fits");
+    assert!(r.target_id.contains("Ceres"));
+    assert!((r.ra_deg - at.ra_deg).abs() < 1e-9 && (r.dec_deg - at.dec_deg).abs() < 1e-9);
+    assert!((r.dra_cosdec_arcsec_per_hr - at.dra_cosdec_arcsec_per_hr).abs() < 1e-9);
+
+    let out_dir = dir.join("tables");
+    let (ok, out, err) = binast(&[
+        "measure",
+        "--manifest",
+        manifest.to_str().unwrap(),
+        "--out",
+        out_dir.to_str().unwrap(),
+        "--threads",
+        "2",
+    ]);
+    assert!(ok, "{err}");
+    assert!(
+        out.contains("measured 1 image(s)") && out.contains("ok"),
+        "{out}"
+    );
+    for t in ["images", "stars", "major_axis", "crosstrack"] {
+        assert!(
+            out_dir
+                .join(t)
+                .join("shard=0/part-000000.parquet")
+                .is_file(),
+            "{t}"
+        );
+    }
+    // Again without --resume: refused, nothing overwritten.
+    let (ok, _, err) = binast(&[
+        "measure",
+        "--manifest",
+        manifest.to_str().unwrap(),
+        "--out",
+        out_dir.to_str().unwrap(),
+    ]);
+    assert!(!ok && err.contains("--resume"), "{err}");
+    let (ok, out, _) = binast(&[
+        "measure",
+        "--manifest",
+        manifest.to_str().unwrap(),
+        "--out",
+        out_dir.to_str().unwrap(),
+        "--resume",
+    ]);
+    assert!(
+        ok && out.contains("1 kept from the interrupted run"),
+        "{out}"
+    );
+    // Shards: two runs into one folder, Hive partitions shard=0 and shard=1.
+    let sharded = dir.join("sharded");
+    for s in ["0/2", "1/2"] {
+        let (ok, _, err) = binast(&[
+            "measure",
+            "--manifest",
+            manifest.to_str().unwrap(),
+            "--out",
+            sharded.to_str().unwrap(),
+            "--shard",
+            s,
+        ]);
+        assert!(ok, "{err}");
+    }
+    assert!(sharded.join("images/shard=1").is_dir());
+    // A manifest without the required columns is a clear error.
+    std::fs::write(dir.join("bad.csv"), "image_path,ra_deg\nx.fits,1\n").unwrap();
+    let (ok, _, err) = binast(&[
+        "measure",
+        "--manifest",
+        dir.join("bad.csv").to_str().unwrap(),
+        "--out",
+        dir.join("x").to_str().unwrap(),
+    ]);
+    assert!(
+        !ok && err.contains("missing column") && err.contains("target_id"),
+        "{err}"
+    );
+}
