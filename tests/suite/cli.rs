@@ -424,6 +424,62 @@ fn manifest_then_measure_from_the_command_line() {
         assert!(ok, "{err}");
     }
     assert!(sharded.join("images/shard=1").is_dir());
+    // With baselines, technique (i) rows carry their hex cell; with a catalogue, a static
+    // source 1″ from the target, 2 mag fainter, rejects the image.
+    let b = dir.join("b.parquet");
+    let (ok, _, err) = binast(&[
+        "baseline",
+        "--out",
+        b.to_str().unwrap(),
+        "--amplitudes-dn",
+        "4000",
+        "--fwhm-px",
+        "4.5",
+        "--iterations",
+        "3000",
+    ]);
+    assert!(ok, "{err}");
+    let cat = dir.join("cat.csv");
+    std::fs::write(
+        &cat,
+        format!(
+            "ra,dec,mag,flags\n{},{},17,\n{},{},15,sso\n",
+            at.ra_deg,
+            at.dec_deg + 1.0 / 3600.0,
+            at.ra_deg,
+            at.dec_deg
+        ),
+    )
+    .unwrap();
+    let with = dir.join("with");
+    let (ok, out, err) = binast(&[
+        "measure",
+        "--manifest",
+        manifest.to_str().unwrap(),
+        "--out",
+        with.to_str().unwrap(),
+        "--baselines",
+        b.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    assert!(out.contains("ok"), "{out}");
+    let major = crate::pipeline::read_table(&with.join("major_axis"));
+    assert_eq!(crate::pipeline::strings(&major, "flag"), ["ok"]);
+    let count = crate::pipeline::floats(&major, "bin_count")[0];
+    let mean = crate::pipeline::floats(&major, "mean_bin_count")[0].unwrap();
+    assert!(count.is_some() && mean > 0.0, "{count:?} {mean}");
+    let contaminated = dir.join("contaminated");
+    let (ok, out, err) = binast(&[
+        "measure",
+        "--manifest",
+        manifest.to_str().unwrap(),
+        "--out",
+        contaminated.to_str().unwrap(),
+        "--catalog",
+        cat.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    assert!(out.contains("contaminated"), "{out}");
     // A manifest without the required columns is a clear error.
     std::fs::write(dir.join("bad.csv"), "image_path,ra_deg\nx.fits,1\n").unwrap();
     let (ok, _, err) = binast(&[

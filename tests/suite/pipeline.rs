@@ -370,3 +370,43 @@ fn resume_keeps_complete_chunks_and_refuses_a_changed_manifest() {
     .unwrap_err();
     assert!(e.to_string().contains("differ"), "{e}");
 }
+
+#[test]
+fn tables_do_not_depend_on_the_thread_count() {
+    let dir = scratch("threads");
+    let mut text = format!("{HEADER}\n");
+    for i in 0..5 {
+        let w = warp(0.5 * i as f64, i % 2 == 1, 30 + i);
+        let name = format!("w{i}.fits");
+        w.write(&dir.join(&name), 2, i).unwrap();
+        text.push_str(&manifest_line(&name, w.target.as_ref().unwrap()));
+        text.push('\n');
+    }
+    std::fs::write(dir.join("manifest.csv"), text).unwrap();
+    let m = Manifest::read(&dir.join("manifest.csv")).unwrap();
+    let bytes = |threads: usize| {
+        let out = dir.join(format!("out{threads}"));
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| run(&m, &Config::default(), None, None, "", &opts(&out), &|_| {}).unwrap());
+        let mut files: Vec<PathBuf> = walk(&out)
+            .into_iter()
+            .filter(|p| p.extension().is_some_and(|e| e == "parquet"))
+            .collect();
+        files.sort();
+        files
+            .iter()
+            .map(|f| {
+                (
+                    f.strip_prefix(&out).unwrap().to_path_buf(),
+                    std::fs::read(f).unwrap(),
+                )
+            })
+            .collect::<Vec<_>>()
+    };
+    let (one, two) = (bytes(1), bytes(2));
+    assert_eq!(one.len(), 8, "4 tables × 2 chunks");
+    assert!(one == two, "1 and 2 threads wrote different tables");
+}
