@@ -80,7 +80,7 @@ pub fn rejected_row(e: &RowError) -> ImageResult {
             target_id: e.target_id.clone(),
             path: e.image_path.clone(),
             status: "bad_manifest_row".into(),
-            reason: Some(format!("{}: {e}", "manifest")),
+            reason: Some(format!("manifest {e}")),
             ..ImageRow::default()
         },
         ..ImageResult::default()

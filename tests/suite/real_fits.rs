@@ -274,3 +274,21 @@ fn ps1_warps_from_shared_data_when_present() {
         "one epoch has 822 NaN pixels at a warp edge: {nan_counts:?}"
     );
 }
+
+#[test]
+fn integer_blank_pixels_read_as_nan() {
+    use binast::fits::write::{KeyValue, PixelType, write_image};
+    let dir = scratch("blank");
+    let mut a = Array2::from_elem((6, 5), 7.0);
+    a[[2, 3]] = -999.0;
+    let p = dir.join("blank.fits");
+    write_image(&p, &a, PixelType::Int32, &[("BLANK", KeyValue::Int(-999))]).unwrap();
+    let img = read_image(&p, &HduSelector::Auto, 100).unwrap();
+    assert!(img.data[[2, 3]].is_nan());
+    assert_eq!(img.data.iter().filter(|v| v.is_nan()).count(), 1);
+    assert_eq!(img.data[[0, 0]], 7.0);
+    // The pixel limit guards against hostile NAXISn.
+    let e = read_image(&p, &HduSelector::Auto, 29).unwrap_err();
+    assert_eq!(e.code(), "bad_shape");
+    assert!(e.to_string().contains("exceeds the limit"), "{e}");
+}
