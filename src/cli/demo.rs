@@ -71,9 +71,11 @@ pub fn run(a: DemoArgs) -> anyhow::Result<()> {
         "  1-mag binary, 1 FWHM across:   median {:.1} (16–84 %: {:.1} … {:.1})",
         r.chi2_binary.median, r.chi2_binary.q16, r.chi2_binary.q84
     );
-    println!("\nNot built yet (open issues), so the demo does not yet run them:");
-    println!("  - FITS ingestion and `binast measure` → Parquet tables");
-    println!("  - synthetic PS1-like survey and injection–recovery");
+    println!(
+        "\nBuilt, not yet part of the demo: `binast simulate warps` + `binast measure` (FITS → tables)."
+    );
+    println!("Not built yet (open issues), so the demo does not run them:");
+    println!("  - synthetic PS1-like survey with binaries, and injection–recovery");
     println!("  - SQL catalog, candidate lists and the report");
     println!("\ndone in {:.1} s", t0.elapsed().as_secs_f64());
     Ok(())

@@ -410,3 +410,51 @@ fn tables_do_not_depend_on_the_thread_count() {
     assert_eq!(one.len(), 8, "4 tables × 2 chunks");
     assert!(one == two, "1 and 2 threads wrote different tables");
 }
+
+#[test]
+fn parquet_manifests_read_like_csv() {
+    use datafusion::arrow::array::{ArrayRef, Float64Array, StringArray};
+    use datafusion::arrow::datatypes::{DataType, Field, Schema};
+    use std::sync::Arc;
+    let dir = scratch("pqmanifest");
+    let schema = Arc::new(Schema::new(vec![
+        Field::new("image_path", DataType::Utf8, false),
+        Field::new("target_id", DataType::Utf8, false),
+        Field::new("ra_deg", DataType::Float64, false),
+        Field::new("dec_deg", DataType::Float64, false),
+        Field::new("dra_cosdec_arcsec_per_hr", DataType::Float64, false),
+        Field::new("ddec_arcsec_per_hr", DataType::Float64, false),
+        Field::new("vmag", DataType::Float64, true),
+        Field::new("hdu", DataType::Utf8, true),
+    ]));
+    let cols: Vec<ArrayRef> = vec![
+        Arc::new(StringArray::from(vec!["a.fits", "b.fits"])),
+        Arc::new(StringArray::from(vec!["T1", "T2"])),
+        Arc::new(Float64Array::from(vec![10.5, 200.0])),
+        Arc::new(Float64Array::from(vec![-5.0, 95.0])),
+        Arc::new(Float64Array::from(vec![30.0, 1.0])),
+        Arc::new(Float64Array::from(vec![-2.0, 1.0])),
+        Arc::new(Float64Array::from(vec![Some(15.5), None])),
+        Arc::new(StringArray::from(vec![Some("N2"), None])),
+    ];
+    let batch = RecordBatch::try_new(schema.clone(), cols).unwrap();
+    let p = dir.join("m.parquet");
+    binast::table::write_parquet_atomic(&p, schema, &[batch]).unwrap();
+    let m = Manifest::read(&p).unwrap();
+    let r = m.rows[0].as_ref().unwrap();
+    assert_eq!(
+        (
+            r.image_path.as_str(),
+            r.target_id.as_str(),
+            r.ra_deg,
+            r.vmag
+        ),
+        ("a.fits", "T1", 10.5, Some(15.5))
+    );
+    assert_eq!(r.hdu, binast::fits::HduSelector::Name("N2".into()));
+    let e = m.rows[1].as_ref().unwrap_err();
+    assert_eq!(
+        (e.location.as_str(), e.column.as_str()),
+        ("row 1", "dec_deg")
+    );
+}
