@@ -33,5 +33,7 @@ pub mod fits;
 pub mod kernels;
 pub mod orbit;
 pub mod pipeline;
+pub mod query;
+pub mod report;
 pub mod sim;
 pub mod table;

@@ -7,7 +7,9 @@ mod manifest_cmd;
 mod measure;
 mod physics;
 mod progress;
+mod report_cmd;
 mod simulate;
+mod sql_cmd;
 
 use clap::{Parser, Subcommand};
 
@@ -32,6 +34,10 @@ enum Command {
     Manifest(manifest_cmd::ManifestArgs),
     /// Measure every manifest image → images, stars, major_axis, crosstrack tables.
     Measure(measure::MeasureArgs),
+    /// Run SQL over a data folder's tables (or a named query of the sql/ catalog).
+    Sql(sql_cmd::SqlArgs),
+    /// The HTML report (figures, candidate tables, selection effects, injection–recovery).
+    Report(report_cmd::ReportArgs),
     /// Simulated stamps and the binary sensitivity of technique (i).
     #[command(subcommand)]
     Simulate(simulate::SimulateCommand),
@@ -48,6 +54,8 @@ pub fn run() -> anyhow::Result<()> {
         Command::Baseline(a) => baseline::run(a),
         Command::Manifest(a) => manifest_cmd::run(a),
         Command::Measure(a) => measure::run_cmd(a),
+        Command::Sql(a) => sql_cmd::run(a),
+        Command::Report(a) => report_cmd::run(a),
         Command::Simulate(c) => simulate::run(c),
         Command::Demo(a) => demo::run(a),
     }

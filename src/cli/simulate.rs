@@ -25,6 +25,63 @@ pub enum SimulateCommand {
     Sensitivity(SensitivityArgs),
     /// A folder of synthetic PS1-like warps (FITS) with a manifest, for `measure`.
     Warps(WarpsArgs),
+    /// The synthetic PS1-like survey: targets, epochs, binaries, defects, contaminants, truth.
+    Survey(SurveyArgs),
+    /// Large synthetic measurement tables (the paper's scale) for benchmarking the SQL catalog.
+    Tables(TablesArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct TablesArgs {
+    /// Output data folder (images/, stars/, major_axis/, crosstrack/).
+    #[arg(long)]
+    out: PathBuf,
+    /// Images (the paper: 510 000 warps).
+    #[arg(long, default_value_t = 510_000)]
+    images: usize,
+    /// Stars per accepted image.
+    #[arg(long, default_value_t = 12)]
+    stars_per_image: usize,
+    /// Targets (the paper: 1 929).
+    #[arg(long, default_value_t = 1929)]
+    targets: usize,
+    /// Images per Parquet part.
+    #[arg(long, default_value_t = 65_536)]
+    rows_per_part: usize,
+    /// Seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+}
+
+#[derive(Debug, Args)]
+pub struct SurveyArgs {
+    /// Output folder (created): warps/, manifest.csv, catalog.csv, targets.csv, truth.parquet.
+    #[arg(long)]
+    out: PathBuf,
+    /// Number of targets.
+    #[arg(long, default_value_t = 40)]
+    targets: usize,
+    /// Epochs (images) per target.
+    #[arg(long, default_value_t = 6)]
+    images_per_target: usize,
+    /// Image side, px (PS1 warps: 1400; stars scale with the area).
+    #[arg(long, default_value_t = 600)]
+    size: usize,
+    /// Field stars per 1400×1400 px (scaled to --size).
+    #[arg(long, default_value_t = 300.0)]
+    stars: f64,
+    /// Fraction of targets with a companion.
+    #[arg(long, default_value_t = 0.3)]
+    binary_fraction: f64,
+    /// Survey profile (ps1 or lsst).
+    #[arg(long, default_value = "ps1")]
+    survey: String,
+    /// Run seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Worker threads (0 = one per core).
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
 }
 
 #[derive(Debug, Args)]
@@ -150,6 +207,8 @@ pub fn run(c: SimulateCommand) -> anyhow::Result<()> {
         SimulateCommand::Stamp(a) => stamp(a),
         SimulateCommand::Sensitivity(a) => sensitivity(a),
         SimulateCommand::Warps(a) => warps(a),
+        SimulateCommand::Survey(a) => survey(a),
+        SimulateCommand::Tables(a) => tables(a),
     }
 }
 
@@ -351,6 +410,75 @@ fn warps(a: WarpsArgs) -> anyhow::Result<()> {
         a.stars,
         t0.elapsed().as_secs_f64(),
         a.out.join("manifest.csv").display()
+    );
+    Ok(())
+}
+
+fn survey(a: SurveyArgs) -> anyhow::Result<()> {
+    use binast::sim::survey::{SurveySpec, write_survey};
+    anyhow::ensure!(
+        a.targets > 0 && a.images_per_target > 0,
+        "--targets and --images-per-target must be at least 1"
+    );
+    anyhow::ensure!(a.size >= 128, "--size must be at least 128 px");
+    anyhow::ensure!(
+        (0.0..=1.0).contains(&a.binary_fraction),
+        "--binary-fraction must lie in [0, 1]"
+    );
+    anyhow::ensure!(a.stars >= 0.0 && a.stars.is_finite(), "--stars must be ≥ 0");
+    let spec = SurveySpec {
+        targets: a.targets,
+        images_per_target: a.images_per_target,
+        size: a.size,
+        stars_per_image: a.stars,
+        binary_fraction: a.binary_fraction,
+        survey: binast::core::Survey::by_name(&a.survey)?,
+        seed: a.seed,
+    };
+    std::fs::create_dir_all(&a.out)
+        .with_context(|| format!("cannot create {}", a.out.display()))?;
+    let total = (a.targets * a.images_per_target) as u64;
+    let pb = super::progress::bar(total, "simulating survey");
+    let t0 = std::time::Instant::now();
+    let n =
+        super::progress::with_threads(a.threads, || write_survey(&spec, &a.out, &|| pb.inc(1)))??;
+    pb.finish_and_clear();
+    println!(
+        "{n} image(s) of {} targets ({} px, {} survey) in {:.1} s → {}",
+        a.targets,
+        a.size,
+        a.survey,
+        t0.elapsed().as_secs_f64(),
+        a.out.display()
+    );
+    Ok(())
+}
+
+fn tables(a: TablesArgs) -> anyhow::Result<()> {
+    use binast::sim::tables::{TablesSpec, write_tables};
+    anyhow::ensure!(
+        a.images > 0 && a.targets > 0,
+        "--images and --targets must be at least 1"
+    );
+    let spec = TablesSpec {
+        images: a.images,
+        stars_per_image: a.stars_per_image,
+        targets: a.targets,
+        rows_per_part: a.rows_per_part,
+        seed: a.seed,
+    };
+    std::fs::create_dir_all(&a.out)
+        .with_context(|| format!("cannot create {}", a.out.display()))?;
+    let pb = super::progress::bar(a.images as u64, "writing tables");
+    let t0 = std::time::Instant::now();
+    write_tables(&spec, &a.out, &|done| pb.set_position(done as u64))?;
+    pb.finish_and_clear();
+    println!(
+        "{} images, about {} stars, in {:.1} s → {}",
+        a.images,
+        a.images * 4 / 5 * a.stars_per_image,
+        t0.elapsed().as_secs_f64(),
+        a.out.display()
     );
     Ok(())
 }

@@ -213,6 +213,101 @@ fn pixel_integrals(g: &mut [f64], start: usize, mu: f64, k: f64) {
     }
 }
 
+/// PSF anisotropy: the seeing Gaussian's covariance becomes σ²·R(φ)·diag(1 + η, 1 − η)·R(φ)ᵀ,
+/// i.e. an intrinsic ellipticity (λ₁ − λ₂)/(λ₁ + λ₂) = η with its major axis at φ (rad). A
+/// window of FWHM equal to the seeing measures about η/2.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Anisotropy {
+    /// Intrinsic ellipticity η, in [0, 1).
+    pub eta: f64,
+    /// Major-axis angle φ, rad.
+    pub angle: f64,
+}
+
+/// Gauss–Legendre points per pixel side for [`render_anisotropic`].
+const SUBPIXEL_NODES: usize = 4;
+
+/// Like [`render`] with an anisotropic seeing PSF (see [`Anisotropy`]). The elliptical
+/// Gaussian is not separable in pixel axes, so each pixel is integrated with a 4×4
+/// Gauss–Legendre rule (relative error < 10⁻⁶ of the peak for σ ≥ 1.5 px) at each trail node.
+/// η = 0 falls back to the exact [`render`]; η outside [0, 1) or non-finite adds nothing.
+pub fn render_anisotropic(
+    image: &mut ArrayViewMut2<f64>,
+    src: &TrailedSource,
+    aniso: &Anisotropy,
+    p: &RenderParams,
+) {
+    let eta = aniso.eta;
+    if eta == 0.0 {
+        return render(image, src, p);
+    }
+    let sig = src.sigma;
+    if !(sig > 0.0
+        && (0.0..1.0).contains(&eta)
+        && src.flux.is_finite()
+        && src.x.is_finite()
+        && src.y.is_finite())
+    {
+        return;
+    }
+    let (ny, nx) = image.dim();
+    if nx == 0 || ny == 0 {
+        return;
+    }
+    let l = if src.length.is_finite() {
+        src.length.max(0.0)
+    } else {
+        0.0
+    };
+    let n_nodes = if l == 0.0 {
+        1
+    } else {
+        (4 + (p.nodes_per_sigma * l / sig).ceil() as usize).min(MAX_ORDER)
+    };
+    let (nodes, weights) = gauss_legendre(n_nodes);
+    let (sub_u, sub_w) = gauss_legendre(SUBPIXEL_NODES);
+    // Inverse covariance of the rotated elliptical Gaussian.
+    let (sf, cf) = aniso.angle.sin_cos();
+    let (l1, l2) = (sig * sig * (1.0 + eta), sig * sig * (1.0 - eta));
+    let (a11, a22, a12) = (
+        cf * cf / l1 + sf * sf / l2,
+        sf * sf / l1 + cf * cf / l2,
+        sf * cf * (1.0 / l1 - 1.0 / l2),
+    );
+    let norm = 1.0 / (2.0 * std::f64::consts::PI * (l1 * l2).sqrt());
+    let (s, c) = src.angle.sin_cos();
+    let reach = p.cutoff_sigma * sig * (1.0 + eta).sqrt();
+    let half = 0.5 * l;
+    let bx0 = ((src.x - half * c.abs() - reach).floor().max(0.0)) as usize;
+    let bx1 = ((src.x + half * c.abs() + reach).ceil().min(nx as f64 - 1.0)).max(-1.0);
+    let by0 = ((src.y - half * s.abs() - reach).floor().max(0.0)) as usize;
+    let by1 = ((src.y + half * s.abs() + reach).ceil().min(ny as f64 - 1.0)).max(-1.0);
+    if bx1 < bx0 as f64 || by1 < by0 as f64 {
+        return;
+    }
+    let (bx1, by1) = (bx1 as usize, by1 as usize);
+    for (t, w) in nodes.iter().zip(weights) {
+        let xk = src.x + half * t * c;
+        let yk = src.y + half * t * s;
+        let fw = src.flux * 0.5 * w * norm;
+        for i in by0..=by1 {
+            for j in bx0..=bx1 {
+                let mut acc = 0.0;
+                for (ub, wb) in sub_u.iter().zip(sub_w) {
+                    let dy = i as f64 + 0.5 * ub - yk;
+                    for (ua, wa) in sub_u.iter().zip(sub_w) {
+                        let dx = j as f64 + 0.5 * ua - xk;
+                        let q = a11 * dx * dx + 2.0 * a12 * dx * dy + a22 * dy * dy;
+                        acc += wa * wb * (-0.5 * q).exp();
+                    }
+                }
+                // Sub-pixel weights sum to 2 per axis on [−1, 1], over a pixel of width 1.
+                image[[i, j]] += fw * 0.25 * acc;
+            }
+        }
+    }
+}
+
 /// Adds a binary (primary + companion, sharing `src`'s total flux and trail) to `image`.
 /// See [`TrailedSource::binary`] for the flux split and geometry.
 pub fn render_binary(
@@ -230,6 +325,70 @@ pub fn render_binary(
 mod tests {
     use super::*;
     use ndarray::Array2;
+
+    #[test]
+    fn anisotropic_psf_has_the_stated_covariance_and_flux() {
+        let src = TrailedSource {
+            x: 30.2,
+            y: 29.7,
+            flux: 1e4,
+            sigma: 2.0,
+            length: 3.0,
+            angle: 0.4,
+        };
+        let p = RenderParams::default();
+        // η = 0 is the exact circular render; a tiny η is close to it.
+        let mut a = Array2::zeros((61, 61));
+        let mut b = Array2::zeros((61, 61));
+        render(&mut a.view_mut(), &src, &p);
+        render_anisotropic(
+            &mut b.view_mut(),
+            &src,
+            &Anisotropy {
+                eta: 1e-9,
+                angle: 0.0,
+            },
+            &p,
+        );
+        let peak = a.iter().copied().fold(0.0, f64::max);
+        assert!(a.iter().zip(&b).all(|(u, v)| (u - v).abs() < 1e-6 * peak));
+        // η = 0.1 at φ = 1.1: unweighted covariance = C + trail L²/12 along the motion + 1/12.
+        let an = Anisotropy {
+            eta: 0.1,
+            angle: 1.1,
+        };
+        let mut img = Array2::zeros((61, 61));
+        render_anisotropic(&mut img.view_mut(), &src, &an, &p);
+        let (mut f, mut sx, mut sy) = (0.0, 0.0, 0.0);
+        for ((i, j), &v) in img.indexed_iter() {
+            f += v;
+            sx += v * j as f64;
+            sy += v * i as f64;
+        }
+        let (mx, my) = (sx / f, sy / f);
+        let (mut cxx, mut cyy, mut cxy) = (0.0, 0.0, 0.0);
+        for ((i, j), &v) in img.indexed_iter() {
+            let (dx, dy) = (j as f64 - mx, i as f64 - my);
+            cxx += v * dx * dx / f;
+            cyy += v * dy * dy / f;
+            cxy += v * dx * dy / f;
+        }
+        let (sf, cf) = an.angle.sin_cos();
+        let (l1, l2) = (4.0 * 1.1, 4.0 * 0.9);
+        let (st, ct) = src.angle.sin_cos();
+        let t = 9.0 / 12.0;
+        let want_xx = cf * cf * l1 + sf * sf * l2 + t * ct * ct + 1.0 / 12.0;
+        let want_yy = sf * sf * l1 + cf * cf * l2 + t * st * st + 1.0 / 12.0;
+        let want_xy = sf * cf * (l1 - l2) + t * st * ct;
+        assert!((f - 1e4).abs() < 1e-6 * 1e4, "flux {f}");
+        assert!((mx - 30.2).abs() < 1e-6 && (my - 29.7).abs() < 1e-6);
+        assert!(
+            (cxx - want_xx).abs() < 1e-4
+                && (cyy - want_yy).abs() < 1e-4
+                && (cxy - want_xy).abs() < 1e-4,
+            "{cxx} {want_xx} {cyy} {want_yy} {cxy} {want_xy}"
+        );
+    }
 
     /// ∫ erf(u) du = u·erf(u) + e^(−u²)/√π.
     fn erf_antiderivative(u: f64) -> f64 {

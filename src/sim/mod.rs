@@ -5,6 +5,8 @@ pub mod baseline;
 pub mod paper_checks;
 pub mod sensitivity;
 pub mod stamp;
+pub mod survey;
+pub mod tables;
 pub mod warp;
 pub mod warps;
 

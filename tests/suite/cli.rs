@@ -494,3 +494,115 @@ fn manifest_then_measure_from_the_command_line() {
         "{err}"
     );
 }
+
+/// `binast sql` over tables written by `measure`: the catalog, formats, and errors.
+#[test]
+fn sql_over_measured_tables() {
+    let dir = crate::pipeline::scratch("cli-sql");
+    let mut text = String::from(
+        "image_path,target_id,ra_deg,dec_deg,dra_cosdec_arcsec_per_hr,ddec_arcsec_per_hr,vmag\n",
+    );
+    for i in 0..3u64 {
+        let w = crate::pipeline::warp(0.7 * i as f64, i == 1, 40 + i);
+        let t = w.target.unwrap();
+        w.write(&dir.join(format!("w{i}.fits")), 5, i).unwrap();
+        text.push_str(&format!(
+            "w{i}.fits,T{},{},{},{},{},15\n",
+            i % 2,
+            t.ra_deg,
+            t.dec_deg,
+            t.dra_cosdec_arcsec_per_hr,
+            t.ddec_arcsec_per_hr
+        ));
+    }
+    text.push_str("missing.fits,T9,1,1,1,1,15\n");
+    std::fs::write(dir.join("m.csv"), text).unwrap();
+    let data = dir.join("data");
+    let (ok, _, err) = binast(&[
+        "measure",
+        "--manifest",
+        dir.join("m.csv").to_str().unwrap(),
+        "--out",
+        data.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let d = data.to_str().unwrap();
+    let catalog = concat!(env!("CARGO_MANIFEST_DIR"), "/sql");
+    // The built-in catalog lists the same queries.
+    let (ok, builtin, _) = binast(&["sql", "--list"]);
+    assert!(ok && builtin.contains("selection_effects"), "{builtin}");
+
+    let (ok, out, err) = binast(&["sql", "--list", "--catalog", catalog]);
+    assert!(ok, "{err}");
+    assert!(
+        out.contains("crosstrack_thresholds") && out.contains("major_axis_candidates"),
+        "{out}"
+    );
+
+    let (ok, out, err) = binast(&[
+        "sql",
+        "--data",
+        d,
+        "--catalog",
+        catalog,
+        "--name",
+        "image_status",
+        "--format",
+        "csv",
+    ]);
+    assert!(ok, "{err}");
+    assert!(out.starts_with("status,n_images,fraction\n"), "{out}");
+    assert!(
+        out.contains("ok,3,0.75") && out.contains("file_missing,1,0.25"),
+        "{out}"
+    );
+
+    let (ok, out, err) = binast(&[
+        "sql",
+        "--data",
+        d,
+        "SELECT count(*) AS n, count(DISTINCT shard) AS shards FROM images",
+        "--format",
+        "json",
+    ]);
+    assert!(ok, "{err}");
+    assert_eq!(out.trim(), r#"{"n":4,"shards":1}"#);
+
+    let (ok, out, err) = binast(&[
+        "sql",
+        "--data",
+        d,
+        "SELECT target_id, count(*) AS n FROM stars JOIN images USING (row) GROUP BY target_id ORDER BY target_id",
+    ]);
+    assert!(ok, "{err}");
+    assert!(out.contains("| target_id |") && out.contains("T0"), "{out}");
+
+    let pq = dir.join("t.parquet");
+    let (ok, _, err) = binast(&[
+        "sql",
+        "--data",
+        d,
+        "--catalog",
+        catalog,
+        "--name",
+        "crosstrack_thresholds",
+        "--format",
+        "parquet",
+        "--output",
+        pq.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let (_, b) = binast::table::read_parquet(&pq).unwrap();
+    assert_eq!(b[0].num_rows(), 1);
+
+    // A syntax error points at its position; writing is refused without --allow-write.
+    let (ok, _, err) = binast(&["sql", "--data", d, "SELECT status\nFROM images WHER x"]);
+    assert!(
+        !ok && err.contains("   2 | FROM images WHER x") && err.contains('^'),
+        "{err}"
+    );
+    let (ok, _, err) = binast(&["sql", "--data", d, "CREATE TABLE x AS SELECT 1"]);
+    assert!(!ok && err.contains("read-only"), "{err}");
+    let (ok, _, err) = binast(&["sql", "--data", d, "--name", "nope", "--catalog", catalog]);
+    assert!(!ok && err.contains("no query `nope`"), "{err}");
+}

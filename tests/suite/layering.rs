@@ -171,3 +171,13 @@ fn pipeline_uses_no_sim_query_report_or_cli() {
         &["core", "fits", "kernels", "orbit", "table", "pipeline"],
     );
 }
+
+#[test]
+fn query_uses_only_table_and_core() {
+    assert_only("query", &["core", "table", "query"]);
+}
+
+#[test]
+fn report_uses_query_and_lower_layers_only() {
+    assert_only("report", &["core", "kernels", "table", "query", "report"]);
+}

@@ -13,4 +13,6 @@ mod pipeline;
 mod real_data;
 mod real_fits;
 mod sextractor;
+mod slt;
+mod survey;
 mod util;

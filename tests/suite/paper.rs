@@ -24,18 +24,31 @@ fn fig6_binary_tilts_the_major_axis_by_about_half_a_radian() {
 }
 
 #[test]
-fn demo_runs_from_the_cli_and_names_what_is_missing() {
+fn demo_runs_the_whole_chain_from_the_cli() {
+    let dir = crate::pipeline::scratch("demo");
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_binast"))
-        .args(["demo", "--realisations", "20"])
+        .args(["demo", "--realisations", "20", "--size", "tiny", "--out"])
+        .arg(&dir)
         .output()
         .unwrap();
-    assert!(out.status.success());
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(
-        text.contains("Technique (i)") && text.contains("Technique (ii)"),
-        "{text}"
+        out.status.success(),
+        "{text}\n{}",
+        String::from_utf8_lossy(&out.stderr)
     );
-    assert!(text.contains("Not built yet"), "{text}");
+    for want in [
+        "images in",
+        "accepted",
+        "field-star ellipticity filter 0.01",
+        "completeness",
+        "false-positive rate",
+        "report:",
+    ] {
+        assert!(text.contains(want), "`{want}` missing from:\n{text}");
+    }
+    assert!(dir.join("report/report.html").is_file());
+    assert!(dir.join("data/images/shard=0").is_dir() && dir.join("data/truth.parquet").is_file());
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_binast"))
         .args(["demo", "--realisations", "20", "--json"])
         .output()

@@ -1,0 +1,60 @@
+"""SQL catalog benchmark: every `sql/` query on the same large tables in binast (DataFusion)
+and DuckDB, side by side, best of N runs each (table registration excluded for both), with
+the ratio and the whole catalog's total.
+
+    cargo build --release
+    binast simulate tables --out /tmp/big            # 510 000 images, ~5 M stars
+    pip install duckdb
+    python3 benches/reference/sql_bench.py /tmp/big [--repeat 3]
+"""
+import os
+import re
+import subprocess
+import sys
+import time
+
+import duckdb
+
+
+def main():
+    data = sys.argv[1]
+    repeat = int(sys.argv[sys.argv.index("--repeat") + 1]) if "--repeat" in sys.argv else 3
+    binast = os.path.join(os.environ.get("CARGO_TARGET_DIR", "target"), "release", "binast")
+    catalog = os.path.join(os.path.dirname(__file__), "..", "..", "sql")
+    con = duckdb.connect()
+    con.execute("SET threads TO 2")
+    tables = []
+    for name in sorted(os.listdir(data)):
+        p = os.path.join(data, name)
+        if os.path.isdir(p) and not name.startswith(("_", ".")):
+            con.execute(f"CREATE VIEW {name} AS SELECT * FROM read_parquet('{p}/**/*.parquet', hive_partitioning = true)")
+            tables.append(name)
+        elif name.endswith(".parquet"):
+            con.execute(f"CREATE VIEW {name[:-8]} AS SELECT * FROM read_parquet('{p}')")
+            tables.append(name[:-8])
+    names = sorted(f[:-4] for f in os.listdir(catalog) if f.endswith(".sql"))
+    print(f"{'query':28} {'binast':>10} {'DuckDB':>10} {'ratio':>7}")
+    tot_b = tot_d = 0.0
+    for q in names:
+        sql = open(os.path.join(catalog, f"{q}.sql")).read()
+        if "truth" in re.findall(r"\b(?:FROM|JOIN)\s+(\w+)", sql) and "truth" not in tables:
+            continue
+        r = subprocess.run([binast, "sql", "--data", data, "--name", q, "--repeat", str(repeat), "--format", "csv"],
+                           capture_output=True, text=True)
+        if r.returncode != 0:
+            print(f"{q:28} binast failed: {r.stderr.strip()[:200]}")
+            continue
+        tb = float(re.search(r"best of \d+: ([0-9.]+) ms", r.stderr).group(1)) / 1e3
+        td = float("inf")
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            con.execute(sql).fetchall()
+            td = min(td, time.perf_counter() - t0)
+        tot_b += tb
+        tot_d += td
+        print(f"{q:28} {tb * 1e3:8.1f} ms {td * 1e3:8.1f} ms {tb / td:6.2f}×")
+    print(f"{'whole catalog':28} {tot_b * 1e3:8.1f} ms {tot_d * 1e3:8.1f} ms {tot_b / tot_d:6.2f}×  (binast / DuckDB {duckdb.__version__}, 2 threads each)")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,64 @@
+-- cross_technique: targets ranked by both techniques together, with each technique's hits and the agreement between them
+--
+-- Inputs:  major_axis and images (10 % hits under the 0.02 field-star filter), crosstrack
+--          (hits in the 90–99 % χ² band), as in major_axis_candidates.sql and
+--          crosstrack_candidates.sql.
+-- Combination rule: each technique's hit ratio is turned into a one-sided binomial score
+--          against its own overall hit rate p (the fraction of all measurements that are hits):
+--          z = (hits − n·p) / √(n·p·(1 − p)); the combined score is (z_i + z_ii)/√2 (Stouffer),
+--          a target measured by one technique only keeping that z. Ranked by the combined score.
+-- Output:  one row per target: target_id, n_major_axis, hits_major_axis, n_crosstrack,
+--          hits_crosstrack, z_major_axis, z_crosstrack, combined_z, in_both (hits in both
+--          techniques), rank.
+WITH q AS (
+    SELECT
+        percentile_cont(0.90) WITHIN GROUP (ORDER BY chi2) AS q90,
+        percentile_cont(0.99) WITHIN GROUP (ORDER BY chi2) AS q99
+    FROM crosstrack
+    WHERE chi2 IS NOT NULL AND flag = 'ok'
+),
+ma AS (
+    SELECT a.target_id, count(*) AS n,
+           sum(CASE WHEN a.bin_count < 0.10 * a.mean_bin_count THEN 1 ELSE 0 END) AS hits
+    FROM major_axis a JOIN images i ON a.row = i.row
+    WHERE i.status = 'ok' AND i.pass_e_loose AND a.bin_count IS NOT NULL
+    GROUP BY a.target_id
+),
+ct AS (
+    SELECT c.target_id, count(*) AS n,
+           sum(CASE WHEN c.chi2 >= q.q90 AND c.chi2 < q.q99 THEN 1 ELSE 0 END) AS hits
+    FROM crosstrack c CROSS JOIN q
+    WHERE c.chi2 IS NOT NULL AND c.flag = 'ok'
+    GROUP BY c.target_id
+),
+rates AS (
+    SELECT
+        (SELECT CAST(sum(hits) AS DOUBLE) / sum(n) FROM ma) AS p_ma,
+        (SELECT CAST(sum(hits) AS DOUBLE) / sum(n) FROM ct) AS p_ct
+),
+scored AS (
+    SELECT
+        coalesce(ma.target_id, ct.target_id) AS target_id,
+        coalesce(ma.n, 0) AS n_major_axis,
+        coalesce(ma.hits, 0) AS hits_major_axis,
+        coalesce(ct.n, 0) AS n_crosstrack,
+        coalesce(ct.hits, 0) AS hits_crosstrack,
+        (ma.hits - ma.n * r.p_ma) / nullif(sqrt(ma.n * r.p_ma * (1 - r.p_ma)), 0) AS z_major_axis,
+        (ct.hits - ct.n * r.p_ct) / nullif(sqrt(ct.n * r.p_ct * (1 - r.p_ct)), 0) AS z_crosstrack
+    FROM ma FULL OUTER JOIN ct ON ma.target_id = ct.target_id CROSS JOIN rates r
+),
+combined AS (
+    SELECT *,
+        CASE
+            WHEN z_major_axis IS NOT NULL AND z_crosstrack IS NOT NULL
+                THEN (z_major_axis + z_crosstrack) / sqrt(2.0)
+            ELSE coalesce(z_major_axis, z_crosstrack)
+        END AS combined_z,
+        hits_major_axis > 0 AND hits_crosstrack > 0 AS in_both
+    FROM scored
+)
+SELECT target_id, n_major_axis, hits_major_axis, n_crosstrack, hits_crosstrack,
+       z_major_axis, z_crosstrack, combined_z, in_both,
+       row_number() OVER (ORDER BY combined_z DESC NULLS LAST, target_id) AS rank
+FROM combined
+ORDER BY rank;

@@ -1,0 +1,63 @@
+-- selection_effects: distributions of anomalous vs all measurements of both techniques by seeing, V magnitude, trail length and trail angle, and their ratio (paper figs. 13–16)
+--
+-- Inputs:  images (fwhm_px, vmag, trail_len_px, trail_angle_rad, pass_e_loose), major_axis
+--          (bin_count, mean_bin_count), crosstrack (chi2).
+-- Anomalous: technique (i) — a 10 % bin-count hit, among images passing the 0.02 field-star
+--          filter; technique (ii) — χ² in the 90–99 % band of all measured images.
+-- Output:  one row per (variable, technique, bin): variable ('seeing_px', 'vmag',
+--          'trail_px', 'trail_angle_deg'), technique ('major_axis' | 'crosstrack'), bin_lo,
+--          bin_hi (bins of 0.5 px, 0.25 mag, 0.25 px and 15°), n_all, n_anomalous,
+--          frac_all and frac_anomalous (each histogram normalised to 1 within its variable and
+--          technique), ratio = frac_anomalous / frac_all (> 1: anomalies over-represented).
+WITH q AS (
+    SELECT
+        percentile_cont(0.90) WITHIN GROUP (ORDER BY chi2) AS q90,
+        percentile_cont(0.99) WITHIN GROUP (ORDER BY chi2) AS q99
+    FROM crosstrack
+    WHERE chi2 IS NOT NULL AND flag = 'ok'
+),
+measured AS (
+    SELECT 'major_axis' AS technique, i.row, a.bin_count < 0.10 * a.mean_bin_count AS anomalous
+    FROM major_axis a JOIN images i ON a.row = i.row
+    WHERE i.status = 'ok' AND i.pass_e_loose AND a.bin_count IS NOT NULL
+    UNION ALL
+    SELECT 'crosstrack' AS technique, c.row, c.chi2 >= q.q90 AND c.chi2 < q.q99 AS anomalous
+    FROM crosstrack c CROSS JOIN q
+    WHERE c.chi2 IS NOT NULL AND c.flag = 'ok'
+),
+valued AS (
+    SELECT m.technique, m.anomalous, v.variable, v.width,
+           CASE v.variable
+               WHEN 'seeing_px' THEN i.fwhm_px
+               WHEN 'vmag' THEN i.vmag
+               WHEN 'trail_px' THEN i.trail_len_px
+               ELSE degrees(i.trail_angle_rad)
+           END AS x
+    FROM measured m
+    JOIN images i ON m.row = i.row
+    CROSS JOIN (
+        SELECT 'seeing_px' AS variable, 0.5 AS width
+        UNION ALL SELECT 'vmag', 0.25
+        UNION ALL SELECT 'trail_px', 0.25
+        UNION ALL SELECT 'trail_angle_deg', 15.0
+    ) v
+),
+binned AS (
+    SELECT variable, technique, floor(x / width) * width AS bin_lo, width,
+           count(*) AS n_all,
+           sum(CASE WHEN anomalous THEN 1 ELSE 0 END) AS n_anomalous
+    FROM valued
+    WHERE x IS NOT NULL
+    GROUP BY variable, technique, floor(x / width) * width, width
+),
+normalised AS (
+    SELECT variable, technique, bin_lo, bin_lo + width AS bin_hi, n_all, n_anomalous,
+           CAST(n_all AS DOUBLE) / sum(n_all) OVER (PARTITION BY variable, technique) AS frac_all,
+           CAST(n_anomalous AS DOUBLE)
+               / nullif(sum(n_anomalous) OVER (PARTITION BY variable, technique), 0) AS frac_anomalous
+    FROM binned
+)
+SELECT variable, technique, bin_lo, bin_hi, n_all, n_anomalous, frac_all, frac_anomalous,
+       frac_anomalous / frac_all AS ratio
+FROM normalised
+ORDER BY variable, technique, bin_lo;

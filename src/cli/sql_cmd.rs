@@ -1,0 +1,167 @@
+//! `binast sql`: SQL over a data folder's tables, from the command line or the `sql/` catalog.
+
+use std::io::Write;
+use std::path::PathBuf;
+
+use anyhow::Context;
+use binast::query::{QueryCatalog, Session};
+use binast::table::write_parquet_atomic;
+use clap::{Args, ValueEnum};
+use datafusion::arrow::array::RecordBatch;
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum Format {
+    /// Aligned text table.
+    Table,
+    /// CSV with a header line.
+    Csv,
+    /// One JSON object per row (JSON lines).
+    Json,
+    /// Parquet (needs --output).
+    Parquet,
+}
+
+#[derive(Debug, Args)]
+#[command(group = clap::ArgGroup::new("what").required(true).args(["query", "file", "name", "list"]))]
+pub struct SqlArgs {
+    /// Data folder: every table folder (e.g. `images/`) and `NAME.parquet`/`NAME.csv` file.
+    #[arg(long)]
+    data: Option<PathBuf>,
+    /// The SQL text (one or more statements).
+    query: Option<String>,
+    /// Run the statements of a file.
+    #[arg(long)]
+    file: Option<PathBuf>,
+    /// Run a catalog query by name (see --list).
+    #[arg(long)]
+    name: Option<String>,
+    /// List the catalog with each query's one-line purpose.
+    #[arg(long)]
+    list: bool,
+    /// Catalog folder (default: the catalog built into binast, the repository's sql/).
+    #[arg(long)]
+    catalog: Option<PathBuf>,
+    /// Output format.
+    #[arg(long, value_enum, default_value = "table")]
+    format: Format,
+    /// Write the result here (atomically) instead of standard output.
+    #[arg(long)]
+    output: Option<PathBuf>,
+    /// Permit DDL and DML (CREATE, INSERT, COPY); the session is read-only otherwise.
+    #[arg(long)]
+    allow_write: bool,
+    /// Run the statements N times in the same session and report the best time on stderr
+    /// (for benchmarks; the result of the last run is printed).
+    #[arg(long, default_value_t = 1)]
+    repeat: usize,
+}
+
+/// The catalog in `dir`, or the built-in one.
+pub fn load_catalog(dir: Option<&PathBuf>) -> anyhow::Result<QueryCatalog> {
+    match dir {
+        Some(d) => QueryCatalog::read(d).map_err(anyhow::Error::msg),
+        None => Ok(QueryCatalog::builtin()),
+    }
+}
+
+/// Renders batches in a text format.
+pub fn render(batches: &[RecordBatch], format: &str) -> anyhow::Result<Vec<u8>> {
+    let mut buf = Vec::new();
+    match format {
+        "csv" => {
+            let mut w = datafusion::arrow::csv::WriterBuilder::new()
+                .with_header(true)
+                .build(&mut buf);
+            for b in batches {
+                w.write(b)?;
+            }
+        }
+        "json" => {
+            let mut w = datafusion::arrow::json::LineDelimitedWriter::new(&mut buf);
+            let refs: Vec<&RecordBatch> = batches.iter().collect();
+            w.write_batches(&refs)?;
+            w.finish()?;
+        }
+        _ => {
+            let text = datafusion::arrow::util::pretty::pretty_format_batches(batches)?;
+            writeln!(buf, "{text}")?;
+        }
+    }
+    Ok(buf)
+}
+
+pub fn run(a: SqlArgs) -> anyhow::Result<()> {
+    if a.list {
+        let cat = load_catalog(a.catalog.as_ref())?;
+        for q in &cat.queries {
+            println!("{:28} {}", q.name, q.purpose);
+        }
+        return Ok(());
+    }
+    let sql = match (&a.query, &a.file, &a.name) {
+        (Some(q), _, _) => q.clone(),
+        (_, Some(f), _) => {
+            std::fs::read_to_string(f).with_context(|| format!("cannot read {}", f.display()))?
+        }
+        (_, _, Some(n)) => {
+            let cat = load_catalog(a.catalog.as_ref())?;
+            cat.get(n)
+                .with_context(|| format!("no query `{n}` in the catalog (binast sql --list)"))?
+                .sql
+                .clone()
+        }
+        _ => unreachable!("clap requires one of query, --file, --name, --list"),
+    };
+    let data = a
+        .data
+        .as_ref()
+        .context("--data is required to run a query")?;
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()?;
+    let repeat = a.repeat.max(1);
+    let batches = rt.block_on(async {
+        let s = Session::open(data, a.allow_write).await?;
+        let mut best = f64::INFINITY;
+        let mut out = Vec::new();
+        for _ in 0..repeat {
+            let t0 = std::time::Instant::now();
+            out = s.run(&sql).await?;
+            best = best.min(t0.elapsed().as_secs_f64());
+        }
+        if repeat > 1 {
+            eprintln!("binast sql: best of {repeat}: {:.1} ms", best * 1e3);
+        }
+        Ok::<_, binast::query::QueryError>(out)
+    })?;
+    match (a.format, &a.output) {
+        (Format::Parquet, Some(p)) => {
+            let schema = batches
+                .first()
+                .map(|b| b.schema())
+                .context("the query returned no batches to write")?;
+            write_parquet_atomic(p, schema, &batches)?;
+        }
+        (Format::Parquet, None) => anyhow::bail!("--format parquet needs --output FILE"),
+        (f, out) => {
+            let name = match f {
+                Format::Csv => "csv",
+                Format::Json => "json",
+                _ => "table",
+            };
+            let bytes = render(&batches, name)?;
+            match out {
+                Some(p) => {
+                    let tmp = p.with_extension("tmp-binast");
+                    std::fs::write(&tmp, &bytes)
+                        .with_context(|| format!("cannot write {}", tmp.display()))?;
+                    std::fs::rename(&tmp, p)
+                        .with_context(|| format!("cannot write {}", p.display()))?;
+                }
+                None => std::io::stdout().write_all(&bytes)?,
+            }
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,224 @@
+//! A DataFusion session over a data folder.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use datafusion::arrow::array::RecordBatch;
+use datafusion::arrow::datatypes::DataType;
+use datafusion::datasource::file_format::parquet::ParquetFormat;
+use datafusion::datasource::listing::ListingOptions;
+use datafusion::execution::context::SQLOptions;
+use datafusion::prelude::{CsvReadOptions, ParquetReadOptions, SessionConfig, SessionContext};
+use datafusion::sql::parser::DFParser;
+
+/// Why a query could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum QueryError {
+    /// The data folder or a table in it cannot be read.
+    #[error("{path}: {reason}")]
+    Data {
+        /// The folder or file.
+        path: PathBuf,
+        /// What failed.
+        reason: String,
+    },
+    /// The SQL does not parse, plan or run; `context` shows the statement with a caret under
+    /// the position DataFusion reported, when it reported one.
+    #[error("{message}{context}")]
+    Sql {
+        /// DataFusion's message.
+        message: String,
+        /// The offending line and a caret, or empty.
+        context: String,
+    },
+    /// A statement that would change something, without permission to write.
+    #[error("{0} (read-only session: pass --allow-write to run DDL or DML)")]
+    ReadOnly(String),
+}
+
+/// A session with every table of a data folder registered.
+pub struct Session {
+    /// The DataFusion context.
+    pub ctx: SessionContext,
+    /// Registered table names, sorted.
+    pub tables: Vec<String>,
+    allow_write: bool,
+}
+
+/// Partition column written by `binast measure`.
+pub const PARTITION_COLUMN: &str = "shard";
+
+fn table_name(p: &Path) -> String {
+    p.file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default()
+}
+
+fn has_parquet(dir: &Path) -> bool {
+    std::fs::read_dir(dir)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .any(|e| {
+            let p = e.path();
+            if p.is_dir() {
+                has_parquet(&p)
+            } else {
+                p.extension().is_some_and(|x| x == "parquet")
+                    && !p
+                        .file_name()
+                        .is_some_and(|n| n.to_string_lossy().starts_with('.'))
+            }
+        })
+}
+
+impl Session {
+    /// Opens `data`: every sub-folder holding Parquet files becomes a table (with an integer
+    /// `shard` partition column when its files sit in `shard=I` folders), every `NAME.parquet`
+    /// and `NAME.csv` file a table `NAME`. Names are lower case; folders starting with `_` or
+    /// `.` are skipped.
+    pub async fn open(data: &Path, allow_write: bool) -> Result<Session, QueryError> {
+        let fail = |path: &Path, reason: String| QueryError::Data {
+            path: path.to_path_buf(),
+            reason,
+        };
+        let cfg = SessionConfig::new()
+            .with_target_partitions(2)
+            .with_information_schema(true);
+        let ctx = SessionContext::new_with_config(cfg);
+        let mut entries: Vec<PathBuf> = std::fs::read_dir(data)
+            .map_err(|e| fail(data, e.to_string()))?
+            .flatten()
+            .map(|e| e.path())
+            .collect();
+        entries.sort();
+        let mut tables = Vec::new();
+        for p in entries {
+            let name = table_name(&p).to_ascii_lowercase();
+            if name.starts_with('_') || name.starts_with('.') || name.is_empty() {
+                continue;
+            }
+            let url = p.to_string_lossy().into_owned();
+            if p.is_dir() {
+                if !has_parquet(&p) {
+                    continue;
+                }
+                let partitioned = std::fs::read_dir(&p)
+                    .map_err(|e| fail(&p, e.to_string()))?
+                    .flatten()
+                    .any(|e| {
+                        e.file_name()
+                            .to_string_lossy()
+                            .starts_with(&format!("{PARTITION_COLUMN}="))
+                    });
+                let mut opts = ListingOptions::new(Arc::new(ParquetFormat::default()))
+                    .with_file_extension(".parquet");
+                if partitioned {
+                    opts = opts.with_table_partition_cols(vec![(
+                        PARTITION_COLUMN.to_string(),
+                        DataType::Int32,
+                    )]);
+                }
+                ctx.register_listing_table(name.as_str(), format!("{url}/"), opts, None, None)
+                    .await
+                    .map_err(|e| fail(&p, e.to_string()))?;
+            } else if p.extension().is_some_and(|x| x == "parquet") {
+                ctx.register_parquet(name.as_str(), &url, ParquetReadOptions::default())
+                    .await
+                    .map_err(|e| fail(&p, e.to_string()))?;
+            } else if p.extension().is_some_and(|x| x == "csv") {
+                ctx.register_csv(name.as_str(), &url, CsvReadOptions::new())
+                    .await
+                    .map_err(|e| fail(&p, e.to_string()))?;
+            } else {
+                continue;
+            }
+            tables.push(name);
+        }
+        Ok(Session {
+            ctx,
+            tables,
+            allow_write,
+        })
+    }
+
+    /// Runs every statement of `sql` in order and returns the last one's result batches.
+    pub async fn run(&self, sql: &str) -> Result<Vec<RecordBatch>, QueryError> {
+        let statements = DFParser::parse_sql(sql).map_err(|e| sql_error(sql, &e.to_string()))?;
+        if statements.is_empty() {
+            return Err(QueryError::Sql {
+                message: "no SQL statement".into(),
+                context: String::new(),
+            });
+        }
+        let options = SQLOptions::new()
+            .with_allow_ddl(self.allow_write)
+            .with_allow_dml(self.allow_write)
+            .with_allow_statements(true);
+        let state = self.ctx.state();
+        let mut last = Vec::new();
+        for st in statements {
+            let plan = state
+                .statement_to_plan(st)
+                .await
+                .map_err(|e| sql_error(sql, &e.to_string()))?;
+            options
+                .verify_plan(&plan)
+                .map_err(|e| QueryError::ReadOnly(e.to_string()))?;
+            let df = self
+                .ctx
+                .execute_logical_plan(plan)
+                .await
+                .map_err(|e| sql_error(sql, &e.to_string()))?;
+            last = df
+                .collect()
+                .await
+                .map_err(|e| sql_error(sql, &e.to_string()))?;
+        }
+        Ok(last)
+    }
+}
+
+/// Wraps a DataFusion message, adding the SQL line and a caret when it names a position
+/// (`Line: L, Column: C`, sqlparser's form).
+fn sql_error(sql: &str, message: &str) -> QueryError {
+    let pos = message.find("Line: ").and_then(|i| {
+        let rest = &message[i + 6..];
+        let (l, rest) = rest.split_once(", Column: ")?;
+        let c: String = rest.chars().take_while(|c| c.is_ascii_digit()).collect();
+        Some((l.trim().parse::<usize>().ok()?, c.parse::<usize>().ok()?))
+    });
+    let context = match pos {
+        Some((l, c)) if l >= 1 => sql
+            .lines()
+            .nth(l - 1)
+            .map(|line| {
+                format!(
+                    "\n  {l:>4} | {line}\n       | {}^",
+                    " ".repeat(c.saturating_sub(1))
+                )
+            })
+            .unwrap_or_default(),
+        _ => String::new(),
+    };
+    QueryError::Sql {
+        message: message.to_string(),
+        context,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn positions_get_a_caret() {
+        let e = sql_error(
+            "select 1\nfrom x wher y",
+            "sql parser error: Expected end, found: y at Line: 2, Column: 13",
+        );
+        let s = e.to_string();
+        assert!(s.contains("   2 | from x wher y"), "{s}");
+        assert!(s.contains("|             ^"), "{s}");
+    }
+}

@@ -1,0 +1,396 @@
+//! `binast report`: a self-contained HTML report (inline SVG figures) over a data folder, with
+//! every table it shows also written as CSV and Markdown (design §2: report uses query).
+//!
+//! Sections: images and filters; technique (i) candidates (paper table 3) and a baseline
+//! hex-bin map with the top candidate's measurements (fig. 11); technique (ii) candidates
+//! (table 4) and the top anomalous profiles against their star models (fig. 12); selection
+//! effects of both techniques by seeing, V, trail length and angle (figs. 13–16); the
+//! cross-technique ranking and agreement; and, for a synthetic survey with a `truth` table,
+//! injection–recovery with completeness curves.
+
+pub mod plots;
+pub mod table;
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use datafusion::arrow::array::RecordBatch;
+
+use crate::kernels::baseline::BaselineMap;
+use crate::query::{QueryCatalog, QueryError, Session};
+use table::{esc, f64s, html, lists, markdown, rows, strs};
+
+/// Why a report could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum ReportError {
+    /// A query failed.
+    #[error("query `{name}`: {source}")]
+    Query {
+        /// Catalog name.
+        name: String,
+        /// The failure.
+        source: QueryError,
+    },
+    /// A query the report needs is not in the catalog.
+    #[error("the catalog has no query `{0}`")]
+    MissingQuery(String),
+    /// Writing an output file failed.
+    #[error("{0}: {1}")]
+    Io(PathBuf, std::io::Error),
+    /// Drawing a figure failed.
+    #[error("{0}")]
+    Plot(String),
+}
+
+/// What was written.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ReportSummary {
+    /// The HTML file.
+    pub html: PathBuf,
+    /// Tables written (CSV and Markdown), by query name, with their row counts.
+    pub tables: BTreeMap<String, usize>,
+    /// Figures drawn.
+    pub figures: usize,
+}
+
+const TEMPLATE: &str = include_str!("../../reports/template.html");
+
+struct Writer<'a> {
+    session: &'a Session,
+    catalog: &'a QueryCatalog,
+    out: PathBuf,
+    summary: ReportSummary,
+    body: String,
+}
+
+impl Writer<'_> {
+    async fn query(&mut self, name: &str) -> Result<Vec<RecordBatch>, ReportError> {
+        let q = self
+            .catalog
+            .get(name)
+            .ok_or_else(|| ReportError::MissingQuery(name.into()))?;
+        let b = self
+            .session
+            .run(&q.sql)
+            .await
+            .map_err(|source| ReportError::Query {
+                name: name.into(),
+                source,
+            })?;
+        let (h, r) = rows(&b);
+        let dir = self.out.join("tables");
+        write(&dir.join(format!("{name}.csv")), &table::csv(&h, &r))?;
+        write(
+            &dir.join(format!("{name}.md")),
+            &format!("<!-- {} -->\n\n{}", q.purpose, markdown(&h, &r)),
+        )?;
+        self.summary.tables.insert(name.into(), r.len());
+        Ok(b)
+    }
+
+    fn figure(&mut self, name: &str, svg: String, caption: &str) -> Result<String, ReportError> {
+        write(&self.out.join("figures").join(format!("{name}.svg")), &svg)?;
+        self.summary.figures += 1;
+        let inline = svg.find("<svg").map_or(svg.as_str(), |i| &svg[i..]);
+        Ok(format!(
+            "<figure>{inline}<figcaption>{}</figcaption></figure>",
+            esc(caption)
+        ))
+    }
+
+    fn section(&mut self, title: &str) {
+        self.body.push_str(&format!("<h2>{}</h2>\n", esc(title)));
+    }
+
+    fn table(&mut self, b: &[RecordBatch], limit: usize) {
+        let (h, r) = rows(b);
+        let shown: Vec<Vec<String>> = r.iter().take(limit).cloned().collect();
+        self.body.push_str(&html(&h, &shown));
+        if r.len() > limit {
+            self.body.push_str(&format!(
+                "<p class=\"note\">{} of {} rows shown; all in tables/.</p>",
+                limit,
+                r.len()
+            ));
+        }
+    }
+}
+
+fn write(path: &Path, text: &str) -> Result<(), ReportError> {
+    if let Some(d) = path.parent() {
+        std::fs::create_dir_all(d).map_err(|e| ReportError::Io(d.to_path_buf(), e))?;
+    }
+    let tmp = path.with_extension("tmp-binast");
+    std::fs::write(&tmp, text)
+        .and_then(|_| std::fs::rename(&tmp, path))
+        .map_err(|e| ReportError::Io(path.to_path_buf(), e))
+}
+
+/// Top-`n` targets per column of a candidate list, laid out as in the paper's tables 3 and 4:
+/// one column per `group` value, "target (hits, ratio)" per rank.
+fn paper_layout(b: &[RecordBatch], group_cols: &[&str], n: usize) -> String {
+    let groups: Vec<String> = (0..b.iter().map(|x| x.num_rows()).sum::<usize>())
+        .map(|i| {
+            group_cols
+                .iter()
+                .map(|c| strs(b, c)[i].clone())
+                .collect::<Vec<_>>()
+                .join(" · ")
+        })
+        .collect();
+    let targets = strs(b, "target_id");
+    let hits = strs(b, "hits");
+    let ratio = f64s(b, "hit_ratio");
+    let mut cols: Vec<(String, Vec<String>)> = Vec::new();
+    for i in 0..groups.len() {
+        if hits[i] == "0" {
+            continue;
+        }
+        let entry = format!(
+            "{} ({}, {:.2})",
+            targets[i],
+            hits[i],
+            ratio[i].unwrap_or(0.0)
+        );
+        match cols.iter_mut().find(|c| c.0 == groups[i]) {
+            Some(c) if c.1.len() < n => c.1.push(entry),
+            Some(_) => {}
+            None => cols.push((groups[i].clone(), vec![entry])),
+        }
+    }
+    if cols.is_empty() {
+        return "<p class=\"note\">No target has a hit.</p>".into();
+    }
+    let header: Vec<String> = std::iter::once("rank".to_string())
+        .chain(cols.iter().map(|c| c.0.clone()))
+        .collect();
+    let depth = cols.iter().map(|c| c.1.len()).max().unwrap_or(0);
+    let body: Vec<Vec<String>> = (0..depth)
+        .map(|k| {
+            std::iter::once((k + 1).to_string())
+                .chain(cols.iter().map(|c| c.1.get(k).cloned().unwrap_or_default()))
+                .collect()
+        })
+        .collect();
+    html(&header, &body)
+}
+
+/// Writes the report for the tables of `session` into `out`.
+pub async fn build(
+    session: &Session,
+    catalog: &QueryCatalog,
+    baselines: Option<&[BaselineMap]>,
+    out: &Path,
+) -> Result<ReportSummary, ReportError> {
+    let mut w = Writer {
+        session,
+        catalog,
+        out: out.to_path_buf(),
+        summary: ReportSummary::default(),
+        body: String::new(),
+    };
+    let has = |t: &str| session.tables.iter().any(|x| x == t);
+
+    w.section("Images");
+    let status = w.query("image_status").await?;
+    w.table(&status, 40);
+    let ell = w.query("star_ellipticity_fractions").await?;
+    w.body.push_str("<h3>Field-star ellipticity filters</h3><p>The paper removed 73 % (0.02) and 94 % (0.01) of PS1 images.</p>");
+    w.table(&ell, 10);
+
+    w.section("Technique (i): PSF major-axis orientation");
+    let ma = w.query("major_axis_candidates").await?;
+    w.body
+        .push_str("<h3>Candidates (paper table 3 layout: target (hits, hit ratio))</h3>");
+    w.body
+        .push_str(&paper_layout(&ma, &["star_filter", "bin_fraction"], 5));
+    if let Some(maps) = baselines.filter(|m| !m.is_empty()) {
+        let top = strs(&ma, "target_id").into_iter().next();
+        if let Some(t) = top {
+            let pts = session
+                .run(&format!(
+                    "SELECT a.trail_len_px, a.residual_rad, a.baseline_amplitude_dn, a.baseline_fwhm_px, \
+                     a.bin_count < 0.10 * a.mean_bin_count AS hit \
+                     FROM major_axis a WHERE a.target_id = '{}' AND a.bin_count IS NOT NULL",
+                    t.replace('\'', "''")
+                ))
+                .await
+                .map_err(|source| ReportError::Query { name: "top candidate".into(), source })?;
+            let (amp, fw) = (
+                f64s(&pts, "baseline_amplitude_dn"),
+                f64s(&pts, "baseline_fwhm_px"),
+            );
+            let map = maps
+                .iter()
+                .find(|m| {
+                    Some(m.amplitude_dn) == amp.first().copied().flatten()
+                        && Some(m.fwhm_px) == fw.first().copied().flatten()
+                })
+                .unwrap_or(&maps[0]);
+            let hits = strs(&pts, "hit");
+            let p: Vec<(f64, f64, bool)> = f64s(&pts, "trail_len_px")
+                .into_iter()
+                .zip(f64s(&pts, "residual_rad"))
+                .zip(hits)
+                .filter_map(|((x, y), h)| Some((x?, y?, h == "true")))
+                .collect();
+            let svg = plots::hexmap(
+                &format!(
+                    "{t} on the A = {:.0} DN, FWHM = {:.1} px baseline",
+                    map.amplitude_dn, map.fwhm_px
+                ),
+                map,
+                &p,
+            )
+            .map_err(ReportError::Plot)?;
+            let fig = w.figure("hexmap_top_candidate", svg, &format!(
+                "Baseline hex-bin map of solitary asteroids (darker: more) with the measurements of {t} (red: hits at 10 % of the mean cell count), as the paper's fig. 11."
+            ))?;
+            w.body.push_str(&format!("<div class=\"figs\">{fig}</div>"));
+        }
+    }
+
+    w.section("Technique (ii): cross-track profiles");
+    let th = w.query("crosstrack_thresholds").await?;
+    w.table(&th, 5);
+    let ct = w.query("crosstrack_candidates").await?;
+    w.body
+        .push_str("<h3>Candidates (paper table 4 layout: target (hits, hit ratio))</h3>");
+    w.body.push_str(&paper_layout(&ct, &["band"], 5));
+    let prof = session
+        .run(
+            "WITH q AS (SELECT percentile_cont(0.90) WITHIN GROUP (ORDER BY chi2) AS q90, \
+             percentile_cont(0.99) WITHIN GROUP (ORDER BY chi2) AS q99 FROM crosstrack WHERE chi2 IS NOT NULL AND flag = 'ok') \
+             SELECT c.image_id, c.target_id, c.chi2, c.bin_px, c.profile, c.model, c.model_sigma \
+             FROM crosstrack c CROSS JOIN q WHERE c.chi2 >= q.q90 AND c.chi2 < q.q99 ORDER BY c.chi2 DESC, c.image_id LIMIT 3",
+        )
+        .await
+        .map_err(|source| ReportError::Query { name: "top profiles".into(), source })?;
+    let (ids, tg, chi, bin) = (
+        strs(&prof, "image_id"),
+        strs(&prof, "target_id"),
+        f64s(&prof, "chi2"),
+        f64s(&prof, "bin_px"),
+    );
+    let (pv, mv, sv) = (
+        lists(&prof, "profile"),
+        lists(&prof, "model"),
+        lists(&prof, "model_sigma"),
+    );
+    let mut figs = String::new();
+    for k in 0..ids.len() {
+        let svg = plots::profile(
+            &format!("{} χ² = {:.2}", tg[k], chi[k].unwrap_or(f64::NAN)),
+            bin[k].unwrap_or(0.2),
+            &pv[k],
+            &mv[k],
+            &sv[k],
+        )
+        .map_err(ReportError::Plot)?;
+        figs.push_str(&w.figure(
+            &format!("profile_{k}"),
+            svg,
+            &format!(
+                "{}: target profile against the field-star model (fig. 12).",
+                ids[k]
+            ),
+        )?);
+    }
+    if !figs.is_empty() {
+        w.body.push_str(&format!(
+            "<h3>Most anomalous profiles in the 90–99 % band</h3><div class=\"figs\">{figs}</div>"
+        ));
+    }
+
+    w.section("Selection effects (paper figs. 13–16)");
+    let se = w.query("selection_effects").await?;
+    let (var, tech) = (strs(&se, "variable"), strs(&se, "technique"));
+    let (lo, hi, fa, fan) = (
+        f64s(&se, "bin_lo"),
+        f64s(&se, "bin_hi"),
+        f64s(&se, "frac_all"),
+        f64s(&se, "frac_anomalous"),
+    );
+    let mut figs = String::new();
+    for (v, label) in [
+        ("seeing_px", "seeing FWHM (px)"),
+        ("vmag", "V (mag)"),
+        ("trail_px", "trail length (px)"),
+        ("trail_angle_deg", "trail angle (deg)"),
+    ] {
+        for t in ["major_axis", "crosstrack"] {
+            let bins: Vec<(f64, f64, f64, f64)> = (0..var.len())
+                .filter(|&i| var[i] == v && tech[i] == t)
+                .filter_map(|i| Some((lo[i]?, hi[i]?, fa[i]?, fan[i].unwrap_or(0.0))))
+                .collect();
+            if bins.is_empty() {
+                continue;
+            }
+            let svg = plots::histogram_pair(&format!("{t}: {label}"), label, &bins)
+                .map_err(ReportError::Plot)?;
+            figs.push_str(&w.figure(
+                &format!("selection_{v}_{t}"),
+                svg,
+                &format!("{t}: distribution of anomalous vs all measurements by {label}."),
+            )?);
+        }
+    }
+    w.body
+        .push_str(&format!("<div class=\"figs\">{figs}</div>"));
+
+    w.section("Both techniques");
+    let cross = w.query("cross_technique").await?;
+    w.body.push_str("<p>Combined rank: Stouffer's (z_i + z_ii)/√2 of each technique's binomial z-score against its overall hit rate.</p>");
+    w.table(&cross, 15);
+    let agree = w.query("technique_agreement").await?;
+    w.table(&agree, 4);
+
+    if has("truth") {
+        w.section("Injection–recovery (synthetic truth)");
+        let ir = w.query("injection_recovery").await?;
+        w.table(&ir, 10);
+        let irb = w.query("injection_recovery_binned").await?;
+        let (var, tech) = (strs(&irb, "variable"), strs(&irb, "technique"));
+        let (lo, hi) = (f64s(&irb, "bin_lo"), f64s(&irb, "bin_hi"));
+        let (c, ce) = (f64s(&irb, "completeness"), f64s(&irb, "completeness_err"));
+        let mut figs = String::new();
+        for (v, label) in [
+            ("separation_px", "separation (px)"),
+            ("contrast_mag", "contrast (mag)"),
+        ] {
+            let series: Vec<plots::RateSeries> = ["major_axis", "crosstrack"]
+                .iter()
+                .map(|t| {
+                    let pts = (0..var.len())
+                        .filter(|&i| var[i] == v && tech[i] == *t)
+                        .filter_map(|i| {
+                            Some((0.5 * (lo[i]? + hi[i]?), c[i]?, ce[i].unwrap_or(0.0)))
+                        })
+                        .collect();
+                    (t.to_string(), pts)
+                })
+                .collect();
+            let svg = plots::rates(&format!("completeness by {label}"), label, &series)
+                .map_err(ReportError::Plot)?;
+            figs.push_str(&w.figure(&format!("completeness_{v}"), svg, &format!("Completeness of each technique on injected binaries by {label}, binomial errors."))?);
+        }
+        w.body
+            .push_str(&format!("<div class=\"figs\">{figs}</div>"));
+    }
+
+    let html_text = TEMPLATE
+        .replace("{{title}}", "binast report")
+        .replace(
+            "{{generated}}",
+            &esc(&format!(
+                "binast {} · tables: {}",
+                env!("CARGO_PKG_VERSION"),
+                session.tables.join(", ")
+            )),
+        )
+        .replace("{{body}}", &w.body);
+    let path = out.join("report.html");
+    write(&path, &html_text)?;
+    w.summary.html = path;
+    Ok(w.summary)
+}

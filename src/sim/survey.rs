@@ -1,0 +1,717 @@
+//! The synthetic PS1-like survey (`binast simulate survey`): targets drawn from main-belt
+//! families, each observed at several epochs; every epoch a warp with mask and variance
+//! companions, a TAN WCS of its own orientation (flips included), seeing and PSF anisotropy
+//! that vary per image, a power-law star field (some saturated, some blended), defects
+//! (masked bad columns, cosmic rays, NaN warp edges), static contaminants near some targets,
+//! and the target — solitary or binary, its companion orbiting between epochs — trailed by its
+//! ephemeris. Written alongside: `manifest.csv`, `catalog.csv` (every static source),
+//! `targets.csv` and `truth.parquet` (per image: the injected truth).
+//!
+//! Distributions (stated so the tables can be judged against the paper):
+//! - seeing: log-normal, median 1.2″, σ_ln 0.25, clipped to 0.8″–2.2″ (paper: medians
+//!   1.02″–1.31″ by filter; figs. 13 ranges 3–8 px);
+//! - PSF anisotropy η (intrinsic ellipticity, [`Anisotropy`]): log-normal, median 0.06,
+//!   σ_ln 0.75 — chosen so that roughly 94 % and 73 % of images fail the 0.01 and 0.02
+//!   field-star filters, as the paper found on PS1 (the measured fractions are printed by
+//!   `measure`'s tables, not assumed);
+//! - target V: 14–16 at opposition (the paper's selection), ±0.2 mag per epoch; peak
+//!   brightness through an exposure zero point of 26.9 mag for 45 s (1 DN), so V = 14 gives
+//!   ≈ 5 000 DN at 1.2″ seeing (the paper's brightest baseline);
+//! - exposure: 45 s (80 %), 30 s (12 %), 60 s (8 %) (paper §3.2);
+//! - motion: the opposition rate of the target's a (circular orbit) × U(0.5, 1.1), westward
+//!   ± 0.3 rad from the ecliptic;
+//! - binaries: semi-major separation U(0.2″, 1.2″), contrast U(0, 3) mag, circular orbit of
+//!   period U(0.5, 5) d, inclination uniform in cos i, so the projected separation and position
+//!   angle change between epochs;
+//! - contaminants: 8 % of images get a static star 0.5″–2.5″ from the target, 0–4 mag fainter
+//!   (rejecting the image), 5 % a harmless one 6–8 mag fainter.
+
+use std::path::Path;
+use std::sync::Arc;
+
+use datafusion::arrow::array::{ArrayRef, BooleanArray, Float64Array, RecordBatch, StringArray};
+use datafusion::arrow::datatypes::{DataType, Schema};
+use ndarray::Array2;
+use rand::Rng;
+use rand_distr::{Distribution, Normal, Poisson};
+
+use crate::core::Survey;
+use crate::core::units::fwhm_to_sigma;
+use crate::fits::FitsError;
+use crate::fits::write::{KeyValue, PixelType, write_image};
+use crate::kernels::noise::{NoiseModel, Sky, add_poisson_noise, item_rng};
+use crate::kernels::psf::{Anisotropy, Companion, RenderParams, TrailedSource, render_anisotropic};
+use crate::orbit::brightness::{CERES, apparent_vmag};
+use crate::orbit::hill::SpectralType;
+use crate::orbit::motion::opposition_rate_arcsec_per_hr;
+use crate::table::{TableError, field, schema_metadata, write_parquet_atomic};
+
+use super::warp::WarpSpec;
+
+/// Exposure zero point (mag giving 1 DN in 45 s).
+pub const ZP_45S: f64 = 26.9;
+/// PS1 warp mask bits written (names as in real warps).
+pub const MASK_BITS: &[(&str, i64)] = &[
+    ("DETECTOR", 1),
+    ("BLANK", 8),
+    ("SAT", 32),
+    ("CR", 256),
+    ("MASK.VALUE", 1 | 8 | 32 | 256),
+];
+
+/// Families drawn from: (name, proper a in au, spectral type).
+const FAMILIES: &[(&str, f64, SpectralType)] = &[
+    ("Flora", 2.20, SpectralType::S),
+    ("Vesta", 2.36, SpectralType::S),
+    ("Koronis", 2.87, SpectralType::S),
+    ("Eos", 3.01, SpectralType::S),
+    ("Themis", 3.13, SpectralType::C),
+    ("Hygiea", 3.15, SpectralType::C),
+];
+
+/// A static source for the catalogue: RA, Dec (deg), magnitude, flags.
+pub type CatalogLine = (f64, f64, f64, &'static str);
+
+/// What to simulate.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SurveySpec {
+    /// Number of targets.
+    pub targets: usize,
+    /// Epochs per target.
+    pub images_per_target: usize,
+    /// Image side, px.
+    pub size: usize,
+    /// Mean number of field stars per image (scaled from 300 for a 1400-px warp by area).
+    pub stars_per_image: f64,
+    /// Fraction of targets that are binaries.
+    pub binary_fraction: f64,
+    /// Survey profile.
+    pub survey: Survey,
+    /// Run seed.
+    pub seed: u64,
+}
+
+/// One target.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Target {
+    /// Identifier.
+    pub id: String,
+    /// Family.
+    pub family: &'static str,
+    /// Spectral type.
+    pub spectral_type: SpectralType,
+    /// Semi-major axis, au.
+    pub a_au: f64,
+    /// V at opposition.
+    pub v_opposition: f64,
+    /// Diameter from V, a and the type's albedo (paper eq. 1), km.
+    pub diameter_km: f64,
+    /// Companion, if any: (semi-major separation ″, contrast mag, period d, cos i, phase rad).
+    pub companion: Option<(f64, f64, f64, f64, f64)>,
+    /// Sky position at the first epoch, deg.
+    pub radec: (f64, f64),
+}
+
+/// The injected truth of one image.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ImageTruth {
+    /// Manifest path.
+    pub image_path: String,
+    /// Target.
+    pub target_id: String,
+    /// Epoch number.
+    pub epoch: usize,
+    /// MJD at exposure start.
+    pub mjd: f64,
+    /// Binary target.
+    pub binary: bool,
+    /// Projected separation, px (0 for singles).
+    pub separation_px: f64,
+    /// Contrast, mag (NaN for singles).
+    pub contrast_mag: f64,
+    /// Companion position angle from the motion direction, rad (NaN for singles).
+    pub position_angle_rad: f64,
+    /// Target V.
+    pub vmag: f64,
+    /// Seeing, px.
+    pub fwhm_px: f64,
+    /// PSF anisotropy η.
+    pub psf_eta: f64,
+    /// Trail, px.
+    pub trail_px: f64,
+    /// A contaminating static source was placed.
+    pub contaminant: bool,
+    /// A NaN warp edge was drawn.
+    pub nan_edge: bool,
+}
+
+fn lognormal<R: Rng>(rng: &mut R, median: f64, sigma_ln: f64) -> f64 {
+    let z: f64 = Normal::new(0.0, 1.0).map(|n| n.sample(rng)).unwrap_or(0.0);
+    median * (sigma_ln * z).exp()
+}
+
+/// Draws target `k` (stream (seed, 2⁴⁰ + k)).
+pub fn draw_target(s: &SurveySpec, k: usize) -> Target {
+    let mut rng = item_rng(s.seed, (1 << 40) + k as u64);
+    let (family, a0, ty) = FAMILIES[rng.random_range(0..FAMILIES.len())];
+    let a_au = a0 + rng.random_range(-0.03..0.03);
+    let v_opp = rng.random_range(14.0..16.0);
+    // d from V at opposition (r = a, Δ = a − 1): V(d) = V(1 km) − 5 log₁₀ d.
+    let v1 = apparent_vmag(1.0, ty.albedo(), a_au, a_au - 1.0, &CERES).unwrap_or(20.0);
+    let diameter_km = 10f64.powf((v1 - v_opp) / 5.0);
+    let binary = rng.random_bool(s.binary_fraction.clamp(0.0, 1.0));
+    let companion = binary.then(|| {
+        (
+            rng.random_range(0.2..1.2),
+            rng.random_range(0.0..3.0),
+            rng.random_range(0.5..5.0),
+            rng.random_range(0.0..1.0),
+            rng.random_range(0.0..std::f64::consts::TAU),
+        )
+    });
+    Target {
+        id: format!("T{k:05}"),
+        family,
+        spectral_type: ty,
+        a_au,
+        v_opposition: v_opp,
+        diameter_km,
+        companion,
+        radec: (rng.random_range(0.0..360.0), rng.random_range(-25.0..25.0)),
+    }
+}
+
+/// Renders one epoch of one target: the warp spec (for its WCS and headers), the noisy image,
+/// the mask, the variance, the catalogue lines of its static sources, and the truth.
+pub struct Epoch {
+    /// Header and WCS.
+    pub spec: WarpSpec,
+    /// Pixels, DN (sky included, NaN on warp edges).
+    pub image: Array2<f64>,
+    /// PS1-style bit mask.
+    pub mask: Array2<f64>,
+    /// Variance, DN².
+    pub variance: Array2<f64>,
+    /// Static sources (RA, Dec, mag, flags).
+    pub catalog: Vec<CatalogLine>,
+    /// Truth.
+    pub truth: ImageTruth,
+    /// Ephemeris at mid-exposure: RA, Dec, dRA·cosδ, dDec (″/h).
+    pub ephemeris: (f64, f64, f64, f64),
+}
+
+/// Simulates epoch `e` of target `t` (image index `idx`, stream (seed, idx)).
+pub fn simulate_epoch(
+    s: &SurveySpec,
+    t: &Target,
+    e: usize,
+    idx: usize,
+) -> Result<Epoch, FitsError> {
+    let mut rng = item_rng(s.seed, idx as u64);
+    let sv = &s.survey;
+    let scale = sv.pixel_scale_arcsec;
+    let n = s.size;
+    let mjd = 56000.0
+        + (idx / s.images_per_target.max(1)) as f64 * 0.37
+        + e as f64 * rng.random_range(0.8..3.5)
+        + e as f64 * 2.0;
+    let exptime = match rng.random_range(0.0..1.0) {
+        u if u < 0.80 => 45.0,
+        u if u < 0.92 => 30.0,
+        _ => 60.0,
+    };
+    let fwhm_arcsec = lognormal(&mut rng, sv.seeing_fwhm_arcsec, 0.25).clamp(0.8, 2.2);
+    let fwhm_px = fwhm_arcsec / scale;
+    let sigma = fwhm_to_sigma(fwhm_px);
+    let aniso = Anisotropy {
+        eta: lognormal(&mut rng, 0.06, 0.75).min(0.5),
+        angle: rng.random_range(-1.5..1.5),
+    };
+    let sky = sv.background_dn * rng.random_range(0.8..1.2) * exptime / 45.0;
+    let zp = ZP_45S + 2.5 * (exptime / 45.0f64).log10();
+    let flux_of = |mag: f64| 10f64.powf(-0.4 * (mag - zp));
+    // Ephemeris: the opposition rate of a, slower away from opposition, westward.
+    let rate = opposition_rate_arcsec_per_hr(t.a_au).unwrap_or(30.0) * rng.random_range(0.5..1.1);
+    let psi: f64 = Normal::new(0.0, 0.3)
+        .map(|d| d.sample(&mut rng))
+        .unwrap_or(0.0);
+    let (dra, ddec) = (-rate * psi.cos(), rate * psi.sin());
+    let hours = (mjd - 56000.0) * 24.0;
+    let dec = (t.radec.1 + ddec * hours / 3600.0).clamp(-80.0, 80.0);
+    let ra = (t.radec.0 + dra * hours / 3600.0 / dec.to_radians().cos()).rem_euclid(360.0);
+    let centre = (
+        ra + rng.random_range(-5.0..5.0) / 3600.0 / dec.to_radians().cos(),
+        dec + rng.random_range(-5.0..5.0) / 3600.0,
+    );
+    let vmag = t.v_opposition
+        + Normal::new(0.0, 0.2)
+            .map(|d| d.sample(&mut rng))
+            .unwrap_or(0.0);
+    let mut spec = WarpSpec {
+        nx: n,
+        ny: n,
+        pixel_scale_arcsec: scale,
+        rotation_rad: rng.random_range(-std::f64::consts::PI..std::f64::consts::PI),
+        flip: rng.random_bool(0.5),
+        centre_deg: centre,
+        fwhm_px,
+        sky_dn: sky,
+        gain: sv.gain_e_per_dn,
+        saturate_dn: 60_000.0,
+        exptime_s: exptime,
+        mjd: mjd - exptime / 2.0 / 86400.0,
+        filter: ["g", "r", "i", "z", "y", "w"][rng.random_range(0..6)].into(),
+        stars: Vec::new(),
+        target: None,
+    };
+    let wcs = spec.wcs()?;
+    let p = RenderParams::default();
+    let mut img = Array2::zeros((n, n));
+    let mut catalog = Vec::new();
+    let star = |img: &mut Array2<f64>, x: f64, y: f64, flux: f64| {
+        let src = TrailedSource {
+            x,
+            y,
+            flux,
+            sigma,
+            length: 0.0,
+            angle: 0.0,
+        };
+        render_anisotropic(&mut img.view_mut(), &src, &aniso, &p);
+    };
+    // Field stars: amplitudes power law from 3σ of the sky noise to well past saturation.
+    let area = (n * n) as f64 / (1400.0 * 1400.0);
+    let n_stars = Poisson::new((s.stars_per_image * area).max(1e-9))
+        .map(|d| d.sample(&mut rng) as usize)
+        .unwrap_or(0);
+    let (lo, hi, slope) = (300.0f64, 3.0e5f64, 0.6);
+    for _ in 0..n_stars {
+        let (x, y) = (
+            rng.random_range(0.0..n as f64 - 1.0),
+            rng.random_range(0.0..n as f64 - 1.0),
+        );
+        let u: f64 = rng.random_range(0.0..1.0);
+        let amp = (lo.powf(-slope) + u * (hi.powf(-slope) - lo.powf(-slope))).powf(-1.0 / slope);
+        let flux = amp * 2.0 * std::f64::consts::PI * sigma * sigma;
+        star(&mut img, x, y, flux);
+        let (sra, sdec) = wcs.pixel_to_world(x, y);
+        catalog.push((sra, sdec, zp - 2.5 * flux.log10(), ""));
+        // 5 % of stars are blends: a second star within 0.5–1.5 FWHM.
+        if rng.random_bool(0.05) {
+            let (r, a) = (
+                rng.random_range(0.5..1.5) * fwhm_px,
+                rng.random_range(0.0..std::f64::consts::TAU),
+            );
+            let (bx, by) = (x + r * a.cos(), y + r * a.sin());
+            let bflux = flux * rng.random_range(0.1..1.0);
+            star(&mut img, bx, by, bflux);
+            let (bra, bdec) = wcs.pixel_to_world(bx, by);
+            catalog.push((bra, bdec, zp - 2.5 * bflux.log10(), ""));
+        }
+    }
+    // The target, trailed by its ephemeris through the WCS.
+    let (tx, ty) = wcs
+        .world_to_pixel(ra, dec)
+        .unwrap_or((n as f64 / 2.0, n as f64 / 2.0));
+    let (vx, vy) = wcs
+        .motion_px_per_hr(ra, dec, dra, ddec)
+        .unwrap_or((0.0, 0.0));
+    let trail = vx.hypot(vy) * exptime / 3600.0;
+    let motion = vy.atan2(vx);
+    let tsrc = TrailedSource {
+        x: tx,
+        y: ty,
+        flux: flux_of(vmag),
+        sigma,
+        length: trail,
+        angle: motion,
+    };
+    let mut truth = ImageTruth {
+        image_path: String::new(),
+        target_id: t.id.clone(),
+        epoch: e,
+        mjd: spec.mjd,
+        binary: t.companion.is_some(),
+        separation_px: 0.0,
+        contrast_mag: f64::NAN,
+        position_angle_rad: f64::NAN,
+        vmag,
+        fwhm_px,
+        psf_eta: aniso.eta,
+        trail_px: trail,
+        contaminant: false,
+        nan_edge: false,
+    };
+    match t.companion {
+        Some((a_sep, dm, period, cosi, phase)) => {
+            // Circular orbit seen at inclination i: sky offset (cos φ, cos i · sin φ)·a.
+            let phi = phase + std::f64::consts::TAU * (mjd - 56000.0) / period;
+            let (east, north) = (a_sep * phi.cos(), a_sep * cosi * phi.sin());
+            let [je, jn] = wcs.jacobian(ra, dec).unwrap_or([[0.0; 2]; 2]);
+            let (cx, cy) = (je[0] * east + jn[0] * north, je[1] * east + jn[1] * north);
+            let sep = cx.hypot(cy);
+            let pa = cy.atan2(cx) - motion;
+            let c = Companion {
+                separation: sep,
+                position_angle: pa,
+                contrast_mag: dm,
+            };
+            for part in tsrc.binary(&c) {
+                render_anisotropic(&mut img.view_mut(), &part, &aniso, &p);
+            }
+            truth.separation_px = sep;
+            truth.contrast_mag = dm;
+            truth.position_angle_rad = crate::core::angle::wrap_pi(pa);
+        }
+        None => render_anisotropic(&mut img.view_mut(), &tsrc, &aniso, &p),
+    }
+    catalog.push((ra, dec, vmag, "sso"));
+    // Static contaminants near the target.
+    let roll: f64 = rng.random_range(0.0..1.0);
+    if roll < 0.13 {
+        let harmful = roll < 0.08;
+        let r = rng.random_range(0.5..2.5) / scale;
+        let a = rng.random_range(0.0..std::f64::consts::TAU);
+        let (cx, cy) = (tx + r * a.cos(), ty + r * a.sin());
+        let mag = vmag
+            + if harmful {
+                rng.random_range(0.0..4.0)
+            } else {
+                rng.random_range(6.0..8.0)
+            };
+        star(&mut img, cx, cy, flux_of(mag));
+        let (cra, cdec) = wcs.pixel_to_world(cx, cy);
+        catalog.push((cra, cdec, mag, ""));
+        truth.contaminant = harmful;
+    }
+    // Noise, then saturation and defects.
+    let model = img.mapv(|v| v + sky);
+    let noise = NoiseModel {
+        gain_e_per_dn: sv.gain_e_per_dn,
+        background_dn: sky,
+    };
+    add_poisson_noise(&mut img.view_mut(), &noise, Sky::Keep, &mut rng);
+    let mut mask = Array2::<f64>::zeros((n, n));
+    let bit = |name: &str| MASK_BITS.iter().find(|b| b.0 == name).map_or(0, |b| b.1) as f64;
+    for (v, m) in img.iter_mut().zip(mask.iter_mut()) {
+        if *v >= spec.saturate_dn {
+            *v = spec.saturate_dn;
+            *m = bit("SAT");
+        }
+    }
+    if rng.random_bool(0.3) {
+        for _ in 0..rng.random_range(1..3) {
+            let col = rng.random_range(0..n);
+            for y in 0..n {
+                img[[y, col]] += 800.0;
+                mask[[y, col]] = bit("DETECTOR");
+            }
+        }
+    }
+    let n_cr = Poisson::new(5.0 * area.max(0.05))
+        .map(|d| d.sample(&mut rng) as usize)
+        .unwrap_or(0);
+    for _ in 0..n_cr {
+        let (mut x, mut y) = (
+            rng.random_range(0.0..n as f64),
+            rng.random_range(0.0..n as f64),
+        );
+        let a = rng.random_range(0.0..std::f64::consts::TAU);
+        let len = rng.random_range(1..7);
+        let amp = rng.random_range(1000.0..8000.0);
+        for _ in 0..len {
+            let (i, j) = (y as usize, x as usize);
+            if i < n && j < n {
+                img[[i, j]] += amp;
+                mask[[i, j]] = bit("CR");
+            }
+            x += a.cos();
+            y += a.sin();
+        }
+    }
+    if rng.random_bool(0.2) {
+        // A warp edge: NaN beyond a line near one side.
+        truth.nan_edge = true;
+        let side = rng.random_range(0..4);
+        let depth = rng.random_range(0.03..0.15) * n as f64;
+        let tilt = rng.random_range(-0.2..0.2);
+        for ((i, j), v) in img.indexed_iter_mut() {
+            let (u, w) = match side {
+                0 => (i as f64, j as f64),
+                1 => ((n - 1 - i) as f64, j as f64),
+                2 => (j as f64, i as f64),
+                _ => ((n - 1 - j) as f64, i as f64),
+            };
+            if u < depth + tilt * (w - n as f64 / 2.0) {
+                *v = f64::NAN;
+                mask[[i, j]] = bit("BLANK");
+            }
+        }
+    }
+    let variance = Array2::from_shape_fn((n, n), |(i, j)| {
+        if img[[i, j]].is_nan() {
+            f64::NAN
+        } else {
+            model[[i, j]].max(0.0) / sv.gain_e_per_dn
+        }
+    });
+    spec.target = None;
+    Ok(Epoch {
+        spec,
+        image: img,
+        mask,
+        variance,
+        catalog,
+        truth,
+        ephemeris: (ra, dec, dra, ddec),
+    })
+}
+
+/// Writes an epoch's three FITS files under `dir` as `<stem>.fits`, `.mask.fits`, `.var.fits`.
+pub fn write_epoch(ep: &Epoch, dir: &Path, stem: &str) -> Result<(), FitsError> {
+    let mut keys = ep.spec.header_keys();
+    keys.retain(|(k, _)| *k != "FPA.ZP");
+    keys.push((
+        "FPA.ZP",
+        KeyValue::Real(ZP_45S + 2.5 * (ep.spec.exptime_s / 45.0f64).log10()),
+    ));
+    let mask_keys: Vec<(String, KeyValue)> = MASK_BITS
+        .iter()
+        .enumerate()
+        .flat_map(|(i, (name, v))| {
+            [
+                (format!("MSKNAM{i:02}"), KeyValue::Text(name.to_string())),
+                (format!("MSKVAL{i:02}"), KeyValue::Int(*v)),
+            ]
+        })
+        .collect();
+    let mk: Vec<(&str, KeyValue)> = mask_keys
+        .iter()
+        .map(|(k, v)| (k.as_str(), v.clone()))
+        .collect();
+    let mut img_keys = keys.clone();
+    img_keys.extend(mk.iter().cloned());
+    write_image(
+        &dir.join(format!("{stem}.fits")),
+        &ep.image,
+        PixelType::Float32,
+        &img_keys,
+    )?;
+    write_image(
+        &dir.join(format!("{stem}.mask.fits")),
+        &ep.mask,
+        PixelType::Int32,
+        &mk,
+    )?;
+    write_image(
+        &dir.join(format!("{stem}.var.fits")),
+        &ep.variance,
+        PixelType::Float32,
+        &[],
+    )
+}
+
+/// The `truth` table (one row per image).
+pub fn truth_batch(
+    rows: &[ImageTruth],
+) -> Result<RecordBatch, datafusion::arrow::error::ArrowError> {
+    use DataType::*;
+    let schema = Arc::new(Schema::new_with_metadata(
+        vec![
+            field(
+                "image_id",
+                Utf8,
+                false,
+                "",
+                "image identifier (manifest image_path)",
+            ),
+            field("target_id", Utf8, false, "", "target"),
+            field("epoch", Float64, false, "", "epoch number of the target"),
+            field("mjd", Float64, false, "d", "MJD at exposure start"),
+            field("binary", Boolean, false, "", "the target has a companion"),
+            field(
+                "separation_px",
+                Float64,
+                false,
+                "px",
+                "projected companion separation (0 for singles)",
+            ),
+            field("contrast_mag", Float64, true, "mag", "companion − primary"),
+            field(
+                "position_angle_rad",
+                Float64,
+                true,
+                "rad",
+                "companion direction from the motion",
+            ),
+            field("vmag", Float64, false, "mag", "target V"),
+            field("fwhm_px", Float64, false, "px", "injected seeing"),
+            field(
+                "psf_eta",
+                Float64,
+                false,
+                "",
+                "injected PSF anisotropy η (intrinsic ellipticity)",
+            ),
+            field("trail_px", Float64, false, "px", "injected trail length"),
+            field(
+                "contaminant",
+                Boolean,
+                false,
+                "",
+                "a static source 0–4 mag fainter within 2.5″",
+            ),
+            field("nan_edge", Boolean, false, "", "a NaN warp edge was drawn"),
+        ],
+        schema_metadata(
+            "truth",
+            "injected truth of the synthetic survey, one row per image",
+        ),
+    ));
+    let f = |g: &dyn Fn(&ImageTruth) -> f64| -> ArrayRef {
+        Arc::new(rows.iter().map(|r| Some(g(r))).collect::<Float64Array>())
+    };
+    let fo = |g: &dyn Fn(&ImageTruth) -> f64| -> ArrayRef {
+        Arc::new(
+            rows.iter()
+                .map(|r| Some(g(r)).filter(|v| v.is_finite()))
+                .collect::<Float64Array>(),
+        )
+    };
+    let b = |g: &dyn Fn(&ImageTruth) -> bool| -> ArrayRef {
+        Arc::new(rows.iter().map(|r| Some(g(r))).collect::<BooleanArray>())
+    };
+    RecordBatch::try_new(
+        schema,
+        vec![
+            Arc::new(
+                rows.iter()
+                    .map(|r| Some(r.image_path.as_str()))
+                    .collect::<StringArray>(),
+            ),
+            Arc::new(
+                rows.iter()
+                    .map(|r| Some(r.target_id.as_str()))
+                    .collect::<StringArray>(),
+            ),
+            f(&|r| r.epoch as f64),
+            f(&|r| r.mjd),
+            b(&|r| r.binary),
+            f(&|r| r.separation_px),
+            fo(&|r| r.contrast_mag),
+            fo(&|r| r.position_angle_rad),
+            f(&|r| r.vmag),
+            f(&|r| r.fwhm_px),
+            f(&|r| r.psf_eta),
+            f(&|r| r.trail_px),
+            b(&|r| r.contaminant),
+            b(&|r| r.nan_edge),
+        ],
+    )
+}
+
+/// Writes the whole survey into `dir` (created): `warps/`, `manifest.csv`, `catalog.csv`,
+/// `targets.csv`, `truth.parquet`. Images in parallel; identical output for any thread count.
+pub fn write_survey(
+    s: &SurveySpec,
+    dir: &Path,
+    progress: &(dyn Fn() + Sync),
+) -> Result<usize, SurveyError> {
+    use rayon::prelude::*;
+    let warps = dir.join("warps");
+    std::fs::create_dir_all(&warps).map_err(|e| SurveyError::Io(warps.display().to_string(), e))?;
+    let targets: Vec<Target> = (0..s.targets).map(|k| draw_target(s, k)).collect();
+    let jobs: Vec<(usize, usize)> = (0..s.targets)
+        .flat_map(|k| (0..s.images_per_target).map(move |e| (k, e)))
+        .collect();
+    let results: Vec<(String, ImageTruth, Vec<CatalogLine>)> = jobs
+        .par_iter()
+        .enumerate()
+        .map(|(idx, &(k, e))| {
+            let t = &targets[k];
+            let mut ep = simulate_epoch(s, t, e, idx)?;
+            let stem = format!("{}_e{e:02}", t.id);
+            write_epoch(&ep, &warps, &stem)?;
+            progress();
+            let (ra, dec, dra, ddec) = ep.ephemeris;
+            ep.truth.image_path = format!("warps/{stem}.fits");
+            let line = format!(
+                "warps/{stem}.fits,{},{ra:.9},{dec:.9},{dra:.6},{ddec:.6},{:.3},{:.8},{},{},warps/{stem}.mask.fits,warps/{stem}.var.fits",
+                t.id, ep.truth.vmag, ep.spec.mjd, ep.spec.exptime_s, ep.spec.filter
+            );
+            Ok((line, ep.truth, ep.catalog))
+        })
+        .collect::<Result<_, FitsError>>()?;
+    let io = |p: &Path| {
+        let p = p.display().to_string();
+        move |e| SurveyError::Io(p.clone(), e)
+    };
+    let atomic = |name: &str, text: String| -> Result<(), SurveyError> {
+        let path = dir.join(name);
+        let tmp = dir.join(format!(".{name}.tmp"));
+        std::fs::write(&tmp, text).map_err(io(&tmp))?;
+        std::fs::rename(&tmp, &path).map_err(io(&path))
+    };
+    let mut manifest = String::from(
+        "image_path,target_id,ra_deg,dec_deg,dra_cosdec_arcsec_per_hr,ddec_arcsec_per_hr,vmag,mjd,exptime_s,filter,mask_path,variance_path\n",
+    );
+    let mut catalog = String::from("ra,dec,mag,flags\n");
+    for (line, _, cat) in &results {
+        manifest.push_str(line);
+        manifest.push('\n');
+        for (ra, dec, mag, flags) in cat {
+            catalog.push_str(&format!("{ra:.8},{dec:.8},{mag:.3},{flags}\n"));
+        }
+    }
+    atomic("manifest.csv", manifest)?;
+    atomic("catalog.csv", catalog)?;
+    let mut tcsv = String::from(
+        "target_id,family,type,a_au,v_opposition,diameter_km,binary,separation_arcsec,contrast_mag,period_days\n",
+    );
+    for t in &targets {
+        let (sep, dm, per) =
+            t.companion
+                .map_or((String::new(), String::new(), String::new()), |c| {
+                    (
+                        format!("{:.4}", c.0),
+                        format!("{:.3}", c.1),
+                        format!("{:.3}", c.2),
+                    )
+                });
+        tcsv.push_str(&format!(
+            "{},{},{:?},{:.4},{:.3},{:.3},{},{sep},{dm},{per}\n",
+            t.id,
+            t.family,
+            t.spectral_type,
+            t.a_au,
+            t.v_opposition,
+            t.diameter_km,
+            t.companion.is_some()
+        ));
+    }
+    atomic("targets.csv", tcsv)?;
+    let truth: Vec<ImageTruth> = results.into_iter().map(|r| r.1).collect();
+    let batch = truth_batch(&truth).map_err(|e| {
+        SurveyError::Table(TableError::Arrow {
+            path: dir.join("truth.parquet"),
+            source: e,
+        })
+    })?;
+    write_parquet_atomic(&dir.join("truth.parquet"), batch.schema(), &[batch])
+        .map_err(SurveyError::Table)?;
+    Ok(truth.len())
+}
+
+/// Why a survey could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum SurveyError {
+    /// Writing a FITS file failed.
+    #[error(transparent)]
+    Fits(#[from] FitsError),
+    /// Writing a text file failed.
+    #[error("{0}: {1}")]
+    Io(String, std::io::Error),
+    /// Writing the truth table failed.
+    #[error(transparent)]
+    Table(TableError),
+}

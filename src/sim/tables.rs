@@ -1,0 +1,214 @@
+//! Large synthetic measurement tables shaped like `measure`'s output (same schemas, same
+//! partition layout), for benchmarking the SQL catalog at the paper's scale (510 000 images,
+//! millions of stars) without measuring that many images.
+//!
+//! Per image: status `ok` for 80 % (rejections spread over the usual codes), seeing
+//! log-normal around 4.6 px, V uniform 14–16, trail 0.5–3 px, angle uniform; the 0.02 / 0.01
+//! filters pass 27 % / 6 % of accepted images (the paper's fractions); bin counts from a
+//! baseline-like distribution (mean 30, a few % of cells below 10 %); χ² log-normal (median 1,
+//! σ_ln 0.6); ten stars per image; targets of ~264 images each (510 000 / 1 929, the paper's
+//! target count). Rows come from the stream (seed, image), so any subset is reproducible.
+
+use std::path::Path;
+
+use rand::Rng;
+use rand_distr::{Distribution, Normal};
+
+use crate::kernels::noise::item_rng;
+use crate::table::measurements::{self, CrossTrackRow, ImageRow, MajorAxisRow, StarRow};
+use crate::table::{TableError, write_parquet_atomic};
+
+/// What to generate.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TablesSpec {
+    /// Images (manifest rows).
+    pub images: usize,
+    /// Stars per accepted image.
+    pub stars_per_image: usize,
+    /// Targets.
+    pub targets: usize,
+    /// Images per Parquet part.
+    pub rows_per_part: usize,
+    /// Seed.
+    pub seed: u64,
+}
+
+const REJECTIONS: &[&str] = &[
+    "too_few_stars",
+    "target_masked",
+    "contaminated",
+    "target_nonlinear",
+    "fits_unreadable",
+];
+
+fn image(
+    s: &TablesSpec,
+    i: usize,
+) -> (
+    ImageRow,
+    Vec<StarRow>,
+    Option<MajorAxisRow>,
+    Option<CrossTrackRow>,
+) {
+    let mut rng = item_rng(s.seed, i as u64);
+    let target = format!("T{:05}", rng.random_range(0..s.targets.max(1)));
+    let n = |rng: &mut rand_chacha::ChaCha8Rng| -> f64 {
+        Normal::new(0.0, 1.0).map(|d| d.sample(rng)).unwrap_or(0.0)
+    };
+    let fwhm = 4.6 * (0.25 * n(&mut rng)).exp();
+    let vmag = rng.random_range(14.0..16.0);
+    let trail = rng.random_range(0.5..3.0);
+    let angle = rng.random_range(-std::f64::consts::FRAC_PI_2..std::f64::consts::FRAC_PI_2);
+    let ok = rng.random_bool(0.8);
+    let loose = ok && rng.random_bool(0.27);
+    let strict = loose && rng.random_bool(0.06 / 0.27);
+    let id = format!("warps/{target}/{i:07}.fits");
+    let img = ImageRow {
+        row: i as i64,
+        image_id: id.clone(),
+        target_id: Some(target.clone()),
+        path: Some(id.clone()),
+        filter: Some(["g", "r", "i", "z", "y", "w"][i % 6].into()),
+        mjd: Some(55000.0 + i as f64 * 0.01),
+        obs_mid_us: Some(((55000.0 + i as f64 * 0.01 - 40587.0) * 86400e6) as i64),
+        exptime_s: Some(45.0),
+        vmag: Some(vmag),
+        trail_len_px: Some(trail),
+        trail_angle_rad: Some(angle),
+        fwhm_px: Some(fwhm),
+        n_stars: Some(if ok { s.stars_per_image as i32 } else { 3 }),
+        pass_e_loose: Some(loose),
+        pass_e_strict: Some(strict),
+        status: if ok {
+            "ok".into()
+        } else {
+            REJECTIONS[rng.random_range(0..REJECTIONS.len())].into()
+        },
+        ..ImageRow::default()
+    };
+    if !ok {
+        return (img, Vec::new(), None, None);
+    }
+    let stars = (0..s.stars_per_image)
+        .map(|k| StarRow {
+            row: i as i64,
+            image_id: id.clone(),
+            star_id: k as i32,
+            x: rng.random_range(0.0..1400.0),
+            y: rng.random_range(0.0..1400.0),
+            dist_target_px: rng.random_range(20.0..700.0),
+            peak_dn: rng.random_range(600.0..20000.0),
+            flux_w_dn: rng.random_range(1e4..4e5),
+            fwhm_px: Some(fwhm * (1.0 + 0.03 * n(&mut rng))),
+            e: Some((0.02 * n(&mut rng)).abs()),
+            chi2: Some((0.5 * n(&mut rng)).exp()),
+            clipped: Some(rng.random_bool(0.1)),
+            ..StarRow::default()
+        })
+        .collect();
+    let mean = 30.0;
+    let count = if rng.random_bool(0.04) {
+        rng.random_range(0.0..3.0f64).floor()
+    } else {
+        (mean * (0.5 * n(&mut rng)).exp()).round()
+    };
+    let ma = MajorAxisRow {
+        row: i as i64,
+        image_id: id.clone(),
+        target_id: target.clone(),
+        residual_rad: 0.3 * n(&mut rng),
+        trail_len_px: trail,
+        fwhm_px: fwhm,
+        peak_dn: rng.random_range(1000.0..6000.0),
+        bin_count: Some(count),
+        mean_bin_count: Some(mean),
+        baseline_amplitude_dn: Some(3000.0),
+        baseline_fwhm_px: Some(5.0),
+        flag: "ok".into(),
+        ..MajorAxisRow::default()
+    };
+    let ct = CrossTrackRow {
+        row: i as i64,
+        image_id: id,
+        target_id: target,
+        chi2: Some((0.6 * n(&mut rng)).exp()),
+        n_bins: Some(75),
+        n_model_stars: Some(9),
+        bin_px: 0.2,
+        angle_rad: angle,
+        flag: "ok".into(),
+        ..CrossTrackRow::default()
+    };
+    (img, stars, Some(ma), Some(ct))
+}
+
+/// Writes `images/`, `stars/`, `major_axis/`, `crosstrack/` under `dir` (one shard, parts of
+/// `rows_per_part` images); `progress(images_done)`.
+pub fn write_tables(
+    s: &TablesSpec,
+    dir: &Path,
+    progress: &(dyn Fn(usize) + Sync),
+) -> Result<(), TableError> {
+    use rayon::prelude::*;
+    let defs = (
+        measurements::images(),
+        measurements::stars(),
+        measurements::major_axis(),
+        measurements::crosstrack(),
+    );
+    let per = s.rows_per_part.max(1);
+    for (part, start) in (0..s.images).step_by(per).enumerate() {
+        let rows: Vec<_> = (start..(start + per).min(s.images))
+            .into_par_iter()
+            .map(|i| image(s, i))
+            .collect();
+        let mut im = Vec::with_capacity(rows.len());
+        let (mut st, mut ma, mut ct) = (Vec::new(), Vec::new(), Vec::new());
+        for (a, b, c, d) in rows {
+            im.push(a);
+            st.extend(b);
+            ma.extend(c);
+            ct.extend(d);
+        }
+        let path = |t: &str| {
+            dir.join(t)
+                .join("shard=0")
+                .join(format!("part-{part:06}.parquet"))
+        };
+        let arrow = |p: std::path::PathBuf| {
+            move |source| TableError::Arrow {
+                path: p.clone(),
+                source,
+            }
+        };
+        for t in ["images", "stars", "major_axis", "crosstrack"] {
+            let d = dir.join(t).join("shard=0");
+            std::fs::create_dir_all(&d).map_err(|source| TableError::Io {
+                path: d.clone(),
+                source,
+            })?;
+        }
+        write_parquet_atomic(
+            &path("stars"),
+            defs.1.schema(),
+            &[defs.1.batch(&st).map_err(arrow(path("stars")))?],
+        )?;
+        write_parquet_atomic(
+            &path("major_axis"),
+            defs.2.schema(),
+            &[defs.2.batch(&ma).map_err(arrow(path("major_axis")))?],
+        )?;
+        write_parquet_atomic(
+            &path("crosstrack"),
+            defs.3.schema(),
+            &[defs.3.batch(&ct).map_err(arrow(path("crosstrack")))?],
+        )?;
+        write_parquet_atomic(
+            &path("images"),
+            defs.0.schema(),
+            &[defs.0.batch(&im).map_err(arrow(path("images")))?],
+        )?;
+        progress((start + per).min(s.images));
+    }
+    Ok(())
+}

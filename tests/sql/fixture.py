@@ -1,0 +1,207 @@
+"""The fixture tables of the `sql/` tests and an independent computation (numpy) of what each
+catalog query must return on them. `python3 tests/sql/fixture.py` prints the fixture as SQL
+(`fixtures.slt`) and the expected rows of every query; the .slt files hold that output.
+"""
+import math
+import sys
+
+import numpy as np
+
+ROWS = list(range(12))
+TARGET = ["A", "A", "B", "B", "B", "B", "C", "C", "C", "A", "C", "C"]
+CHI2 = [0.5, 8.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 6.0, 1.0, 50.0, None]
+CFLAG = ["ok"] * 11 + ["non_finite_pixels"]
+BIN = [0.5, 5, 50, 2, 8, None, 0, 30, 3, 0, 60, 9]
+LOOSE = [i < 8 for i in ROWS]
+STRICT = [i < 4 for i in ROWS]
+FWHM = [4.2, 4.7, 5.1, 5.3, 4.1, 6.0, 4.4, 4.9, 5.5, 4.6, 7.2, 5.0]
+VMAG = [14.1, 14.3, 14.6, 15.0, 15.2, 15.4, 15.6, 15.9, 14.8, 15.1, 15.3, 14.9]
+TRAIL = [1.0, 1.2, 1.4, 1.6, 1.8, 2.0, 0.9, 1.1, 1.3, 1.5, 1.7, 1.9]
+ANGLE = [0.1, 0.2, -0.3, 0.5, -0.6, 0.7, 1.0, -1.2, 0.3, -0.1, 0.4, 0.8]
+BINARY = {"A": (2.5, 0.5), "C": (1.2, 2.0)}
+EXTRA = [(12, "B", "too_few_stars"), (13, "C", "file_missing"), (14, "A", "too_few_stars")]
+
+
+def sql_fixture():
+    v = lambda x: "NULL" if x is None else (f"'{x}'" if isinstance(x, str) else ("true" if x is True else "false" if x is False else repr(float(x))))
+    img = [(r, f"i{r}", TARGET[r], "ok", STRICT[r], LOOSE[r], FWHM[r], VMAG[r], TRAIL[r], ANGLE[r]) for r in ROWS]
+    img += [(r, f"i{r}", t, s, None, None, None, None, None, None) for r, t, s in EXTRA]
+    out = ["statement ok", "CREATE TABLE images (row BIGINT, image_id VARCHAR, target_id VARCHAR, status VARCHAR, pass_e_strict BOOLEAN, pass_e_loose BOOLEAN, fwhm_px DOUBLE, vmag DOUBLE, trail_len_px DOUBLE, trail_angle_rad DOUBLE) AS VALUES"]
+    out.append(",\n".join("(" + ", ".join(v(x) if not isinstance(x, int) or isinstance(x, bool) else str(x) for x in r) + ")" for r in img))
+    out += ["", "statement ok", "CREATE TABLE major_axis (row BIGINT, target_id VARCHAR, bin_count DOUBLE, mean_bin_count DOUBLE) AS VALUES"]
+    out.append(",\n".join(f"({r}, '{TARGET[r]}', {v(BIN[r])}, 100.0)" for r in ROWS))
+    out += ["", "statement ok", "CREATE TABLE crosstrack (row BIGINT, target_id VARCHAR, chi2 DOUBLE, flag VARCHAR) AS VALUES"]
+    out.append(",\n".join(f"({r}, '{TARGET[r]}', {v(CHI2[r])}, '{CFLAG[r]}')" for r in ROWS))
+    out += ["", "statement ok", "CREATE TABLE truth (image_id VARCHAR, binary BOOLEAN, separation_px DOUBLE, contrast_mag DOUBLE) AS VALUES"]
+    out.append(",\n".join(
+        f"('i{r}', {'true' if TARGET[r] in BINARY else 'false'}, {BINARY.get(TARGET[r], (0.0, None))[0]!r}, {v(BINARY.get(TARGET[r], (0.0, None))[1])})" for r in ROWS))
+    return "\n".join(out) + "\n"
+
+
+def fmt(x):
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "NULL"
+    if isinstance(x, bool):
+        return "true" if x else "false"
+    if isinstance(x, float):
+        s = f"{x:.6f}".rstrip("0").rstrip(".")
+        return "0" if s == "-0" else s
+    return str(x)
+
+
+def show(name, rows):
+    print(f"# {name}")
+    for r in rows:
+        print(" ".join(fmt(x) for x in r))
+    print()
+
+
+def main():
+    if sys.argv[1:] == ["fixture"]:
+        print(sql_fixture(), end="")
+        return
+    chi = np.array([c for c, f in zip(CHI2, CFLAG) if c is not None and f == "ok"])
+    q90, q95, q99 = (float(np.quantile(chi, q)) for q in (0.90, 0.95, 0.99))
+    show("crosstrack_thresholds", [(len(chi), q90, q95, q99)])
+    status = {"ok": 12}
+    for _, _, s in EXTRA:
+        status[s] = status.get(s, 0) + 1
+    total = sum(status.values())
+    show("image_status", sorted(((s, n, n / total) for s, n in status.items()), key=lambda t: (-t[1], t[0])))
+    show("star_ellipticity_fractions", [("0.02", 12, sum(LOOSE), 12 - sum(LOOSE), 1 - sum(LOOSE) / 12),
+                                        ("0.01", 12, sum(STRICT), 12 - sum(STRICT), 1 - sum(STRICT) / 12)])
+    rows = []
+    for filt, sel in (("0.01", STRICT), ("0.02", LOOSE)):
+        for f in (0.01, 0.10):
+            per = {}
+            for r in ROWS:
+                if sel[r]:
+                    n, h = per.get(TARGET[r], (0, 0))
+                    per[TARGET[r]] = (n + 1, h + (BIN[r] is not None and BIN[r] < f * 100))
+            ranked = sorted(per.items(), key=lambda kv: (-kv[1][1], -kv[1][1] / kv[1][0], kv[0]))
+            rows += [(filt, f, t, n, h, h / n, k + 1) for k, (t, (n, h)) in enumerate(ranked)]
+    show("major_axis_candidates", rows)
+    rows = []
+    for band, lo in (("90-99", q90), ("95-99", q95)):
+        per = {}
+        for r in ROWS:
+            c = CHI2[r]
+            if c is None or CFLAG[r] != "ok":
+                continue
+            n, h, a = per.get(TARGET[r], (0, 0, 0))
+            per[TARGET[r]] = (n + 1, h + (lo <= c < q99), a + (c >= q99))
+        ranked = sorted(per.items(), key=lambda kv: (-kv[1][1], -kv[1][1] / kv[1][0], kv[0]))
+        rows += [(band, t, n, h, a, h / n, k + 1) for k, (t, (n, h, a)) in enumerate(ranked)]
+    show("crosstrack_candidates", rows)
+
+    def ma_anom(r):
+        return BIN[r] < 10
+    ma_rows = [r for r in ROWS if LOOSE[r] and BIN[r] is not None]
+    ct_rows = [r for r in ROWS if CHI2[r] is not None and CFLAG[r] == "ok"]
+    ct_anom = lambda r: q90 <= CHI2[r] < q99
+    pairs = {}
+    for r in ma_rows:
+        if r in ct_rows:
+            key = (ma_anom(r), ct_anom(r))
+            pairs[key] = pairs.get(key, 0) + 1
+    n = sum(pairs.values())
+    show("technique_agreement", [(a, b, k, k / n) for (a, b), k in sorted(pairs.items())])
+    ma = {}
+    for r in ma_rows:
+        nn, h = ma.get(TARGET[r], (0, 0))
+        ma[TARGET[r]] = (nn + 1, h + ma_anom(r))
+    ct = {}
+    for r in ct_rows:
+        nn, h = ct.get(TARGET[r], (0, 0))
+        ct[TARGET[r]] = (nn + 1, h + ct_anom(r))
+    p_ma = sum(h for _, h in ma.values()) / sum(nn for nn, _ in ma.values())
+    p_ct = sum(h for _, h in ct.values()) / sum(nn for nn, _ in ct.values())
+    z = lambda h, nn, p: (h - nn * p) / math.sqrt(nn * p * (1 - p))
+    out = []
+    for t in sorted(set(ma) | set(ct)):
+        zm = z(ma[t][1], ma[t][0], p_ma) if t in ma else None
+        zc = z(ct[t][1], ct[t][0], p_ct) if t in ct else None
+        comb = (zm + zc) / math.sqrt(2) if zm is not None and zc is not None else (zm if zm is not None else zc)
+        out.append([t, ma.get(t, (0, 0))[0], ma.get(t, (0, 0))[1], ct.get(t, (0, 0))[0], ct.get(t, (0, 0))[1], zm, zc, comb,
+                    ma.get(t, (0, 0))[1] > 0 and ct.get(t, (0, 0))[1] > 0])
+    out.sort(key=lambda r: (-r[7], r[0]))
+    show("cross_technique", [tuple(r) + (k + 1,) for k, r in enumerate(out)])
+
+    measured = [("major_axis", r, ma_anom(r)) for r in ma_rows] + [("crosstrack", r, ct_anom(r)) for r in ct_rows]
+    # selection effects
+    widths = {"seeing_px": 0.5, "vmag": 0.25, "trail_px": 0.25, "trail_angle_deg": 15.0}
+    val = {"seeing_px": FWHM, "vmag": VMAG, "trail_px": TRAIL, "trail_angle_deg": [math.degrees(a) for a in ANGLE]}
+    rows = []
+    for var in sorted(widths):
+        for tech in sorted({"major_axis", "crosstrack"}):
+            w = widths[var]
+            bins = {}
+            for te, r, an in measured:
+                if te != tech:
+                    continue
+                b = math.floor(val[var][r] / w) * w
+                nall, nan_ = bins.get(b, (0, 0))
+                bins[b] = (nall + 1, nan_ + an)
+            tot_all = sum(a for a, _ in bins.values())
+            tot_an = sum(b for _, b in bins.values())
+            for b in sorted(bins):
+                nall, nan_ = bins[b]
+                fa = nall / tot_all
+                fan = nan_ / tot_an if tot_an else None
+                rows.append((var, tech, b, b + w, nall, nan_, fa, fan, None if fan is None else fan / fa))
+    show("selection_effects", rows)
+    truth_bin = lambda r: TARGET[r] in BINARY
+    rows = []
+    for tech in sorted({"major_axis", "crosstrack"}):
+        samples = {"all binaries": [], "sep >= 2 px, contrast <= 1 mag": [], "singles": []}
+        for te, r, an in measured:
+            if te != tech:
+                continue
+            if truth_bin(r):
+                samples["all binaries"].append(an)
+                s, c = BINARY[TARGET[r]]
+                if s >= 2 and c <= 1:
+                    samples["sep >= 2 px, contrast <= 1 mag"].append(an)
+            else:
+                samples["singles"].append(an)
+        for s in sorted(samples):
+            v = samples[s]
+            if v:
+                p = sum(v) / len(v)
+                rows.append((tech, s, len(v), sum(v), p, math.sqrt(p * (1 - p) / len(v))))
+    show("injection_recovery", rows)
+    widths = {"separation_px": 0.5, "contrast_mag": 0.5, "seeing_px": 0.5, "vmag": 0.25, "trail_px": 0.25}
+    rows = []
+    for var in sorted(widths):
+        for tech in sorted({"major_axis", "crosstrack"}):
+            w = widths[var]
+            bins = {}
+            for te, r, an in measured:
+                if te != tech:
+                    continue
+                if var == "separation_px":
+                    x = BINARY[TARGET[r]][0] if truth_bin(r) else None
+                elif var == "contrast_mag":
+                    x = BINARY[TARGET[r]][1] if truth_bin(r) else None
+                else:
+                    x = {"seeing_px": FWHM, "vmag": VMAG, "trail_px": TRAIL}[var][r]
+                if x is None:
+                    continue
+                b = math.floor(x / w) * w
+                nb, kb, ns, ks = bins.get(b, (0, 0, 0, 0))
+                if truth_bin(r):
+                    nb, kb = nb + 1, kb + an
+                else:
+                    ns, ks = ns + 1, ks + an
+                bins[b] = (nb, kb, ns, ks)
+            for b in sorted(bins):
+                nb, kb, ns, ks = bins[b]
+                c = kb / nb if nb else None
+                f = ks / ns if ns else None
+                rows.append((var, tech, b, b + w, nb, c, None if c is None else math.sqrt(c * (1 - c) / nb),
+                             ns, f, None if f is None else math.sqrt(f * (1 - f) / ns)))
+    show("injection_recovery_binned", rows)
+
+
+if __name__ == "__main__":
+    main()
