@@ -7,9 +7,9 @@
 --          (hits / n_images), rank within the band (most hits, then ratio, then target_id).
 WITH q AS (
     SELECT
-        percentile_cont(0.90) WITHIN GROUP (ORDER BY chi2) AS q90,
-        percentile_cont(0.95) WITHIN GROUP (ORDER BY chi2) AS q95,
-        percentile_cont(0.99) WITHIN GROUP (ORDER BY chi2) AS q99
+        quantile_cont(chi2, 0.90) AS q90,
+        quantile_cont(chi2, 0.95) AS q95,
+        quantile_cont(chi2, 0.99) AS q99
     FROM crosstrack
     WHERE chi2 IS NOT NULL AND flag = 'ok'
 ),

@@ -8,8 +8,8 @@
 --          rate), n_images, n_flagged, rate (0–1), rate_err (binomial √(p(1−p)/n)).
 WITH q AS (
     SELECT
-        percentile_cont(0.90) WITHIN GROUP (ORDER BY chi2) AS q90,
-        percentile_cont(0.99) WITHIN GROUP (ORDER BY chi2) AS q99
+        quantile_cont(chi2, 0.90) AS q90,
+        quantile_cont(chi2, 0.99) AS q99
     FROM crosstrack
     WHERE chi2 IS NOT NULL AND flag = 'ok'
 ),

@@ -11,8 +11,8 @@
 --          technique), ratio = frac_anomalous / frac_all (> 1: anomalies over-represented).
 WITH q AS (
     SELECT
-        percentile_cont(0.90) WITHIN GROUP (ORDER BY chi2) AS q90,
-        percentile_cont(0.99) WITHIN GROUP (ORDER BY chi2) AS q99
+        quantile_cont(chi2, 0.90) AS q90,
+        quantile_cont(chi2, 0.99) AS q99
     FROM crosstrack
     WHERE chi2 IS NOT NULL AND flag = 'ok'
 ),

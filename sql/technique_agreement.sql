@@ -6,8 +6,8 @@
 --          the two flags, n_images, fraction (0–1 of the images both techniques measured).
 WITH q AS (
     SELECT
-        percentile_cont(0.90) WITHIN GROUP (ORDER BY chi2) AS q90,
-        percentile_cont(0.99) WITHIN GROUP (ORDER BY chi2) AS q99
+        quantile_cont(chi2, 0.90) AS q90,
+        quantile_cont(chi2, 0.99) AS q99
     FROM crosstrack
     WHERE chi2 IS NOT NULL AND flag = 'ok'
 ),

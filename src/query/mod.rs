@@ -7,6 +7,7 @@
 
 pub mod catalog;
 pub mod session;
+pub mod udf;
 
 pub use catalog::{NamedQuery, QueryCatalog};
 pub use session::{QueryError, Session};

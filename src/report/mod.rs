@@ -259,8 +259,8 @@ pub async fn build(
     w.body.push_str(&paper_layout(&ct, &["band"], 5));
     let prof = session
         .run(
-            "WITH q AS (SELECT percentile_cont(0.90) WITHIN GROUP (ORDER BY chi2) AS q90, \
-             percentile_cont(0.99) WITHIN GROUP (ORDER BY chi2) AS q99 FROM crosstrack WHERE chi2 IS NOT NULL AND flag = 'ok') \
+            "WITH q AS (SELECT quantile_cont(chi2, 0.90) AS q90, \
+             quantile_cont(chi2, 0.99) AS q99 FROM crosstrack WHERE chi2 IS NOT NULL AND flag = 'ok') \
              SELECT c.image_id, c.target_id, c.chi2, c.bin_px, c.profile, c.model, c.model_sigma \
              FROM crosstrack c CROSS JOIN q WHERE c.chi2 >= q.q90 AND c.chi2 < q.q99 ORDER BY c.chi2 DESC, c.image_id LIMIT 3",
         )

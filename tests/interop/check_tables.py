@@ -65,7 +65,7 @@ def duck(data):
     for name, path, folder in tables(data):
         src = f"'{path}/**/*.parquet', hive_partitioning = true" if folder else f"'{path}'"
         con.execute(f"CREATE VIEW {name} AS SELECT * FROM read_parquet({src})")
-        types = dict(con.execute(f"SELECT column_name, data_type FROM (DESCRIBE {name})").fetchall())
+        types = dict(con.execute(f"SELECT column_name, column_type FROM (DESCRIBE {name})").fetchall())
         for c, ty in types.items():
             if ty.startswith("TIMESTAMP") and ty != "TIMESTAMP WITH TIME ZONE":
                 raise SystemExit(f"duckdb {name}.{c}: {ty}")

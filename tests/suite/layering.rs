@@ -173,8 +173,8 @@ fn pipeline_uses_no_sim_query_report_or_cli() {
 }
 
 #[test]
-fn query_uses_only_table_and_core() {
-    assert_only("query", &["core", "table", "query"]);
+fn query_uses_only_table_kernels_and_core() {
+    assert_only("query", &["core", "kernels", "table", "query"]);
 }
 
 #[test]
