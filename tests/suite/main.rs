@@ -12,6 +12,7 @@ mod paper;
 mod pipeline;
 mod real_data;
 mod real_fits;
+mod recovery;
 mod sextractor;
 mod slt;
 mod survey;
