@@ -43,6 +43,7 @@ pub struct Session {
     /// Registered table names, sorted.
     pub tables: Vec<String>,
     allow_write: bool,
+    data: PathBuf,
 }
 
 /// Partition column written by `binast measure`.
@@ -136,10 +137,12 @@ impl Session {
             }
             tables.push(name);
         }
+        let data = std::fs::canonicalize(data).unwrap_or_else(|_| data.to_path_buf());
         Ok(Session {
             ctx,
             tables,
             allow_write,
+            data,
         })
     }
 
@@ -166,6 +169,7 @@ impl Session {
             options
                 .verify_plan(&plan)
                 .map_err(|e| QueryError::ReadOnly(e.to_string()))?;
+            let plan = self.check_write_target(plan)?;
             let df = self
                 .ctx
                 .execute_logical_plan(plan)
@@ -177,6 +181,43 @@ impl Session {
                 .map_err(|e| sql_error(sql, &e.to_string()))?;
         }
         Ok(last)
+    }
+}
+
+impl Session {
+    /// A `COPY … TO` may only write inside the data folder: relative targets are resolved
+    /// against it, and targets climbing out with `..` or absolute paths elsewhere are refused.
+    fn check_write_target(
+        &self,
+        plan: datafusion::logical_expr::LogicalPlan,
+    ) -> Result<datafusion::logical_expr::LogicalPlan, QueryError> {
+        use datafusion::logical_expr::LogicalPlan;
+        let LogicalPlan::Copy(mut c) = plan else {
+            return Ok(plan);
+        };
+        let target = Path::new(&c.output_url).to_path_buf();
+        let refuse = || {
+            QueryError::ReadOnly(format!(
+                "COPY to `{}` would write outside the data folder {}",
+                c.output_url,
+                self.data.display()
+            ))
+        };
+        if target
+            .components()
+            .any(|k| matches!(k, std::path::Component::ParentDir))
+        {
+            return Err(refuse());
+        }
+        if target.is_absolute() {
+            let parent = target.parent().and_then(|p| std::fs::canonicalize(p).ok());
+            if !parent.is_some_and(|p| p.starts_with(&self.data)) {
+                return Err(refuse());
+            }
+        } else {
+            c.output_url = self.data.join(&target).to_string_lossy().into_owned();
+        }
+        Ok(LogicalPlan::Copy(c))
     }
 }
 

@@ -603,6 +603,34 @@ fn sql_over_measured_tables() {
     );
     let (ok, _, err) = binast(&["sql", "--data", d, "CREATE TABLE x AS SELECT 1"]);
     assert!(!ok && err.contains("read-only"), "{err}");
+    let (ok, _, err) = binast(&[
+        "sql",
+        "--data",
+        d,
+        "--allow-write",
+        "COPY (SELECT 1 AS x) TO '/tmp/binast-escape.csv'",
+    ]);
+    assert!(!ok && err.contains("outside the data folder"), "{err}");
+    let (ok, _, err) = binast(&[
+        "sql",
+        "--data",
+        d,
+        "--allow-write",
+        "COPY (SELECT 1 AS x) TO '../escape.csv'",
+    ]);
+    assert!(!ok && err.contains("outside the data folder"), "{err}");
+    let (ok, _, err) = binast(&[
+        "sql",
+        "--data",
+        d,
+        "--allow-write",
+        "COPY (SELECT 1 AS x) TO 'exports/one.csv'",
+    ]);
+    assert!(ok, "{err}");
+    assert!(
+        data.join("exports/one.csv").exists(),
+        "relative COPY targets land in the data folder"
+    );
     let (ok, _, err) = binast(&["sql", "--data", d, "--name", "nope", "--catalog", catalog]);
     assert!(!ok && err.contains("no query `nope`"), "{err}");
 }
