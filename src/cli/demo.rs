@@ -22,7 +22,7 @@ use super::progress::bar;
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
 enum Size {
-    /// About two minutes on two cores: 48 targets × 6 epochs of 640×640 px, 40 000-iteration baselines.
+    /// About a minute on two cores: 100 targets × 8 epochs of 640×640 px, 100 000-iteration baselines.
     Small,
     /// PS1-sized warps: 120 targets × 8 epochs of 1400×1400 px, 200 000-iteration baselines.
     Full,
@@ -87,7 +87,7 @@ pub fn run(a: DemoArgs) -> anyhow::Result<()> {
         return Ok(());
     }
     let (targets, epochs, size, iterations) = match a.size {
-        Size::Small => (48, 6, 640, 40_000),
+        Size::Small => (100, 8, 640, 100_000),
         Size::Full => (120, 8, 1400, 200_000),
         Size::Tiny => (6, 3, 560, 2_000),
     };

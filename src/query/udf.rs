@@ -12,13 +12,12 @@ use std::sync::Arc;
 
 use datafusion::arrow::array::{Array, ArrayRef, AsArray, Float64Array};
 use datafusion::arrow::datatypes::{DataType, Field, FieldRef, Float64Type};
+use datafusion::common::utils::SingleRowListArrayBuilder;
 use datafusion::common::{DataFusionError, Result, ScalarValue};
 use datafusion::logical_expr::function::{AccumulatorArgs, StateFieldsArgs};
 use datafusion::logical_expr::{
     Accumulator, AggregateUDF, AggregateUDFImpl, Signature, Volatility,
 };
-
-use crate::kernels::stats::quantile_finite;
 
 /// The `quantile_cont` aggregate.
 #[derive(Debug, PartialEq, Eq, Hash)]
@@ -106,10 +105,22 @@ impl Accumulator for QuantileAcc {
 
     fn evaluate(&mut self) -> Result<ScalarValue> {
         let q = self.q.unwrap_or(0.5);
-        let v = quantile_finite(&self.values, q);
-        Ok(ScalarValue::Float64(
-            (!self.values.is_empty() && v.is_finite()).then_some(v),
-        ))
+        let v = &mut self.values;
+        if v.is_empty() {
+            return Ok(ScalarValue::Float64(None));
+        }
+        // Type 7 by selection, O(n): the value at ⌊h⌋ and the smallest one above it; the
+        // same numbers as sorting (kernels::stats::quantile_finite, tested against it).
+        let h = q * (v.len() - 1) as f64;
+        let lo = h.floor() as usize;
+        let (_, a, rest) = v.select_nth_unstable_by(lo, f64::total_cmp);
+        let a = *a;
+        let b = if h > lo as f64 {
+            rest.iter().copied().fold(f64::INFINITY, f64::min)
+        } else {
+            a
+        };
+        Ok(ScalarValue::Float64(Some(a + (h - lo as f64) * (b - a))))
     }
 
     fn size(&self) -> usize {
@@ -117,14 +128,9 @@ impl Accumulator for QuantileAcc {
     }
 
     fn state(&mut self) -> Result<Vec<ScalarValue>> {
-        let list = ScalarValue::List(ScalarValue::new_list_nullable(
-            &self
-                .values
-                .iter()
-                .map(|v| ScalarValue::Float64(Some(*v)))
-                .collect::<Vec<_>>(),
-            &DataType::Float64,
-        ));
+        // One Float64 array wrapped as a single list row: no per-value scalars.
+        let values: ArrayRef = Arc::new(Float64Array::from(std::mem::take(&mut self.values)));
+        let list = SingleRowListArrayBuilder::new(values).build_list_scalar();
         Ok(vec![list, ScalarValue::Float64(self.q)])
     }
 
@@ -136,8 +142,35 @@ impl Accumulator for QuantileAcc {
             }
             let inner = lists.value(i);
             let f: &Float64Array = inner.as_primitive::<Float64Type>();
-            self.values.extend(f.iter().flatten());
+            if f.null_count() == 0 {
+                self.values.extend_from_slice(f.values());
+            } else {
+                self.values.extend(f.iter().flatten());
+            }
         }
         self.set_q(&states[1])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kernels::stats::quantile_finite;
+
+    #[test]
+    fn selection_equals_the_sorting_reference() {
+        let data: Vec<f64> = (0..1001)
+            .map(|i| ((i * 7919) % 1009) as f64 * 0.37 - 11.0)
+            .collect();
+        for q in [0.0, 0.1, 0.5, 0.9, 0.95, 0.99, 1.0] {
+            let mut acc = QuantileAcc {
+                values: data.clone(),
+                q: Some(q),
+            };
+            let ScalarValue::Float64(Some(got)) = acc.evaluate().unwrap() else {
+                panic!()
+            };
+            assert_eq!(got, quantile_finite(&data, q), "q = {q}");
+        }
     }
 }
