@@ -4,6 +4,7 @@
 pub mod angle;
 pub mod config;
 pub mod error;
+pub mod paths;
 pub mod survey;
 pub mod units;
 

@@ -1,6 +1,7 @@
 //! Writing simple FITS images (synthetic warps, masks, variances, test fixtures) atomically:
 //! the file is written under a temporary name in the same folder and renamed when complete.
 
+use crate::core::paths::temp_sibling;
 use std::path::Path;
 
 use fitsio::FitsFile;
@@ -42,15 +43,7 @@ pub fn write_image(
         path: path.to_path_buf(),
         reason,
     };
-    let dir = path
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
+    let tmp = temp_sibling(path);
     let _ = std::fs::remove_file(&tmp);
     let result = (|| {
         let (ny, nx) = data.dim();

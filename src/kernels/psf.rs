@@ -146,33 +146,11 @@ pub fn render(image: &mut ArrayViewMut2<f64>, src: &TrailedSource, p: &RenderPar
     if !(sig > 0.0 && src.flux.is_finite() && src.x.is_finite() && src.y.is_finite()) {
         return;
     }
-    let (ny, nx) = image.dim();
-    if nx == 0 || ny == 0 {
+    let Some(fp) = Footprint::new(src, p, p.cutoff_sigma * sig, image.dim()) else {
         return;
-    }
-    let l = if src.length.is_finite() {
-        src.length.max(0.0)
-    } else {
-        0.0
     };
-    let n_nodes = if l == 0.0 {
-        1
-    } else {
-        (4 + (p.nodes_per_sigma * l / sig).ceil() as usize).min(MAX_ORDER)
-    };
-    let (nodes, weights) = gauss_legendre(n_nodes);
-    let (s, c) = src.angle.sin_cos();
-    let reach = p.cutoff_sigma * sig;
-    let half = 0.5 * l;
-    // Bounding box of every pixel that can receive flux.
-    let bx0 = ((src.x - half * c.abs() - reach).floor().max(0.0)) as usize;
-    let bx1 = ((src.x + half * c.abs() + reach).ceil().min(nx as f64 - 1.0)).max(-1.0);
-    let by0 = ((src.y - half * s.abs() - reach).floor().max(0.0)) as usize;
-    let by1 = ((src.y + half * s.abs() + reach).ceil().min(ny as f64 - 1.0)).max(-1.0);
-    if bx1 < bx0 as f64 || by1 < by0 as f64 {
-        return;
-    }
-    let (bx1, by1) = (bx1 as usize, by1 as usize);
+    let (nodes, weights, half, s, c) = (fp.nodes, fp.weights, fp.half, fp.sin, fp.cos);
+    let ((bx0, bx1), (by0, by1)) = (fp.x, fp.y);
     let k = 1.0 / (sig * std::f64::consts::SQRT_2);
     let mut gx = vec![0.0; bx1 - bx0 + 1];
     let mut gy = vec![0.0; by1 - by0 + 1];
@@ -199,6 +177,61 @@ pub fn render(image: &mut ArrayViewMut2<f64>, src: &TrailedSource, p: &RenderPar
                 }
             }
         }
+    }
+}
+
+/// The trail's quadrature and the pixels it can light: Gauss–Legendre nodes along the trail
+/// (one node for a static source) and the bounding box of everything within `reach` px of
+/// the trail, clipped to the image. `None` when the box is empty or the source is invalid.
+struct Footprint {
+    nodes: &'static [f64],
+    weights: &'static [f64],
+    half: f64,
+    sin: f64,
+    cos: f64,
+    x: (usize, usize),
+    y: (usize, usize),
+}
+
+impl Footprint {
+    fn new(
+        src: &TrailedSource,
+        p: &RenderParams,
+        reach: f64,
+        (ny, nx): (usize, usize),
+    ) -> Option<Footprint> {
+        if nx == 0 || ny == 0 {
+            return None;
+        }
+        let l = if src.length.is_finite() {
+            src.length.max(0.0)
+        } else {
+            0.0
+        };
+        let n_nodes = if l == 0.0 {
+            1
+        } else {
+            (4 + (p.nodes_per_sigma * l / src.sigma).ceil() as usize).min(MAX_ORDER)
+        };
+        let (nodes, weights) = gauss_legendre(n_nodes);
+        let (s, c) = src.angle.sin_cos();
+        let half = 0.5 * l;
+        let bx0 = ((src.x - half * c.abs() - reach).floor().max(0.0)) as usize;
+        let bx1 = ((src.x + half * c.abs() + reach).ceil().min(nx as f64 - 1.0)).max(-1.0);
+        let by0 = ((src.y - half * s.abs() - reach).floor().max(0.0)) as usize;
+        let by1 = ((src.y + half * s.abs() + reach).ceil().min(ny as f64 - 1.0)).max(-1.0);
+        if bx1 < bx0 as f64 || by1 < by0 as f64 {
+            return None;
+        }
+        Some(Footprint {
+            nodes,
+            weights,
+            half,
+            sin: s,
+            cos: c,
+            x: (bx0, bx1 as usize),
+            y: (by0, by1 as usize),
+        })
     }
 }
 
@@ -250,21 +283,6 @@ pub fn render_anisotropic(
     {
         return;
     }
-    let (ny, nx) = image.dim();
-    if nx == 0 || ny == 0 {
-        return;
-    }
-    let l = if src.length.is_finite() {
-        src.length.max(0.0)
-    } else {
-        0.0
-    };
-    let n_nodes = if l == 0.0 {
-        1
-    } else {
-        (4 + (p.nodes_per_sigma * l / sig).ceil() as usize).min(MAX_ORDER)
-    };
-    let (nodes, weights) = gauss_legendre(n_nodes);
     let (sub_u, sub_w) = gauss_legendre(SUBPIXEL_NODES);
     // Inverse covariance of the rotated elliptical Gaussian.
     let (sf, cf) = aniso.angle.sin_cos();
@@ -275,17 +293,16 @@ pub fn render_anisotropic(
         sf * cf * (1.0 / l1 - 1.0 / l2),
     );
     let norm = 1.0 / (2.0 * std::f64::consts::PI * (l1 * l2).sqrt());
-    let (s, c) = src.angle.sin_cos();
-    let reach = p.cutoff_sigma * sig * (1.0 + eta).sqrt();
-    let half = 0.5 * l;
-    let bx0 = ((src.x - half * c.abs() - reach).floor().max(0.0)) as usize;
-    let bx1 = ((src.x + half * c.abs() + reach).ceil().min(nx as f64 - 1.0)).max(-1.0);
-    let by0 = ((src.y - half * s.abs() - reach).floor().max(0.0)) as usize;
-    let by1 = ((src.y + half * s.abs() + reach).ceil().min(ny as f64 - 1.0)).max(-1.0);
-    if bx1 < bx0 as f64 || by1 < by0 as f64 {
+    let Some(fp) = Footprint::new(
+        src,
+        p,
+        p.cutoff_sigma * sig * (1.0 + eta).sqrt(),
+        image.dim(),
+    ) else {
         return;
-    }
-    let (bx1, by1) = (bx1 as usize, by1 as usize);
+    };
+    let (nodes, weights, half, s, c) = (fp.nodes, fp.weights, fp.half, fp.sin, fp.cos);
+    let ((bx0, bx1), (by0, by1)) = (fp.x, fp.y);
     for (t, w) in nodes.iter().zip(weights) {
         let xk = src.x + half * t * c;
         let yk = src.y + half * t * s;

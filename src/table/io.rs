@@ -2,6 +2,7 @@
 //! flushed to disk, and only then renamed to its final name, so no partially written file is
 //! ever visible under that name.
 
+use crate::core::paths::temp_sibling;
 use std::fs::File;
 use std::path::{Path, PathBuf};
 
@@ -65,15 +66,7 @@ pub fn write_parquet_atomic(
         path: path.to_path_buf(),
         source,
     };
-    let dir = path
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
+    let tmp = temp_sibling(path);
     let result = (|| {
         let file = File::create(&tmp).map_err(io)?;
         let props = WriterProperties::builder()
