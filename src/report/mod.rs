@@ -129,11 +129,14 @@ fn write(path: &Path, text: &str) -> Result<(), ReportError> {
 /// Top-`n` targets per column of a candidate list, laid out as in the paper's tables 3 and 4:
 /// one column per `group` value, "target (hits, ratio)" per rank.
 fn paper_layout(b: &[RecordBatch], group_cols: &[&str], n: usize) -> String {
-    let groups: Vec<String> = (0..b.iter().map(|x| x.num_rows()).sum::<usize>())
+    // Each group column read once; a row's group is its values joined.
+    let columns: Vec<Vec<String>> = group_cols.iter().map(|c| strs(b, c)).collect();
+    let n_rows = b.iter().map(|x| x.num_rows()).sum::<usize>();
+    let groups: Vec<String> = (0..n_rows)
         .map(|i| {
-            group_cols
+            columns
                 .iter()
-                .map(|c| strs(b, c)[i].clone())
+                .map(|c| c[i].as_str())
                 .collect::<Vec<_>>()
                 .join(" · ")
         })
