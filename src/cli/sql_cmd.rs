@@ -152,13 +152,7 @@ pub fn run(a: SqlArgs) -> anyhow::Result<()> {
             };
             let bytes = render(&batches, name)?;
             match out {
-                Some(p) => {
-                    let tmp = p.with_extension("tmp-binast");
-                    std::fs::write(&tmp, &bytes)
-                        .with_context(|| format!("cannot write {}", tmp.display()))?;
-                    std::fs::rename(&tmp, p)
-                        .with_context(|| format!("cannot write {}", p.display()))?;
-                }
+                Some(p) => binast::table::write_file_atomic(p, &bytes)?,
                 None => std::io::stdout().write_all(&bytes)?,
             }
         }

@@ -156,15 +156,19 @@ pub fn relative_to(path: &Path, dir: &Path) -> String {
 }
 
 /// Writes manifest lines as CSV atomically.
-pub fn write_manifest_csv(path: &Path, lines: &[PlacedImage]) -> std::io::Result<()> {
-    let tmp = path.with_extension("csv.tmp");
-    {
-        let mut w = csv::Writer::from_path(&tmp)?;
-        w.write_record(COLUMNS)?;
-        for l in lines {
-            w.write_record(&l.cells)?;
-        }
-        w.flush()?;
+pub fn write_manifest_csv(
+    path: &Path,
+    lines: &[PlacedImage],
+) -> Result<(), crate::table::TableError> {
+    let io = |e: std::io::Error| crate::table::TableError::Io {
+        path: path.to_path_buf(),
+        source: e,
+    };
+    let mut w = csv::Writer::from_writer(Vec::new());
+    w.write_record(COLUMNS).map_err(|e| io(e.into()))?;
+    for l in lines {
+        w.write_record(&l.cells).map_err(|e| io(e.into()))?;
     }
-    std::fs::rename(&tmp, path)
+    let bytes = w.into_inner().map_err(|e| io(e.into_error()))?;
+    crate::table::write_file_atomic(path, &bytes)
 }

@@ -294,17 +294,18 @@ fn measure_into(m: &ManifestRow, ctx: &Context, out: &mut ImageResult) -> Result
         .viability
         .linearity_dn
         .min(meta.saturate_dn.unwrap_or(f64::INFINITY));
-    let bright: Vec<&Peak> = peaks
+    // Bright, linear peaks with a measurable half-maximum width, each measured once:
+    // (index into `peaks`, FWHM).
+    let bright: Vec<(usize, f64)> = peaks
         .iter()
-        .filter(|p| {
+        .enumerate()
+        .filter(|(_, p)| {
             p.value >= det.star_min_snr * rms
                 && p.value + bg.level_at(p.x as f64, p.y as f64) < linear_limit
         })
+        .filter_map(|(i, p)| star_fwhm(sub.view(), p.y, p.x).map(|f| (i, f)))
         .collect();
-    let mut first: Vec<(f64, f64)> = bright
-        .iter()
-        .filter_map(|p| star_fwhm(sub.view(), p.y, p.x).map(|f| (p.value, f)))
-        .collect();
+    let mut first: Vec<(f64, f64)> = bright.iter().map(|&(i, f)| (peaks[i].value, f)).collect();
     first.sort_by(|a, b| b.0.total_cmp(&a.0));
     let mut f0: Vec<f64> = first.iter().take(50).map(|x| x.1).collect();
     let nominal = cfg.survey.seeing_fwhm_arcsec / wcs.pixel_scale_arcsec();
@@ -318,21 +319,14 @@ fn measure_into(m: &ManifestRow, ctx: &Context, out: &mut ImageResult) -> Result
         det.isolation_fwhm * fwhm0,
         det.isolation_peak_fraction,
     );
-    let iso_of: std::collections::HashMap<(usize, usize), bool> = peaks
-        .iter()
-        .zip(&iso)
-        .map(|(p, &i)| ((p.x, p.y), i))
-        .collect();
     let excl = det.target_exclusion_fwhm * fwhm0;
     let mut cands: Vec<(Peak, f64, f64)> = bright
         .iter()
-        .filter(|p| iso_of.get(&(p.x, p.y)).copied().unwrap_or(false))
-        .filter_map(|p| {
+        .filter(|&&(i, _)| iso[i])
+        .filter_map(|&(i, f)| {
+            let p = peaks[i];
             let d = (p.x as f64 - tx).hypot(p.y as f64 - ty);
-            if d < excl {
-                return None;
-            }
-            star_fwhm(sub.view(), p.y, p.x).map(|f| (**p, f, d))
+            (d >= excl).then_some((p, f, d))
         })
         .collect();
     let mut fw: Vec<f64> = cands.iter().map(|c| c.1).collect();

@@ -197,9 +197,7 @@ pub fn run(
             });
         }
         Err(_) => {
-            let tmp = runs.join(format!(".shard={shard}-of-{n}.json.tmp"));
-            std::fs::write(&tmp, &fp).map_err(|e| io(&tmp, e))?;
-            std::fs::rename(&tmp, &record).map_err(|e| io(&record, e))?;
+            crate::table::write_file_atomic(&record, fp.as_bytes())?;
         }
     }
 

@@ -120,10 +120,10 @@ fn write(path: &Path, text: &str) -> Result<(), ReportError> {
     if let Some(d) = path.parent() {
         std::fs::create_dir_all(d).map_err(|e| ReportError::Io(d.to_path_buf(), e))?;
     }
-    let tmp = path.with_extension("tmp-binast");
-    std::fs::write(&tmp, text)
-        .and_then(|_| std::fs::rename(&tmp, path))
-        .map_err(|e| ReportError::Io(path.to_path_buf(), e))
+    crate::table::write_file_atomic(path, text.as_bytes()).map_err(|e| match e {
+        crate::table::TableError::Io { path, source } => ReportError::Io(path, source),
+        other => ReportError::Plot(other.to_string()),
+    })
 }
 
 /// Top-`n` targets per column of a candidate list, laid out as in the paper's tables 3 and 4:

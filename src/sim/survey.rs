@@ -44,7 +44,7 @@ use crate::kernels::psf::{Anisotropy, Companion, RenderParams, TrailedSource, re
 use crate::orbit::brightness::{CERES, apparent_vmag};
 use crate::orbit::hill::SpectralType;
 use crate::orbit::motion::opposition_rate_arcsec_per_hr;
-use crate::table::{TableError, field, schema_metadata, write_parquet_atomic};
+use crate::table::{TableError, field, schema_metadata, write_file_atomic, write_parquet_atomic};
 
 use super::warp::WarpSpec;
 
@@ -642,15 +642,8 @@ pub fn write_survey(
             Ok((line, ep.truth, ep.catalog))
         })
         .collect::<Result<_, FitsError>>()?;
-    let io = |p: &Path| {
-        let p = p.display().to_string();
-        move |e| SurveyError::Io(p.clone(), e)
-    };
     let atomic = |name: &str, text: String| -> Result<(), SurveyError> {
-        let path = dir.join(name);
-        let tmp = dir.join(format!(".{name}.tmp"));
-        std::fs::write(&tmp, text).map_err(io(&tmp))?;
-        std::fs::rename(&tmp, &path).map_err(io(&path))
+        write_file_atomic(&dir.join(name), text.as_bytes()).map_err(SurveyError::Table)
     };
     let mut manifest = String::from(
         "image_path,target_id,ra_deg,dec_deg,dra_cosdec_arcsec_per_hr,ddec_arcsec_per_hr,vmag,mjd,exptime_s,filter,mask_path,variance_path\n",

@@ -106,11 +106,8 @@ pub fn write_warp_set(
         text.push('\n');
     }
     let path = dir.join("manifest.csv");
-    let tmp = dir.join(".manifest.csv.tmp");
-    std::fs::write(&tmp, text)
-        .and_then(|_| std::fs::rename(&tmp, &path))
-        .map_err(|e| FitsError::Unreadable {
-            path,
-            reason: e.to_string(),
-        })
+    crate::table::write_file_atomic(&path, text.as_bytes()).map_err(|e| FitsError::Unreadable {
+        path,
+        reason: e.to_string(),
+    })
 }

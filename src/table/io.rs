@@ -86,6 +86,26 @@ pub fn write_parquet_atomic(
     result
 }
 
+/// Writes `bytes` to `path` atomically (temporary sibling, flushed, renamed): the text files
+/// beside the tables (manifests, catalogues, run records, report pages) use this too.
+pub fn write_file_atomic(path: &Path, bytes: &[u8]) -> Result<(), TableError> {
+    let io = |source| TableError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let tmp = temp_sibling(path);
+    let result = (|| {
+        let mut f = File::create(&tmp).map_err(io)?;
+        std::io::Write::write_all(&mut f, bytes).map_err(io)?;
+        f.sync_all().map_err(io)?;
+        std::fs::rename(&tmp, path).map_err(io)
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
+}
+
 /// Reads a whole Parquet file into record batches.
 pub fn read_parquet(path: &Path) -> Result<(SchemaRef, Vec<RecordBatch>), TableError> {
     let file = File::open(path).map_err(|source| TableError::Io {
