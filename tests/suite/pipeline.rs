@@ -65,18 +65,24 @@ fn manifest_line(path: &str, t: &TargetSpec) -> String {
 
 /// Reads a Hive-partitioned table folder into batches.
 pub fn read_table(dir: &Path) -> Vec<RecordBatch> {
+    parquet_files(dir)
+        .iter()
+        .flat_map(|f| read_parquet(f).unwrap().1)
+        .collect()
+}
+
+/// Every Parquet file under `dir`, sorted.
+pub fn parquet_files(dir: &Path) -> Vec<PathBuf> {
     let mut files: Vec<PathBuf> = walk(dir)
         .into_iter()
         .filter(|p| p.extension().is_some_and(|e| e == "parquet"))
         .collect();
     files.sort();
     files
-        .iter()
-        .flat_map(|f| read_parquet(f).unwrap().1)
-        .collect()
 }
 
-fn walk(d: &Path) -> Vec<PathBuf> {
+/// Every file under `d`, in directory order.
+pub fn walk(d: &Path) -> Vec<PathBuf> {
     let mut out = Vec::new();
     for e in std::fs::read_dir(d).into_iter().flatten().flatten() {
         let p = e.path();
@@ -391,12 +397,7 @@ fn tables_do_not_depend_on_the_thread_count() {
             .build()
             .unwrap();
         pool.install(|| run(&m, &Config::default(), None, None, "", &opts(&out), &|_| {}).unwrap());
-        let mut files: Vec<PathBuf> = walk(&out)
-            .into_iter()
-            .filter(|p| p.extension().is_some_and(|e| e == "parquet"))
-            .collect();
-        files.sort();
-        files
+        parquet_files(&out)
             .iter()
             .map(|f| {
                 (

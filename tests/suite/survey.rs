@@ -26,21 +26,15 @@ fn spec() -> SurveySpec {
 }
 
 fn files(d: &Path) -> Vec<(PathBuf, Vec<u8>)> {
-    let mut out = Vec::new();
-    let mut stack = vec![d.to_path_buf()];
-    while let Some(p) = stack.pop() {
-        for e in std::fs::read_dir(&p).unwrap().flatten() {
-            let q = e.path();
-            if q.is_dir() {
-                stack.push(q);
-            } else {
-                out.push((
-                    q.strip_prefix(d).unwrap().to_path_buf(),
-                    std::fs::read(&q).unwrap(),
-                ));
-            }
-        }
-    }
+    let mut out: Vec<(PathBuf, Vec<u8>)> = crate::pipeline::walk(d)
+        .into_iter()
+        .map(|q| {
+            (
+                q.strip_prefix(d).unwrap().to_path_buf(),
+                std::fs::read(&q).unwrap(),
+            )
+        })
+        .collect();
     out.sort();
     out
 }
