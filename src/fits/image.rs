@@ -101,9 +101,18 @@ pub fn read_image(
             reason: "not a regular file".into(),
         });
     }
+    if meta.len() < FITS_BLOCK {
+        return Err(FitsError::Unreadable {
+            path: path.to_path_buf(),
+            reason: match meta.len() {
+                0 => "empty file".into(),
+                n => format!("truncated: {n} bytes, less than one {FITS_BLOCK}-byte FITS block"),
+            },
+        });
+    }
     let unreadable = |e: fitsio::errors::Error| FitsError::Unreadable {
         path: path.to_path_buf(),
-        reason: e.to_string(),
+        reason: cfitsio_reason(&e),
     };
     let (mut f, index, h, shape, header) = open_hdu(path, hdu)?;
     let bad_shape = |reason: String| FitsError::BadShape {
@@ -133,7 +142,7 @@ pub fn read_image(
         p.ends_with(".gz") || p.ends_with(".fz") || p.ends_with(".z")
     };
     let bitpix = header.real("BITPIX").unwrap_or(-64.0).abs() as u64;
-    if !compressed && index == 0 && (n as u64) * (bitpix / 8) + 2880 > meta.len() {
+    if !compressed && index == 0 && (n as u64) * (bitpix / 8) + FITS_BLOCK > meta.len() {
         return Err(FitsError::Unreadable {
             path: path.to_path_buf(),
             reason: format!(
@@ -183,12 +192,23 @@ pub fn read_header_only(
     Ok((header, shape, index))
 }
 
+/// The FITS logical record: headers and data come in blocks of 2880 bytes.
+const FITS_BLOCK: u64 = 2880;
+
+/// cfitsio's message and status code (`fitsio`'s Display is its Debug form).
+pub(crate) fn cfitsio_reason(e: &fitsio::errors::Error) -> String {
+    match e {
+        fitsio::errors::Error::Fits(f) => format!("{} (cfitsio status {})", f.message, f.status),
+        other => other.to_string(),
+    }
+}
+
 type Opened = (FitsFile, usize, FitsHdu, Vec<usize>, Header);
 
 fn open_hdu(path: &Path, hdu: &HduSelector) -> Result<Opened, FitsError> {
     let mut f = FitsFile::open(path).map_err(|e| FitsError::Unreadable {
         path: path.to_path_buf(),
-        reason: e.to_string(),
+        reason: cfitsio_reason(&e),
     })?;
     let (index, h) = select_hdu(&mut f, path, hdu)?;
     let shape = match &h.info {
@@ -223,14 +243,14 @@ fn select_hdu(
     };
     match sel {
         HduSelector::Index(i) => {
-            let h = f.hdu(*i).map_err(|e| bad(e.to_string()))?;
+            let h = f.hdu(*i).map_err(|e| bad(cfitsio_reason(&e)))?;
             is_image(&h).ok_or_else(|| bad("not an image HDU".into()))?;
             Ok((*i, h))
         }
         HduSelector::Name(name) => {
-            let n = f.num_hdus().map_err(|e| bad(e.to_string()))?;
+            let n = f.num_hdus().map_err(|e| bad(cfitsio_reason(&e)))?;
             for i in 0..n {
-                let h = f.hdu(i).map_err(|e| bad(e.to_string()))?;
+                let h = f.hdu(i).map_err(|e| bad(cfitsio_reason(&e)))?;
                 let extname = h.read_key::<String>(f, "EXTNAME").unwrap_or_default();
                 if extname.trim().eq_ignore_ascii_case(name) {
                     is_image(&h).ok_or_else(|| bad("not an image HDU".into()))?;
@@ -240,10 +260,10 @@ fn select_hdu(
             Err(bad(format!("no HDU has EXTNAME = {name} ({n} HDUs)")))
         }
         HduSelector::Auto => {
-            let n = f.num_hdus().map_err(|e| bad(e.to_string()))?;
+            let n = f.num_hdus().map_err(|e| bad(cfitsio_reason(&e)))?;
             let mut first_image = None;
             for i in 0..n {
-                let h = f.hdu(i).map_err(|e| bad(e.to_string()))?;
+                let h = f.hdu(i).map_err(|e| bad(cfitsio_reason(&e)))?;
                 match is_image(&h) {
                     Some(d) if d >= 2 => return Ok((i, h)),
                     Some(_) if first_image.is_none() => first_image = Some((i, h)),

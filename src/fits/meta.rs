@@ -19,6 +19,9 @@ pub const ZP_KEYS: &[&str] = &["FPA.ZP", "MAGZERO", "MAGZPT", "ZPT"];
 pub struct ImageMeta {
     /// Exposure time, s, and its keyword.
     pub exptime_s: Option<(f64, &'static str)>,
+    /// An exposure-time keyword present with a value that is no exposure time (≤ 0, not
+    /// finite, not a number), with its raw text; set only when no valid one was found.
+    pub exptime_invalid: Option<(&'static str, String)>,
     /// MJD at the start of the exposure (`MJD-OBS`).
     pub mjd_start: Option<f64>,
     /// Filter, reduced to its band name (`r.00000` → `r`, `g DECam SDSS …` → `g`).
@@ -35,13 +38,20 @@ pub struct ImageMeta {
 
 impl ImageMeta {
     /// Reads every quantity that is present and valid; absent ones are `None`. An exposure
-    /// time ≤ 0 counts as absent.
+    /// time ≤ 0 counts as absent and is reported in [`ImageMeta::exptime_invalid`].
     pub fn from_header(h: &Header) -> ImageMeta {
+        let exptime_s = EXPTIME_KEYS
+            .iter()
+            .find_map(|k| h.real(k).filter(|v| *v > 0.0).map(|v| (v, *k)));
+        let exptime_invalid = match exptime_s {
+            Some(_) => None,
+            None => EXPTIME_KEYS
+                .iter()
+                .find_map(|k| h.text(k).map(|t| (*k, t.to_string()))),
+        };
         ImageMeta {
-            exptime_s: h
-                .first_real(EXPTIME_KEYS)
-                .filter(|(_, v)| *v > 0.0)
-                .map(|(k, v)| (v, k)),
+            exptime_s,
+            exptime_invalid,
             mjd_start: h.real("MJD-OBS"),
             filter: FILTER_KEYS
                 .iter()
@@ -91,5 +101,12 @@ mod tests {
         let m = ImageMeta::from_header(&decam);
         assert_eq!(m.filter.as_deref(), Some("g"));
         assert_eq!(m.exptime_s, None);
+        assert_eq!(m.exptime_invalid, Some(("EXPTIME", "0".to_string())));
+        let both = Header::from_pairs([("EXPTIME", "-1"), ("EXPOSURE", "45")]);
+        let m = ImageMeta::from_header(&both);
+        assert_eq!(
+            (m.exptime_s, m.exptime_invalid),
+            (Some((45.0, "EXPOSURE")), None)
+        );
     }
 }

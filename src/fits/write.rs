@@ -9,6 +9,7 @@ use fitsio::images::{ImageDescription, ImageType};
 use ndarray::Array2;
 
 use super::FitsError;
+use super::image::cfitsio_reason;
 
 /// A header value to write.
 #[derive(Debug, Clone, PartialEq)]
@@ -57,8 +58,8 @@ pub fn write_image(
         let mut f = FitsFile::create(&tmp)
             .with_custom_primary(&desc)
             .open()
-            .map_err(|e| fail(e.to_string()))?;
-        let hdu = f.primary_hdu().map_err(|e| fail(e.to_string()))?;
+            .map_err(|e| fail(cfitsio_reason(&e)))?;
+        let hdu = f.primary_hdu().map_err(|e| fail(cfitsio_reason(&e)))?;
         for (k, v) in keys {
             let r = match v {
                 KeyValue::Real(x) => hdu.write_key(&mut f, k, *x),
@@ -78,7 +79,7 @@ pub fn write_image(
                 hdu.write_image(&mut f, &v)
             }
         }
-        .map_err(|e| fail(e.to_string()))?;
+        .map_err(|e| fail(cfitsio_reason(&e)))?;
         drop(f);
         std::fs::rename(&tmp, path).map_err(|e| fail(e.to_string()))
     })();

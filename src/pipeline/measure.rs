@@ -106,7 +106,12 @@ pub fn measure_image(m: &ManifestRow, ctx: &Context) -> ImageResult {
     };
     if let Err(r) = measure_into(m, ctx, &mut out) {
         out.image.status = r.code;
-        out.image.reason = Some(r.reason);
+        // Every reason names the image, so a log line or a CSV export stands on its own.
+        out.image.reason = Some(if r.reason.contains(&m.image_path) {
+            r.reason
+        } else {
+            format!("{}: {}", m.image_path, r.reason)
+        });
         out.major_axis = None;
         out.crosstrack = None;
     }
@@ -186,6 +191,16 @@ fn measure_into(m: &ManifestRow, ctx: &Context, out: &mut ImageResult) -> Result
             t
         }
         (None, None) => {
+            if let Some((key, raw)) = &meta.exptime_invalid {
+                return Err(Rejection::new(
+                    "bad_exptime",
+                    format!(
+                        "{}: {key} = `{raw}` in HDU {} is not a positive exposure time (give exptime_s in the manifest to override)",
+                        path.display(),
+                        img.hdu_index
+                    ),
+                ));
+            }
             return Err(Rejection::new(
                 "no_exptime",
                 format!(

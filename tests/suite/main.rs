@@ -6,6 +6,7 @@ mod cli;
 mod closed_forms;
 mod crosstrack;
 mod horizons;
+mod hostile;
 mod layering;
 mod moments;
 mod paper;
