@@ -4,6 +4,7 @@
 mod baseline;
 mod cli;
 mod closed_forms;
+mod crash;
 mod crosstrack;
 mod horizons;
 mod hostile;

@@ -1,0 +1,214 @@
+//! Crash safety of `binast measure`: a run killed with SIGKILL at random moments and resumed
+//! with `--resume` ends with exactly the tables of an uninterrupted run, and at no moment is a
+//! partial file visible under a final name.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use binast::kernels::noise::item_rng;
+use binast::table::read_parquet;
+use rand::Rng;
+
+use crate::pipeline::{read_table, scratch, walk};
+
+fn exe() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_binast"))
+}
+
+fn measure(manifest: &Path, out: &Path, resume: bool) -> Command {
+    let mut c = exe();
+    c.args(["measure", "--manifest"])
+        .arg(manifest)
+        .arg("--out")
+        .arg(out)
+        .args(["--chunk-rows", "5", "--threads", "2"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null());
+    if resume {
+        c.arg("--resume");
+    }
+    c
+}
+
+/// Visible files (no dot-files: those are temporaries) under `d`, relative, with contents.
+fn visible(d: &Path) -> Vec<(PathBuf, Vec<u8>)> {
+    let mut v: Vec<(PathBuf, Vec<u8>)> = walk(d)
+        .into_iter()
+        .filter(|p| !p.file_name().unwrap().to_string_lossy().starts_with('.'))
+        .map(|p| {
+            (
+                p.strip_prefix(d).unwrap().to_path_buf(),
+                std::fs::read(&p).unwrap(),
+            )
+        })
+        .collect();
+    v.sort();
+    v
+}
+
+fn chunks_done(out: &Path) -> usize {
+    std::fs::read_dir(out.join("images/shard=0"))
+        .map(|rd| {
+            rd.flatten()
+                .filter(|e| !e.file_name().to_string_lossy().starts_with('.'))
+                .count()
+        })
+        .unwrap_or(0)
+}
+
+/// A child process that is SIGKILLed when dropped, so a failing test leaves no stopped
+/// process behind.
+struct Killed(std::process::Child);
+
+impl Drop for Killed {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// Sends `SIGname` to a running process with kill(1) (no unsafe code here) and, for STOP,
+/// waits until the process is stopped. False when the process has already exited.
+fn signal(pid: u32, name: &str) -> bool {
+    let sent = Command::new("kill")
+        .args([format!("-{name}"), pid.to_string()])
+        .stderr(Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success());
+    if !sent || name != "STOP" {
+        return sent;
+    }
+    // /proc/PID/stat: "pid (comm) S …"; T = stopped, Z = exited.
+    for _ in 0..1000 {
+        match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+            Ok(s) => match s
+                .rsplit(')')
+                .next()
+                .and_then(|r| r.trim_start().chars().next())
+            {
+                Some('T') | Some('t') => return true,
+                Some('Z') | Some('X') | None => return false,
+                _ => std::thread::sleep(Duration::from_micros(50)),
+            },
+            Err(_) => return false,
+        }
+    }
+    false
+}
+
+/// Whatever is visible is final: each file is byte-identical to the uninterrupted run's file
+/// of that name (so every Parquet file is complete and readable).
+fn check_visible(out: &Path, want: &[(PathBuf, Vec<u8>)]) {
+    for (name, bytes) in visible(out) {
+        let r = want.iter().find(|(n, _)| *n == name);
+        let r = r.unwrap_or_else(|| panic!("{} is not in the reference run", name.display()));
+        assert!(
+            r.1 == bytes,
+            "{} is visible but incomplete or different",
+            name.display()
+        );
+        if name.extension().is_some_and(|e| e == "parquet") {
+            read_parquet(&out.join(&name)).unwrap();
+        }
+    }
+}
+
+#[test]
+fn sigkill_at_random_moments_then_resume_equals_an_uninterrupted_run() {
+    let dir = scratch("crash");
+    let simulated = exe()
+        .args(["simulate", "warps", "--out"])
+        .arg(&dir)
+        .args([
+            "--images", "300", "--size", "300", "--stars", "60", "--seed", "4",
+        ])
+        .stdout(Stdio::null())
+        .status()
+        .unwrap();
+    assert!(simulated.success());
+    let manifest = dir.join("manifest.csv");
+    let reference = dir.join("reference");
+    let t0 = Instant::now();
+    assert!(
+        measure(&manifest, &reference, false)
+            .status()
+            .unwrap()
+            .success()
+    );
+    let full = t0.elapsed();
+    let want = visible(&reference);
+    let n_chunks = 300 / 5;
+    assert_eq!(chunks_done(&reference), n_chunks);
+
+    let out = dir.join("crashed");
+    let mut rng = item_rng(20261212, 0);
+    let (mut kills, mut attempts, mut snapshots) = (0, 0, 0);
+    while kills < 6 && attempts < 30 {
+        attempts += 1;
+        let left = 1.0 - chunks_done(&out) as f64 / n_chunks as f64;
+        // The first kill lands during start-up; later ones anywhere in what is left.
+        let delay = if attempts == 1 {
+            Duration::from_millis(rng.random_range(0..30))
+        } else {
+            full.mul_f64(left * rng.random_range(0.05..0.9))
+        };
+        let mut child = Killed(measure(&manifest, &out, attempts > 1).spawn().unwrap());
+        let child = &mut child.0;
+        // Until the kill, freeze the process at random moments (SIGSTOP) and look at what a
+        // kill at that instant would leave; then let it go on (SIGCONT).
+        let start = Instant::now();
+        while start.elapsed() < delay {
+            std::thread::sleep(Duration::from_micros(rng.random_range(200..3000)));
+            if signal(child.id(), "STOP") {
+                snapshots += 1;
+                check_visible(&out, &want);
+                signal(child.id(), "CONT");
+            }
+        }
+        let finished = child.try_wait().unwrap().is_some();
+        child.kill().unwrap(); // SIGKILL on Unix
+        let status = child.wait().unwrap();
+        if !finished {
+            kills += 1;
+        } else {
+            assert!(status.success(), "a resumed run failed on its own");
+        }
+        check_visible(&out, &want);
+        if finished {
+            break;
+        }
+    }
+    assert!(
+        kills >= 3,
+        "only {kills} of {attempts} kills interrupted a run"
+    );
+    assert!(measure(&manifest, &out, true).status().unwrap().success());
+    let got = visible(&out);
+    let names = |v: &[(PathBuf, Vec<u8>)]| v.iter().map(|(n, _)| n.clone()).collect::<Vec<_>>();
+    assert_eq!(names(&got), names(&want), "the same files");
+    for ((n, a), (_, b)) in got.iter().zip(&want) {
+        assert!(a == b, "{} differs from the uninterrupted run", n.display());
+    }
+    // No temporaries are left, and the images table holds each manifest row exactly once.
+    assert_eq!(walk(&out).len(), got.len(), "temporary files left behind");
+    let images = read_table(&out.join("images"));
+    let mut rows: Vec<i64> = images
+        .iter()
+        .flat_map(|b| {
+            let a = b
+                .column_by_name("row")
+                .unwrap()
+                .as_any()
+                .downcast_ref::<datafusion::arrow::array::Int64Array>()
+                .unwrap()
+                .clone();
+            a.values().to_vec()
+        })
+        .collect();
+    rows.sort();
+    assert_eq!(rows, (0..300).collect::<Vec<i64>>());
+    eprintln!(
+        "crash test: {kills} SIGKILLs in {attempts} runs, {snapshots} frozen snapshots, uninterrupted run {full:?}"
+    );
+}
