@@ -6,6 +6,7 @@ mod cli;
 mod closed_forms;
 mod crash;
 mod crosstrack;
+mod determinism;
 mod horizons;
 mod hostile;
 mod layering;
