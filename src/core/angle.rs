@@ -36,6 +36,25 @@ pub fn wrap_pi(a: f64) -> f64 {
     if r > PI { r - 2.0 * PI } else { r }
 }
 
+/// Wraps a right ascension (or any longitude) into [0°, 360°), degrees.
+///
+/// `f64::rem_euclid` alone returns 360.0 for tiny negative inputs (−1e−20 rounds up to the
+/// modulus); that case is mapped to 0. Non-finite input gives NaN.
+///
+/// ```
+/// use binast::core::angle::wrap_degrees;
+/// assert_eq!(wrap_degrees(-1e-20), 0.0);
+/// assert_eq!(wrap_degrees(-90.0), 270.0);
+/// assert_eq!(wrap_degrees(720.5), 0.5);
+/// ```
+pub fn wrap_degrees(a: f64) -> f64 {
+    if !a.is_finite() {
+        return f64::NAN;
+    }
+    let r = a.rem_euclid(360.0);
+    if r >= 360.0 { 0.0 } else { r }
+}
+
 /// Residual between a measured major-axis angle `theta` and a motion direction `motion`,
 /// both radians: `wrap_half_pi(theta − motion)` (paper §4.1, "residual angle").
 ///

@@ -19,8 +19,23 @@
 //! Coordinates returned are 0-based pixels (FITS pixel 1 ↦ 0).
 
 use super::header::Header;
+use crate::core::angle::wrap_degrees;
 
 const D2R: f64 = std::f64::consts::PI / 180.0;
+
+/// Largest accepted ratio of a pixel's long to short side (see [`Wcs::from_header`]).
+pub const MAX_ASPECT: f64 = 100.0;
+
+/// Singular values (largest, smallest) of a 2×2 matrix: the square roots of the eigenvalues
+/// of MᵀM, σ² = (T ± √(T² − 4D²)) / 2 with T = ‖M‖²_F and D = det M.
+fn singular_values(m: &[[f64; 2]; 2]) -> (f64, f64) {
+    let t = m.iter().flatten().map(|v| v * v).sum::<f64>();
+    let d = m[0][0] * m[1][1] - m[0][1] * m[1][0];
+    let root = (t * t - 4.0 * d * d).max(0.0).sqrt();
+    let big = ((t + root) / 2.0).sqrt();
+    // σ_min = |D| / σ_max avoids cancellation in (T − root).
+    (big, d.abs() / big)
+}
 
 /// Why a header holds no usable WCS.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -123,6 +138,19 @@ impl Wcs {
         if !(det.is_finite() && det.abs() > 1e-12 * scale * scale && det != 0.0) {
             return Err(WcsError::Singular(det));
         }
+        // Pixels are squares on the sky to a few per cent in any survey; a matrix whose
+        // singular values differ by more than MAX_ASPECT is a corrupt header (a mistyped or
+        // missing CD element), not a camera.
+        let (s_max, s_min) = singular_values(&cd);
+        if !(s_max <= MAX_ASPECT * s_min) {
+            return Err(WcsError::Invalid {
+                key: form,
+                reason: format!(
+                    "pixels would be {:.3e} times longer than wide (singular values {s_max:e}, {s_min:e} deg)",
+                    s_max / s_min
+                ),
+            });
+        }
         let inv = [
             [cd[1][1] / det, -cd[0][1] / det],
             [-cd[1][0] / det, cd[0][0] / det],
@@ -185,7 +213,7 @@ impl Wcs {
         let den = cd0 - eta * sd0;
         let a = a0 + xi.atan2(den);
         let d = (eta * cd0 + sd0).atan2(xi.hypot(den));
-        ((a / D2R).rem_euclid(360.0), d / D2R)
+        (wrap_degrees(a / D2R), d / D2R)
     }
 
     /// Local Jacobian at (RA, Dec): pixels per arcsec of motion towards east (`[0]`, i.e.
@@ -390,5 +418,24 @@ mod tests {
                 .unwrap()
                 .contains("TPV")
         );
+    }
+
+    #[test]
+    fn singular_values_and_stretched_pixels() {
+        // diag(3, 2) rotated: singular values 3 and 2 whatever the rotation.
+        let (c, si) = (0.4f64.cos(), 0.4f64.sin());
+        let m = [[3.0 * c, -2.0 * si], [3.0 * si, 2.0 * c]];
+        let (a, b) = singular_values(&m);
+        assert!(
+            (a - 3.0).abs() < 1e-12 && (b - 2.0).abs() < 1e-12,
+            "{a} {b}"
+        );
+        let s = 0.26 / 3600.0;
+        // A mistyped element (degrees instead of arcsec-scale) stretches a pixel 10⁴ times.
+        let e = Wcs::from_header(&tan([s, 6.0e-1, 0.0, s])).unwrap_err();
+        assert_eq!(e.code(), "bad_wcs");
+        assert!(e.to_string().contains("longer than wide"), "{e}");
+        // A 2:1 binned axis is fine.
+        assert!(Wcs::from_header(&tan([2.0 * s, 0.0, 0.0, s])).is_ok());
     }
 }

@@ -8,6 +8,7 @@
 //! `APmag`, `r`, `delta`), so any set of requested quantities works. Rates are Horizons'
 //! default arcsec per hour, `dRA*cosD` already multiplied by cos δ. `n.a.` is a missing value.
 
+use crate::core::angle::wrap_degrees;
 use serde::Serialize;
 
 /// One tabulated time.
@@ -61,6 +62,18 @@ pub enum HorizonsError {
         column: &'static str,
         /// The text found.
         value: String,
+    },
+    /// A number outside its column's domain (RA outside [0°, 360°], Dec outside [−90°, 90°]).
+    #[error("line {line}: column `{column}`: {value} is outside {domain}")]
+    OutOfDomain {
+        /// Line of the reply.
+        line: usize,
+        /// Column name.
+        column: &'static str,
+        /// The value found.
+        value: f64,
+        /// The allowed range.
+        domain: &'static str,
     },
     /// Times are not strictly increasing.
     #[error("line {0}: times are not increasing")]
@@ -134,10 +147,13 @@ pub fn parse(text: &str) -> Result<Ephemeris, HorizonsError> {
         let get = |i: usize, name: &'static str| -> Result<Option<f64>, HorizonsError> {
             match fields.get(i).copied() {
                 None | Some("") | Some("n.a.") => Ok(None),
+                // `nan` and `inf` parse as f64 but are no ephemeris values.
                 Some(v) => v
                     .parse::<f64>()
+                    .ok()
+                    .filter(|x| x.is_finite())
                     .map(Some)
-                    .map_err(|_| HorizonsError::BadNumber {
+                    .ok_or_else(|| HorizonsError::BadNumber {
                         line: lineno,
                         column: name,
                         value: v.to_string(),
@@ -161,6 +177,20 @@ pub fn parse(text: &str) -> Result<Ephemeris, HorizonsError> {
             r_au: c_r.map(|i| get(i, "r")).transpose()?.flatten(),
             delta_au: c_delta.map(|i| get(i, "delta")).transpose()?.flatten(),
         };
+        let domain = |column, value: f64, lo: f64, hi: f64, domain| {
+            if (lo..=hi).contains(&value) {
+                Ok(())
+            } else {
+                Err(HorizonsError::OutOfDomain {
+                    line: lineno,
+                    column,
+                    value,
+                    domain,
+                })
+            }
+        };
+        domain("R.A._(ICRF)", row.ra_deg, 0.0, 360.0, "[0, 360]")?;
+        domain("DEC_(ICRF)", row.dec_deg, -90.0, 90.0, "[−90, 90]")?;
         if rows.last().is_some_and(|p| row.jd_ut <= p.jd_ut) {
             return Err(HorizonsError::NotSorted(lineno));
         }
@@ -189,7 +219,10 @@ impl Ephemeris {
         let k = self.rows.partition_point(|r| r.jd_ut < jd_ut);
         let b = self.rows[k];
         if b.jd_ut == jd_ut || k == 0 {
-            return Ok(b);
+            return Ok(EphemerisRow {
+                ra_deg: wrap_degrees(b.ra_deg),
+                ..b
+            });
         }
         let a = self.rows[k - 1];
         let t = (jd_ut - a.jd_ut) / (b.jd_ut - a.jd_ut);
@@ -203,7 +236,7 @@ impl Ephemeris {
         }
         Ok(EphemerisRow {
             jd_ut,
-            ra_deg: (a.ra_deg + t * dra).rem_euclid(360.0),
+            ra_deg: wrap_degrees(a.ra_deg + t * dra),
             dec_deg: lerp(a.dec_deg, b.dec_deg),
             dra_cosdec_arcsec_per_hr: lerp(a.dra_cosdec_arcsec_per_hr, b.dra_cosdec_arcsec_per_hr),
             ddec_arcsec_per_hr: lerp(a.ddec_arcsec_per_hr, b.ddec_arcsec_per_hr),

@@ -6,6 +6,7 @@
 // matter, and boxing it would only add noise.
 #![allow(clippy::result_large_err)]
 
+use crate::core::angle::wrap_degrees;
 use std::collections::HashMap;
 use std::path::{Component, Path, PathBuf};
 
@@ -151,11 +152,29 @@ impl Manifest {
     /// Reads a CSV (any extension but `.parquet`/`.pq`) or Parquet manifest.
     pub fn read(path: &Path) -> Result<Manifest, ManifestError> {
         let lower = path.to_string_lossy().to_ascii_lowercase();
-        let (header, records) = if lower.ends_with(".parquet") || lower.ends_with(".pq") {
-            read_parquet_cells(path)?
-        } else {
-            read_csv_cells(path)?
-        };
+        if lower.ends_with(".parquet") || lower.ends_with(".pq") {
+            let (header, records) = read_parquet_cells(path)?;
+            return Manifest::from_cells(path, header, records);
+        }
+        let file = std::fs::File::open(path).map_err(|e| ManifestError::Unreadable {
+            path: path.to_path_buf(),
+            reason: e.to_string(),
+        })?;
+        Manifest::from_csv(path, std::io::BufReader::new(file))
+    }
+
+    /// Parses CSV manifest text from `data`; `path` names it in errors and its folder
+    /// resolves relative image paths (the file itself is not read).
+    pub fn from_csv(path: &Path, data: impl std::io::Read) -> Result<Manifest, ManifestError> {
+        let (header, records) = read_csv_cells(path, data)?;
+        Manifest::from_cells(path, header, records)
+    }
+
+    fn from_cells(
+        path: &Path,
+        header: Vec<String>,
+        records: Vec<Record>,
+    ) -> Result<Manifest, ManifestError> {
         let dir = path
             .parent()
             .filter(|p| !p.as_os_str().is_empty())
@@ -183,28 +202,48 @@ impl Manifest {
             .filter(|h| !REQUIRED.contains(&h.as_str()) && !OPTIONAL.contains(&h.as_str()))
             .cloned()
             .collect();
+        // Image ids are claimed in file order by every row, valid or not, so the `images`
+        // table has one row per id: a later row with a claimed id is a duplicate, and a row
+        // error whose id is taken gets a suffix.
         let mut seen: HashMap<String, usize> = HashMap::new();
         let rows = records
             .into_iter()
             .enumerate()
             .map(|(row, rec)| {
-                let r = parse_row(row, rec, &index)?;
-                if let Some(first) = seen.get(&r.image_id) {
-                    return Err(RowError {
-                        row,
-                        location: r.location.clone(),
-                        column: "image_id".into(),
-                        reason: format!(
-                            "duplicate image `{}` (first at data row {first})",
-                            r.image_id
-                        ),
-                        image_path: Some(r.image_path.clone()),
-                        target_id: Some(r.target_id.clone()),
-                        image_id: format!("{}#dup{row}", r.image_id),
-                    });
+                let mut r = parse_row(row, rec, &index);
+                let id = match &r {
+                    Ok(m) => m.image_id.clone(),
+                    Err(e) => e.image_id.clone(),
+                };
+                if let Some(&first) = seen.get(&id) {
+                    let mut e = match r {
+                        Ok(m) => RowError {
+                            row,
+                            location: m.location.clone(),
+                            column: "image_id".into(),
+                            reason: format!("duplicate image `{id}` (first at data row {first})"),
+                            image_path: Some(m.image_path.clone()),
+                            target_id: Some(m.target_id.clone()),
+                            image_id: id.clone(),
+                        },
+                        Err(e) => e,
+                    };
+                    let mut k = 0;
+                    while seen.contains_key(&e.image_id) {
+                        e.image_id = match k {
+                            0 => format!("{id}#row{row}"),
+                            _ => format!("{id}#row{row}.{k}"),
+                        };
+                        k += 1;
+                    }
+                    r = Err(e);
                 }
-                seen.insert(r.image_id.clone(), row);
-                Ok(r)
+                let claimed = match &r {
+                    Ok(m) => m.image_id.clone(),
+                    Err(e) => e.image_id.clone(),
+                };
+                seen.insert(claimed, row);
+                r
             })
             .collect();
         Ok(Manifest {
@@ -253,7 +292,10 @@ pub fn resolve_under(dir: &Path, p: &str, allow_outside: bool) -> Result<PathBuf
 /// A data row as (location, cells) — cells `None` where empty or null.
 type Record = (String, Result<Vec<Option<String>>, String>);
 
-fn read_csv_cells(path: &Path) -> Result<(Vec<String>, Vec<Record>), ManifestError> {
+fn read_csv_cells(
+    path: &Path,
+    data: impl std::io::Read,
+) -> Result<(Vec<String>, Vec<Record>), ManifestError> {
     let unreadable = |reason: String| ManifestError::Unreadable {
         path: path.to_path_buf(),
         reason,
@@ -262,8 +304,7 @@ fn read_csv_cells(path: &Path) -> Result<(Vec<String>, Vec<Record>), ManifestErr
         .flexible(true)
         .trim(csv::Trim::All)
         .comment(Some(b'#'))
-        .from_path(path)
-        .map_err(|e| unreadable(e.to_string()))?;
+        .from_reader(data);
     let header: Vec<String> = rdr
         .headers()
         .map_err(|e| unreadable(e.to_string()))?
@@ -433,7 +474,7 @@ fn parse_row(
         image_id: image_id.clone(),
         image_path,
         target_id,
-        ra_deg: ra.rem_euclid(360.0),
+        ra_deg: wrap_degrees(ra),
         dec_deg: dec,
         dra_cosdec_arcsec_per_hr: dra,
         ddec_arcsec_per_hr: ddec,

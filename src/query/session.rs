@@ -185,39 +185,84 @@ impl Session {
 }
 
 impl Session {
-    /// A `COPY … TO` may only write inside the data folder: relative targets are resolved
-    /// against it, and targets climbing out with `..` or absolute paths elsewhere are refused.
+    /// Writes may only land inside the data folder. A `COPY … TO` target that is relative is
+    /// resolved against it; one that climbs out with `..`, is absolute elsewhere, or passes
+    /// through a symbolic link leading elsewhere is refused. An `INSERT` is refused when its
+    /// table's files live outside (a `CREATE EXTERNAL TABLE … LOCATION` may *read* anywhere).
     fn check_write_target(
         &self,
         plan: datafusion::logical_expr::LogicalPlan,
     ) -> Result<datafusion::logical_expr::LogicalPlan, QueryError> {
-        use datafusion::logical_expr::LogicalPlan;
-        let LogicalPlan::Copy(mut c) = plan else {
-            return Ok(plan);
-        };
-        let target = Path::new(&c.output_url).to_path_buf();
-        let refuse = || {
+        use datafusion::catalog::default_table_source::source_as_provider;
+        use datafusion::datasource::listing::ListingTable;
+        use datafusion::logical_expr::{LogicalPlan, WriteOp};
+        let refuse = |target: &str| {
             QueryError::ReadOnly(format!(
-                "COPY to `{}` would write outside the data folder {}",
-                c.output_url,
+                "{target} would write outside the data folder {}",
                 self.data.display()
             ))
         };
-        if target
-            .components()
-            .any(|k| matches!(k, std::path::Component::ParentDir))
-        {
-            return Err(refuse());
-        }
-        if target.is_absolute() {
-            let parent = target.parent().and_then(|p| std::fs::canonicalize(p).ok());
-            if !parent.is_some_and(|p| p.starts_with(&self.data)) {
-                return Err(refuse());
+        match plan {
+            LogicalPlan::Copy(mut c) => {
+                let target = Path::new(&c.output_url).to_path_buf();
+                let resolved = if target.is_absolute() {
+                    target.clone()
+                } else {
+                    self.data.join(&target)
+                };
+                let climbs = target
+                    .components()
+                    .any(|k| matches!(k, std::path::Component::ParentDir));
+                if climbs || !self.inside_data(&resolved) {
+                    return Err(refuse(&format!("COPY to `{}`", c.output_url)));
+                }
+                c.output_url = resolved.to_string_lossy().into_owned();
+                Ok(LogicalPlan::Copy(c))
             }
-        } else {
-            c.output_url = self.data.join(&target).to_string_lossy().into_owned();
+            LogicalPlan::Dml(d) if matches!(d.op, WriteOp::Insert(_)) => {
+                let provider = source_as_provider(&d.target).ok();
+                if let Some(t) = provider
+                    .as_ref()
+                    .and_then(|p| p.downcast_ref::<ListingTable>())
+                {
+                    for url in t.table_paths() {
+                        let local: Option<PathBuf> = url.get_url().to_file_path().ok();
+                        if !local.is_some_and(|p| self.inside_data(&p)) {
+                            return Err(refuse(&format!(
+                                "INSERT INTO {} (files at {})",
+                                d.table_name,
+                                url.as_str()
+                            )));
+                        }
+                    }
+                }
+                Ok(LogicalPlan::Dml(d))
+            }
+            other => Ok(other),
         }
-        Ok(LogicalPlan::Copy(c))
+    }
+
+    /// Whether `path` (which need not exist yet) lies inside the data folder once symbolic
+    /// links are followed: its deepest existing ancestor is canonicalised and compared.
+    fn inside_data(&self, path: &Path) -> bool {
+        let mut existing = path;
+        let mut rest = Vec::new();
+        while !existing.exists() {
+            match (existing.parent(), existing.file_name()) {
+                (Some(p), Some(n)) => {
+                    rest.push(n.to_os_string());
+                    existing = p;
+                }
+                _ => return false,
+            }
+        }
+        let Ok(mut real) = std::fs::canonicalize(existing) else {
+            return false;
+        };
+        for n in rest.iter().rev() {
+            real.push(n);
+        }
+        real.starts_with(&self.data)
     }
 }
 

@@ -26,6 +26,7 @@
 //! - contaminants: 8 % of images get a static star 0.5″–2.5″ from the target, 0–4 mag fainter
 //!   (rejecting the image), 5 % a harmless one 6–8 mag fainter.
 
+use crate::core::angle::wrap_degrees;
 use std::path::Path;
 use std::sync::Arc;
 
@@ -238,7 +239,7 @@ pub fn simulate_epoch(
     let (dra, ddec) = (-rate * psi.cos(), rate * psi.sin());
     let hours = (mjd - 56000.0) * 24.0;
     let dec = (t.radec.1 + ddec * hours / 3600.0).clamp(-80.0, 80.0);
-    let ra = (t.radec.0 + dra * hours / 3600.0 / dec.to_radians().cos()).rem_euclid(360.0);
+    let ra = wrap_degrees(t.radec.0 + dra * hours / 3600.0 / dec.to_radians().cos());
     let centre = (
         ra + rng.random_range(-5.0..5.0) / 3600.0 / dec.to_radians().cos(),
         dec + rng.random_range(-5.0..5.0) / 3600.0,

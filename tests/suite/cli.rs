@@ -631,6 +631,56 @@ fn sql_over_measured_tables() {
         data.join("exports/one.csv").exists(),
         "relative COPY targets land in the data folder"
     );
+    // Reading a table outside the folder is fine; inserting into it, or copying through a
+    // symbolic link that leads out, is not.
+    let outside = dir.join("outside");
+    std::fs::create_dir_all(&outside).unwrap();
+    std::fs::write(outside.join("x.csv"), "x\n1\n").unwrap();
+    let ext = format!(
+        "CREATE EXTERNAL TABLE ext (x BIGINT) STORED AS CSV LOCATION '{}/' OPTIONS ('format.has_header' 'true');",
+        outside.display()
+    );
+    let (ok, out, err) = binast(&[
+        "sql",
+        "--data",
+        d,
+        "--allow-write",
+        "--format",
+        "csv",
+        &format!("{ext} SELECT sum(x) AS s FROM ext"),
+    ]);
+    assert!(ok && out.contains("s\n1"), "{out} {err}");
+    let (ok, _, err) = binast(&[
+        "sql",
+        "--data",
+        d,
+        "--allow-write",
+        &format!("{ext} INSERT INTO ext VALUES (2)"),
+    ]);
+    assert!(
+        !ok && err.contains("INSERT INTO ext") && err.contains("outside the data folder"),
+        "{err}"
+    );
+    assert_eq!(
+        std::fs::read_dir(&outside).unwrap().count(),
+        1,
+        "nothing written outside"
+    );
+    std::os::unix::fs::symlink(&outside, data.join("link")).unwrap();
+    let (ok, _, err) = binast(&[
+        "sql",
+        "--data",
+        d,
+        "--allow-write",
+        "COPY (SELECT 1 AS x) TO 'link/escape.csv'",
+    ]);
+    assert!(!ok && err.contains("outside the data folder"), "{err}");
+    assert_eq!(
+        std::fs::read_dir(&outside).unwrap().count(),
+        1,
+        "nothing written outside"
+    );
+    std::fs::remove_file(data.join("link")).unwrap();
     let (ok, _, err) = binast(&["sql", "--data", d, "--name", "nope", "--catalog", catalog]);
     assert!(!ok && err.contains("no query `nope`"), "{err}");
 }

@@ -7,6 +7,7 @@ mod closed_forms;
 mod crash;
 mod crosstrack;
 mod determinism;
+mod fuzz;
 mod horizons;
 mod hostile;
 mod layering;
