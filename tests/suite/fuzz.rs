@@ -291,7 +291,9 @@ fn check_horizons(bytes: &[u8]) -> Result<(), String> {
             other => return Err(format!("at({jd}) in range gave {other:?}")),
         }
     }
-    if eph.at(a - 1.0).is_ok() || eph.at(f64::NAN).is_ok() {
+    // A day before the first row (at least a representable step below it).
+    let before = a - (1.0 + a.abs() * 1e-12);
+    if eph.at(before).is_ok() || eph.at(f64::NAN).is_ok() {
         return Err("a time outside the table was interpolated".into());
     }
     Ok(())
