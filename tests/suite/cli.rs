@@ -2,7 +2,8 @@
 
 use std::process::Command;
 
-fn binast(args: &[&str]) -> (bool, String, String) {
+/// Runs the built binary: (success, stdout, stderr).
+pub fn binast(args: &[&str]) -> (bool, String, String) {
     let out = Command::new(env!("CARGO_BIN_EXE_binast"))
         .args(args)
         .output()

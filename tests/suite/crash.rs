@@ -10,7 +10,7 @@ use binast::kernels::noise::item_rng;
 use binast::table::read_parquet;
 use rand::Rng;
 
-use crate::pipeline::{read_table, scratch, walk};
+use crate::pipeline::{ints, read_table, scratch, walk};
 
 fn exe() -> Command {
     Command::new(env!("CARGO_BIN_EXE_binast"))
@@ -193,19 +193,7 @@ fn sigkill_at_random_moments_then_resume_equals_an_uninterrupted_run() {
     // No temporaries are left, and the images table holds each manifest row exactly once.
     assert_eq!(walk(&out).len(), got.len(), "temporary files left behind");
     let images = read_table(&out.join("images"));
-    let mut rows: Vec<i64> = images
-        .iter()
-        .flat_map(|b| {
-            let a = b
-                .column_by_name("row")
-                .unwrap()
-                .as_any()
-                .downcast_ref::<datafusion::arrow::array::Int64Array>()
-                .unwrap()
-                .clone();
-            a.values().to_vec()
-        })
-        .collect();
+    let mut rows: Vec<i64> = ints(&images, "row").into_iter().flatten().collect();
     rows.sort();
     assert_eq!(rows, (0..300).collect::<Vec<i64>>());
     eprintln!(

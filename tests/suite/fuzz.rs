@@ -370,8 +370,13 @@ fn check_header(bytes: &[u8]) -> Result<(), String> {
     check_wcs_and_meta(&header_from(bytes))
 }
 
+/// Where the FITS target writes its inputs (one file per test thread).
+fn fits_scratch() -> PathBuf {
+    std::env::temp_dir().join(format!("binast-fuzz-{}", std::process::id()))
+}
+
 fn check_fits(bytes: &[u8]) -> Result<(), String> {
-    let dir = std::env::temp_dir().join(format!("binast-fuzz-{}", std::process::id()));
+    let dir = fits_scratch();
     std::fs::create_dir_all(&dir).map_err(|e| e.to_string())?;
     let name = format!("{:?}.fits", std::thread::current().id()).replace(['(', ')'], "");
     let path = dir.join(name);
@@ -536,6 +541,7 @@ fn fuzz_fits_file() {
         ],
         check: check_fits,
     });
+    let _ = std::fs::remove_dir_all(fits_scratch());
 }
 
 #[test]

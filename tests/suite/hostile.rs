@@ -6,12 +6,12 @@
 
 use std::collections::BTreeMap;
 use std::path::Path;
-use std::process::Command;
 
 use binast::fits::write::{KeyValue, PixelType, write_image};
 use ndarray::Array2;
 
-use crate::pipeline::{floats, read_table, scratch, strings, warp};
+use crate::cli::binast;
+use crate::pipeline::{ints, read_table, scratch, strings, warp};
 
 const CARD: usize = 80;
 const BLOCK: usize = 2880;
@@ -82,19 +82,6 @@ fn case(file: &str, status: &'static str, reason_has: &str) -> Case {
         status,
         reason_has: reason_has.into(),
     }
-}
-
-/// Runs the built binary.
-fn binast(args: &[&str]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_binast"))
-        .args(args)
-        .output()
-        .expect("run binast");
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
 }
 
 /// Writes a variant of the good warp whose pixels `edit` changes, with `keys` edited.
@@ -395,7 +382,7 @@ fn every_hostile_input_is_a_named_rejection_and_every_row_is_counted() {
         }
     }
     // The accepted non-finite image masks exactly the three stripes.
-    let bad_px = floats_i64(&images, "n_bad_px");
+    let bad_px = ints(&images, "n_bad_px");
     let nf = cases
         .iter()
         .position(|c| c.file == "nonfinite.fits")
@@ -420,23 +407,6 @@ fn every_hostile_input_is_a_named_rejection_and_every_row_is_counted() {
     assert_eq!(printed, counted, "{stdout}");
     assert_eq!(printed.values().sum::<usize>(), n_rows);
     assert!(!counted.contains_key("internal_error"));
-    let _ = floats(&images, "sky_dn");
-}
-
-fn floats_i64(b: &[datafusion::arrow::array::RecordBatch], col: &str) -> Vec<Option<i64>> {
-    use datafusion::arrow::array::{Array, Int64Array};
-    b.iter()
-        .flat_map(|b| {
-            let a = b
-                .column_by_name(col)
-                .unwrap()
-                .as_any()
-                .downcast_ref::<Int64Array>()
-                .unwrap()
-                .clone();
-            (0..a.len()).map(move |i| (!a.is_null(i)).then(|| a.value(i)))
-        })
-        .collect()
 }
 
 #[test]

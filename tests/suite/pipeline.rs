@@ -11,7 +11,7 @@ use binast::kernels::noise::item_rng;
 use binast::pipeline::{Manifest, RunOptions, run};
 use binast::sim::warp::{TargetSpec, WarpSpec, random_stars};
 use binast::table::read_parquet;
-use datafusion::arrow::array::{Array, Float64Array, RecordBatch, StringArray};
+use datafusion::arrow::array::{Array, Float64Array, Int64Array, RecordBatch, StringArray};
 use ndarray::Array2;
 
 /// A fresh scratch folder for one test.
@@ -124,6 +124,21 @@ pub fn floats(b: &[RecordBatch], col: &str) -> Vec<Option<f64>> {
                 .unwrap()
                 .as_any()
                 .downcast_ref::<Float64Array>()
+                .unwrap()
+                .clone();
+            (0..a.len()).map(move |i| (!a.is_null(i)).then(|| a.value(i)))
+        })
+        .collect()
+}
+
+pub fn ints(b: &[RecordBatch], col: &str) -> Vec<Option<i64>> {
+    b.iter()
+        .flat_map(|b| {
+            let a = b
+                .column_by_name(col)
+                .unwrap()
+                .as_any()
+                .downcast_ref::<Int64Array>()
                 .unwrap()
                 .clone();
             (0..a.len()).map(move |i| (!a.is_null(i)).then(|| a.value(i)))
