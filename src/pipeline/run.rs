@@ -171,6 +171,13 @@ pub fn run(
         }
     }
     let record = runs.join(format!("shard={shard}-of-{n}.json"));
+    // A run killed while writing its record leaves the record's temporary file.
+    let stale = format!(".shard={shard}-of-{n}.json.tmp-");
+    for e in std::fs::read_dir(&runs).into_iter().flatten().flatten() {
+        if e.file_name().to_string_lossy().starts_with(&stale) {
+            let _ = std::fs::remove_file(e.path());
+        }
+    }
     let fp = fingerprint(manifest, cfg, extra_inputs, opts);
     let existing_parts = std::fs::read_dir(opts.out.join("images").join(format!("shard={shard}")))
         .map(|rd| rd.flatten().count())

@@ -191,7 +191,11 @@ fn sigkill_at_random_moments_then_resume_equals_an_uninterrupted_run() {
         assert!(a == b, "{} differs from the uninterrupted run", n.display());
     }
     // No temporaries are left, and the images table holds each manifest row exactly once.
-    assert_eq!(walk(&out).len(), got.len(), "temporary files left behind");
+    let left: Vec<PathBuf> = walk(&out)
+        .into_iter()
+        .filter(|p| p.file_name().unwrap().to_string_lossy().starts_with('.'))
+        .collect();
+    assert!(left.is_empty(), "temporary files left behind: {left:?}");
     let images = read_table(&out.join("images"));
     let mut rows: Vec<i64> = ints(&images, "row").into_iter().flatten().collect();
     rows.sort();

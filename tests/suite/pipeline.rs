@@ -11,7 +11,8 @@ use binast::kernels::noise::item_rng;
 use binast::pipeline::{Manifest, RunOptions, run};
 use binast::sim::warp::{TargetSpec, WarpSpec, random_stars};
 use binast::table::read_parquet;
-use datafusion::arrow::array::{Array, Float64Array, Int64Array, RecordBatch, StringArray};
+use datafusion::arrow::array::{Array, PrimitiveArray, RecordBatch, StringArray};
+use datafusion::arrow::datatypes::{ArrowPrimitiveType, Float64Type, Int64Type};
 use ndarray::Array2;
 
 /// A fresh scratch folder for one test.
@@ -116,14 +117,15 @@ pub fn strings(b: &[RecordBatch], col: &str) -> Vec<String> {
         .collect()
 }
 
-pub fn floats(b: &[RecordBatch], col: &str) -> Vec<Option<f64>> {
+/// A primitive column of every batch, nulls as `None`.
+pub fn values<T: ArrowPrimitiveType>(b: &[RecordBatch], col: &str) -> Vec<Option<T::Native>> {
     b.iter()
         .flat_map(|b| {
             let a = b
                 .column_by_name(col)
                 .unwrap()
                 .as_any()
-                .downcast_ref::<Float64Array>()
+                .downcast_ref::<PrimitiveArray<T>>()
                 .unwrap()
                 .clone();
             (0..a.len()).map(move |i| (!a.is_null(i)).then(|| a.value(i)))
@@ -131,19 +133,12 @@ pub fn floats(b: &[RecordBatch], col: &str) -> Vec<Option<f64>> {
         .collect()
 }
 
+pub fn floats(b: &[RecordBatch], col: &str) -> Vec<Option<f64>> {
+    values::<Float64Type>(b, col)
+}
+
 pub fn ints(b: &[RecordBatch], col: &str) -> Vec<Option<i64>> {
-    b.iter()
-        .flat_map(|b| {
-            let a = b
-                .column_by_name(col)
-                .unwrap()
-                .as_any()
-                .downcast_ref::<Int64Array>()
-                .unwrap()
-                .clone();
-            (0..a.len()).map(move |i| (!a.is_null(i)).then(|| a.value(i)))
-        })
-        .collect()
+    values::<Int64Type>(b, col)
 }
 
 fn opts(out: &Path) -> RunOptions {
