@@ -9,9 +9,16 @@ fn main() -> ExitCode {
     match cli::run() {
         Ok(()) => ExitCode::SUCCESS,
         Err(err) => {
-            eprintln!("binast: error: {err}");
+            let mut said = err.to_string();
+            eprintln!("binast: error: {said}");
             for cause in err.chain().skip(1) {
-                eprintln!("  caused by: {cause}");
+                // Library errors often repeat their source in their own message; print a
+                // cause only when it adds something.
+                let text = cause.to_string();
+                if !said.contains(&text) {
+                    eprintln!("  caused by: {text}");
+                    said = text;
+                }
             }
             ExitCode::FAILURE
         }

@@ -204,3 +204,64 @@ fn sigkill_at_random_moments_then_resume_equals_an_uninterrupted_run() {
         "crash test: {kills} SIGKILLs in {attempts} runs, {snapshots} frozen snapshots, uninterrupted run {full:?}"
     );
 }
+
+/// A disk that refuses writes mid-run (RLIMIT_FSIZE with SIGXFSZ ignored, set by the shell
+/// before it execs binast: each write past the limit fails with EFBIG as on a full disk). The
+/// run stops with an error naming the file, nothing partial is visible, and `--resume` without
+/// the limit completes to the uninterrupted run's bytes.
+#[test]
+fn a_failing_disk_stops_the_run_cleanly_and_resume_completes() {
+    let dir = scratch("diskfull");
+    let simulated = exe()
+        .args(["simulate", "warps", "--out"])
+        .arg(&dir)
+        .args([
+            "--images", "40", "--size", "300", "--stars", "60", "--seed", "6",
+        ])
+        .stdout(Stdio::null())
+        .status()
+        .unwrap();
+    assert!(simulated.success());
+    let manifest = dir.join("manifest.csv");
+    let reference = dir.join("reference");
+    assert!(
+        measure(&manifest, &reference, false)
+            .status()
+            .unwrap()
+            .success()
+    );
+    let want = visible(&reference);
+    // The largest part of the first chunk sets the limit: the run record and some parts fit,
+    // a later, larger part does not.
+    let biggest = want
+        .iter()
+        .filter(|(n, _)| n.to_string_lossy().contains("part-000000"))
+        .map(|(_, b)| b.len())
+        .max()
+        .unwrap();
+    let limit_kb = (biggest / 1024).max(2);
+    let out = dir.join("full");
+    let script = format!(
+        "ulimit -f {limit_kb}; trap '' XFSZ; exec \"$0\" measure --manifest \"$1\" --out \"$2\" --chunk-rows 5 --threads 2"
+    );
+    let failed = Command::new("bash")
+        .args(["-c", &script, env!("CARGO_BIN_EXE_binast")])
+        .arg(&manifest)
+        .arg(&out)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&failed.stderr);
+    assert!(!failed.status.success(), "the limit did not bite: {err}");
+    assert!(
+        err.contains("File too large") && err.contains(".parquet") && !err.contains("panicked"),
+        "{err}"
+    );
+    check_visible(&out, &want);
+    assert!(chunks_done(&out) < 40 / 5, "nothing was left to resume");
+    assert!(measure(&manifest, &out, true).status().unwrap().success());
+    let got = visible(&out);
+    assert!(
+        got == want,
+        "resumed tables differ from the uninterrupted run"
+    );
+}
