@@ -17,24 +17,29 @@ WITH q AS (
     FROM crosstrack
     WHERE chi2 IS NOT NULL AND flag = 'ok'
 ),
+-- Each technique's overall hit rate is a window over its per-target rows, so each join and
+-- scan runs once (scalar subqueries over the CTEs would evaluate them again).
 ma AS (
-    SELECT a.target_id, count(*) AS n,
-           sum(CASE WHEN a.bin_count < 0.10 * a.mean_bin_count THEN 1 ELSE 0 END) AS hits
-    FROM major_axis a JOIN images i ON a.row = i.row
-    WHERE i.status = 'ok' AND i.pass_e_loose AND a.bin_count IS NOT NULL
-    GROUP BY a.target_id
+    SELECT target_id, n, hits,
+           CAST(sum(hits) OVER () AS DOUBLE) / sum(n) OVER () AS p
+    FROM (
+        SELECT a.target_id, count(*) AS n,
+               sum(CASE WHEN a.bin_count < 0.10 * a.mean_bin_count THEN 1 ELSE 0 END) AS hits
+        FROM major_axis a JOIN images i ON a.row = i.row
+        WHERE i.status = 'ok' AND i.pass_e_loose AND a.bin_count IS NOT NULL
+        GROUP BY a.target_id
+    ) per_target
 ),
 ct AS (
-    SELECT c.target_id, count(*) AS n,
-           sum(CASE WHEN c.chi2 >= q.q90 AND c.chi2 < q.q99 THEN 1 ELSE 0 END) AS hits
-    FROM crosstrack c CROSS JOIN q
-    WHERE c.chi2 IS NOT NULL AND c.flag = 'ok'
-    GROUP BY c.target_id
-),
-rates AS (
-    SELECT
-        (SELECT CAST(sum(hits) AS DOUBLE) / sum(n) FROM ma) AS p_ma,
-        (SELECT CAST(sum(hits) AS DOUBLE) / sum(n) FROM ct) AS p_ct
+    SELECT target_id, n, hits,
+           CAST(sum(hits) OVER () AS DOUBLE) / sum(n) OVER () AS p
+    FROM (
+        SELECT c.target_id, count(*) AS n,
+               sum(CASE WHEN c.chi2 >= q.q90 AND c.chi2 < q.q99 THEN 1 ELSE 0 END) AS hits
+        FROM crosstrack c CROSS JOIN q
+        WHERE c.chi2 IS NOT NULL AND c.flag = 'ok'
+        GROUP BY c.target_id
+    ) per_target
 ),
 scored AS (
     SELECT
@@ -43,9 +48,9 @@ scored AS (
         coalesce(ma.hits, 0) AS hits_major_axis,
         coalesce(ct.n, 0) AS n_crosstrack,
         coalesce(ct.hits, 0) AS hits_crosstrack,
-        (ma.hits - ma.n * r.p_ma) / nullif(sqrt(ma.n * r.p_ma * (1 - r.p_ma)), 0) AS z_major_axis,
-        (ct.hits - ct.n * r.p_ct) / nullif(sqrt(ct.n * r.p_ct * (1 - r.p_ct)), 0) AS z_crosstrack
-    FROM ma FULL OUTER JOIN ct ON ma.target_id = ct.target_id CROSS JOIN rates r
+        (ma.hits - ma.n * ma.p) / nullif(sqrt(ma.n * ma.p * (1 - ma.p)), 0) AS z_major_axis,
+        (ct.hits - ct.n * ct.p) / nullif(sqrt(ct.n * ct.p * (1 - ct.p)), 0) AS z_crosstrack
+    FROM ma FULL OUTER JOIN ct ON ma.target_id = ct.target_id
 ),
 combined AS (
     SELECT *,

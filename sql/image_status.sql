@@ -6,7 +6,7 @@
 SELECT
     status,
     count(*) AS n_images,
-    CAST(count(*) AS DOUBLE) / (SELECT count(*) FROM images) AS fraction
+    CAST(count(*) AS DOUBLE) / sum(count(*)) OVER () AS fraction
 FROM images
 GROUP BY status
 ORDER BY n_images DESC, status;

@@ -22,8 +22,10 @@ paired AS (
     WHERE i.status = 'ok' AND i.pass_e_loose AND a.bin_count IS NOT NULL
       AND c.chi2 IS NOT NULL AND c.flag = 'ok'
 )
+-- The denominator is a window over the groups, so the three-way join runs once (a scalar
+-- subquery over `paired` would evaluate it again).
 SELECT major_axis_anomalous, crosstrack_anomalous, count(*) AS n_images,
-       CAST(count(*) AS DOUBLE) / (SELECT count(*) FROM paired) AS fraction
+       CAST(count(*) AS DOUBLE) / sum(count(*)) OVER () AS fraction
 FROM paired
 GROUP BY major_axis_anomalous, crosstrack_anomalous
 ORDER BY major_axis_anomalous, crosstrack_anomalous;

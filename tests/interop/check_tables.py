@@ -19,7 +19,8 @@ import pyarrow as pa
 import pyarrow.dataset as ds
 
 QUERIES = ["image_status", "star_ellipticity_fractions", "crosstrack_thresholds",
-           "major_axis_candidates", "crosstrack_candidates"]
+           "major_axis_candidates", "crosstrack_candidates", "cross_technique",
+           "technique_agreement", "selection_effects"]
 
 
 def tables(data):
