@@ -7,6 +7,7 @@
 
 use std::path::Path;
 
+use crate::core::angle::wrap_degrees;
 use crate::core::config::ContaminationConfig;
 
 /// One catalogue source.
@@ -55,9 +56,25 @@ impl Catalog {
         self.sources.is_empty()
     }
 
+    /// The sources, sorted by declination.
+    pub fn sources(&self) -> &[Source] {
+        &self.sources
+    }
+
     /// Reads a CSV catalogue; a malformed row is an error naming its line (a catalogue that
     /// is partly wrong must not silently pass contaminated images).
     pub fn read_csv(path: &Path) -> Result<Catalog, CatalogError> {
+        let file = std::fs::File::open(path).map_err(|e| CatalogError {
+            path: path.to_path_buf(),
+            reason: e.to_string(),
+        })?;
+        Catalog::from_csv(path, std::io::BufReader::new(file))
+    }
+
+    /// Parses CSV catalogue text from `data`; `path` names it in errors. RA is wrapped into
+    /// [0°, 360°); a Dec outside [−90°, 90°] or a non-finite number is an error naming the
+    /// line.
+    pub fn from_csv(path: &Path, data: impl std::io::Read) -> Result<Catalog, CatalogError> {
         let fail = |reason: String| CatalogError {
             path: path.to_path_buf(),
             reason,
@@ -65,8 +82,7 @@ impl Catalog {
         let mut rdr = csv::ReaderBuilder::new()
             .trim(csv::Trim::All)
             .comment(Some(b'#'))
-            .from_path(path)
-            .map_err(|e| fail(e.to_string()))?;
+            .from_reader(data);
         let header: Vec<String> = rdr
             .headers()
             .map_err(|e| fail(e.to_string()))?
@@ -97,9 +113,15 @@ impl Catalog {
                         fail(format!("line {line}, column {name}: `{t}` is not a number"))
                     })
             };
+            let (ra_deg, dec_deg) = (num(ra, "ra")?, num(dec, "dec")?);
+            if !(-90.0..=90.0).contains(&dec_deg) {
+                return Err(fail(format!(
+                    "line {line}, column dec: {dec_deg} is outside [−90, 90]"
+                )));
+            }
             sources.push(Source {
-                ra_deg: num(ra, "ra")?,
-                dec_deg: num(dec, "dec")?,
+                ra_deg: wrap_degrees(ra_deg),
+                dec_deg,
                 mag: num(mag, "mag")?,
                 flags: flags
                     .and_then(|i| r.get(i))

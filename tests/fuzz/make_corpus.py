@@ -37,7 +37,7 @@ def header_text(h):
 
 
 def main(binast):
-    for d in ["header", "fits", "config", "manifest"]:
+    for d in ["header", "fits", "config", "manifest", "catalog"]:
         (CORPUS / d).mkdir(parents=True, exist_ok=True)
     with fits.open(ROOT / "tests/data/ps1/PS1_r.fits.gz") as f:
         (CORPUS / "header/ps1_stack.txt").write_text(header_text(f[0].header))
@@ -60,6 +60,16 @@ def main(binast):
             (CORPUS / "fits/tiny_warp.fits").write_bytes(buf.getvalue())
         manifest = (pathlib.Path(t) / "manifest.csv").read_text()
         (CORPUS / "manifest/simulated_warps.csv").write_text(manifest)
+    with tempfile.TemporaryDirectory() as t:
+        subprocess.run([binast, "simulate", "survey", "--out", t, "--targets", "2",
+                        "--images-per-target", "1", "--size", "160", "--seed", "4"], check=True,
+                       stdout=subprocess.DEVNULL)
+        lines = (pathlib.Path(t) / "catalog.csv").read_text().splitlines()
+        (CORPUS / "catalog/simulated_survey.csv").write_text("\n".join(lines[:25]) + "\n")
+    (CORPUS / "catalog/flags_and_comments.csv").write_text(
+        "# static sources near two targets\nRA,Dec,Mag,Flags\n"
+        "359.9999,-89.5,17.25,\n0.0001,-89.5,18.0,sso|suspect\n"
+        "120.5,10.25,19.5,\"sso, suspect\"\n-0.5,0,12,\n")
     for survey in ["ps1", "lsst"]:
         toml = subprocess.run([binast, "config", "--defaults", "--survey", survey], check=True,
                               capture_output=True, text=True).stdout
