@@ -161,6 +161,12 @@ pub fn run_cmd(a: MeasureArgs) -> anyhow::Result<()> {
         a.shard.1,
         summary.rows
     );
+    for (part, why) in &summary.remeasured {
+        eprintln!(
+            "binast: note: measured again the chunk of {} ({why})",
+            part.display()
+        );
+    }
     println!("status:");
     for (s, k) in &summary.status {
         println!("  {s:24} {k}");

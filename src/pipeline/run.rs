@@ -32,7 +32,7 @@ use super::measure::{Context, ImageResult, measure_image, rejected_row};
 use crate::core::Config;
 use crate::kernels::baseline::BaselineMap;
 use crate::table::measurements::{self, ImageRow};
-use crate::table::{TableError, read_parquet, write_parquet_atomic};
+use crate::table::{TableError, check_parquet, read_parquet, write_parquet_atomic};
 
 /// The four measurement tables, in the order their parts are written (images last).
 pub const TABLES: [&str; 4] = ["stars", "major_axis", "crosstrack", "images"];
@@ -65,6 +65,9 @@ pub struct RunSummary {
     pub status: BTreeMap<String, usize>,
     /// Rows written per table in this run.
     pub written: BTreeMap<String, usize>,
+    /// Chunks of an interrupted run that were measured again because a part was damaged:
+    /// the chunk's `images` part and why.
+    pub remeasured: Vec<(PathBuf, String)>,
 }
 
 /// Why a run could not proceed (per-image problems are rejections, not errors).
@@ -231,11 +234,29 @@ pub fn run(
     for (chunk, rows) in mine.chunks(opts.chunk_rows).enumerate() {
         let images_part = part_path(&opts.out, "images", shard, chunk);
         if images_part.exists() {
-            for s in statuses(&images_part)? {
-                *summary.status.entry(s).or_default() += 1;
+            // A chunk is kept only when all four parts are complete Parquet files and its
+            // statuses read back; a part damaged after it was written (a failing disk, a
+            // truncated copy) makes the chunk be measured again, not the run fail.
+            let kept = TABLES
+                .iter()
+                .try_for_each(|t| check_parquet(&part_path(&opts.out, t, shard, chunk)))
+                .and_then(|()| statuses(&images_part));
+            match kept {
+                Ok(st) if st.len() == rows.len() => {
+                    for s in st {
+                        *summary.status.entry(s).or_default() += 1;
+                    }
+                    summary.resumed += rows.len();
+                    continue;
+                }
+                Ok(st) => summary.remeasured.push((
+                    images_part.clone(),
+                    format!("holds {} rows, the chunk has {}", st.len(), rows.len()),
+                )),
+                Err(e) => summary
+                    .remeasured
+                    .push((images_part.clone(), e.to_string())),
             }
-            summary.resumed += rows.len();
-            continue;
         }
         let results: Vec<ImageResult> = rows
             .par_iter()

@@ -73,6 +73,35 @@ fn has_parquet(dir: &Path) -> bool {
         })
 }
 
+/// DataFusion names the folder of a table whose schema it cannot read; name the damaged
+/// files in it too (checked only on this error path).
+fn explain_listing_error(dir: &Path, message: String) -> String {
+    let mut bad = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).into_iter().flatten().flatten() {
+            let p = e.path();
+            let hidden = e.file_name().to_string_lossy().starts_with('.');
+            if p.is_dir() {
+                stack.push(p);
+            } else if !hidden && p.extension().is_some_and(|x| x == "parquet") {
+                if let Err(err) = crate::table::check_parquet(&p) {
+                    bad.push(err.to_string());
+                }
+            }
+        }
+    }
+    bad.sort();
+    match bad.len() {
+        0 => message,
+        n => format!(
+            "{message}; {n} damaged file(s): {}{}",
+            bad.iter().take(5).cloned().collect::<Vec<_>>().join("; "),
+            if n > 5 { "; …" } else { "" }
+        ),
+    }
+}
+
 impl Session {
     /// Opens `data`: every sub-folder holding Parquet files becomes a table (with an integer
     /// `shard` partition column when its files sit in `shard=I` folders), every `NAME.parquet`
@@ -123,7 +152,7 @@ impl Session {
                 }
                 ctx.register_listing_table(name.as_str(), format!("{url}/"), opts, None, None)
                     .await
-                    .map_err(|e| fail(&p, e.to_string()))?;
+                    .map_err(|e| fail(&p, explain_listing_error(&p, e.to_string())))?;
             } else if p.extension().is_some_and(|x| x == "parquet") {
                 ctx.register_parquet(name.as_str(), &url, ParquetReadOptions::default())
                     .await

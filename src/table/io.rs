@@ -127,3 +127,19 @@ pub fn read_parquet(path: &Path) -> Result<(SchemaRef, Vec<RecordBatch>), TableE
         })?;
     Ok((schema, batches))
 }
+
+/// Checks that `path` is a complete Parquet file (magic bytes and a readable footer) without
+/// reading its data: what a resumed run asks of a part it keeps, and how a corrupt part in a
+/// table folder is named.
+pub fn check_parquet(path: &Path) -> Result<(), TableError> {
+    let file = File::open(path).map_err(|source| TableError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    ParquetRecordBatchReaderBuilder::try_new(file)
+        .map(|_| ())
+        .map_err(|source| TableError::Parquet {
+            path: path.to_path_buf(),
+            source,
+        })
+}

@@ -9,7 +9,7 @@ pub mod columns;
 pub mod io;
 pub mod measurements;
 
-pub use io::{TableError, read_parquet, write_file_atomic, write_parquet_atomic};
+pub use io::{TableError, check_parquet, read_parquet, write_file_atomic, write_parquet_atomic};
 
 use std::collections::HashMap;
 

@@ -209,9 +209,9 @@ fn sigkill_at_random_moments_then_resume_equals_an_uninterrupted_run() {
 /// before it execs binast: each write past the limit fails with EFBIG as on a full disk). The
 /// run stops with an error naming the file, nothing partial is visible, and `--resume` without
 /// the limit completes to the uninterrupted run's bytes.
-#[test]
-fn a_failing_disk_stops_the_run_cleanly_and_resume_completes() {
-    let dir = scratch("diskfull");
+/// 40 small warps and their uninterrupted measurement: (folder, manifest, reference files).
+fn small_reference(name: &str) -> (PathBuf, PathBuf, Vec<(PathBuf, Vec<u8>)>) {
+    let dir = scratch(name);
     let simulated = exe()
         .args(["simulate", "warps", "--out"])
         .arg(&dir)
@@ -231,6 +231,12 @@ fn a_failing_disk_stops_the_run_cleanly_and_resume_completes() {
             .success()
     );
     let want = visible(&reference);
+    (dir, manifest, want)
+}
+
+#[test]
+fn a_failing_disk_stops_the_run_cleanly_and_resume_completes() {
+    let (dir, manifest, want) = small_reference("diskfull");
     // The largest part of the first chunk sets the limit: the run record and some parts fit,
     // a later, larger part does not.
     let biggest = want
@@ -263,5 +269,47 @@ fn a_failing_disk_stops_the_run_cleanly_and_resume_completes() {
     assert!(
         got == want,
         "resumed tables differ from the uninterrupted run"
+    );
+}
+
+/// Parts damaged after they were written (truncated, overwritten, deleted) are named by
+/// `binast sql`, and `--resume` measures their chunks again instead of failing or trusting
+/// them, ending at the uninterrupted run's bytes.
+#[test]
+fn damaged_parts_are_named_and_measured_again_on_resume() {
+    let (dir, manifest, want) = small_reference("damaged");
+    let out = dir.join("damaged");
+    for (name, bytes) in &want {
+        let p = out.join(name);
+        std::fs::create_dir_all(p.parent().unwrap()).unwrap();
+        std::fs::write(p, bytes).unwrap();
+    }
+    let part = |t: &str, c: usize| out.join(format!("{t}/shard=0/part-{c:06}.parquet"));
+    let truncated = std::fs::read(part("stars", 2)).unwrap();
+    std::fs::write(part("stars", 2), &truncated[..truncated.len() / 2]).unwrap();
+    std::fs::write(part("images", 4), b"not parquet at all").unwrap();
+    std::fs::remove_file(part("crosstrack", 6)).unwrap();
+
+    let (ok, _, err) = crate::cli::binast(&[
+        "sql",
+        "--data",
+        out.to_str().unwrap(),
+        "SELECT count(*) FROM stars",
+    ]);
+    assert!(
+        !ok && err.contains("damaged file") && err.contains("images/shard=0/part-000004.parquet"),
+        "{err}"
+    );
+
+    let resumed = measure(&manifest, &out, true)
+        .stderr(Stdio::piped())
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&resumed.stderr);
+    assert!(resumed.status.success(), "{err}");
+    assert_eq!(err.matches("measured again").count(), 3, "{err}");
+    assert!(
+        visible(&out) == want,
+        "repaired tables differ from the uninterrupted run"
     );
 }
