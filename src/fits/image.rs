@@ -101,7 +101,13 @@ pub fn read_image(
             reason: "not a regular file".into(),
         });
     }
-    if meta.len() < FITS_BLOCK {
+    let compressed = {
+        let p = path.to_string_lossy().to_ascii_lowercase();
+        p.ends_with(".gz") || p.ends_with(".fz") || p.ends_with(".z")
+    };
+    // An uncompressed FITS file is whole blocks; a compressed one may be far smaller than a
+    // block (a gzipped all-zero mask), so only cfitsio can judge it.
+    if !compressed && meta.len() < FITS_BLOCK {
         return Err(FitsError::Unreadable {
             path: path.to_path_buf(),
             reason: match meta.len() {
@@ -137,10 +143,6 @@ pub fn read_image(
             "{nx}×{ny} = {n} pixels exceeds the limit of {max_pixels}"
         )));
     }
-    let compressed = {
-        let p = path.to_string_lossy().to_ascii_lowercase();
-        p.ends_with(".gz") || p.ends_with(".fz") || p.ends_with(".z")
-    };
     let bitpix = header.real("BITPIX").unwrap_or(-64.0).abs() as u64;
     if !compressed && index == 0 && (n as u64) * (bitpix / 8) + FITS_BLOCK > meta.len() {
         return Err(FitsError::Unreadable {

@@ -5,7 +5,9 @@
 //! (or the manifest line and column), never panic, and account for every row.
 
 use std::collections::BTreeMap;
+use std::io::Write;
 use std::path::Path;
+use std::process::{Command, Stdio};
 
 use binast::fits::write::{KeyValue, PixelType, write_image};
 use ndarray::Array2;
@@ -175,6 +177,32 @@ fn every_hostile_input_is_a_named_rejection_and_every_row_is_counted() {
     cases.push(case("adir.fits", "fits_unreadable", "not a regular file"));
     cases.push(case("missing.fits", "file_missing", "missing.fits"));
 
+    // Compressed files: cut in half (cfitsio's gunzip runs out), and a gzipped all-zero mask
+    // far smaller than one FITS block, which is fine.
+    let gz = |bytes: &[u8]| {
+        let mut c = Command::new("gzip")
+            .arg("-c")
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .spawn()
+            .unwrap();
+        c.stdin.take().unwrap().write_all(bytes).unwrap();
+        c.wait_with_output().unwrap().stdout
+    };
+    let good_gz = gz(&good);
+    put("half.fits.gz", &good_gz[..good_gz.len() / 2]);
+    cases.push(case("half.fits.gz", "fits_unreadable", "half.fits.gz"));
+    write_image(
+        &dir.join("zeros.fits"),
+        &Array2::zeros((ny, nx)),
+        PixelType::Int32,
+        &[],
+    )
+    .unwrap();
+    let zeros_gz = gz(&std::fs::read(dir.join("zeros.fits")).unwrap());
+    assert!(zeros_gz.len() < BLOCK, "{} bytes", zeros_gz.len());
+    put("zeros.mask.fits.gz", &zeros_gz);
+
     // Non-finite pixels: masked where they are, fatal only where they hide the target or
     // cover everything.
     let (tx, ty) = w
@@ -265,6 +293,7 @@ fn every_hostile_input_is_a_named_rejection_and_every_row_is_counted() {
         ("mask-trunc.fits", "mask_fits_unreadable", "mask-trunc.fits"),
         ("mask-none.fits", "mask_file_missing", "mask-none.fits"),
         ("../mask.fits", "path_outside_manifest", "mask_path"),
+        ("zeros.mask.fits.gz", "ok", ""),
     ] {
         cases.push(Case {
             file: "good.fits".into(),
