@@ -163,8 +163,9 @@ fn sigkill_at_random_moments_then_resume_equals_an_uninterrupted_run() {
             if signal(child.id(), "STOP") {
                 snapshots += 1;
                 check_visible(&out, &want);
-                signal(child.id(), "CONT");
             }
+            // Even when the stop was not confirmed in time, never leave the process frozen.
+            signal(child.id(), "CONT");
         }
         let finished = child.try_wait().unwrap().is_some();
         child.kill().unwrap(); // SIGKILL on Unix
