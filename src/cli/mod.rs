@@ -10,6 +10,7 @@ mod progress;
 mod report_cmd;
 mod simulate;
 mod sql_cmd;
+mod verify_cmd;
 
 use clap::{Parser, Subcommand};
 
@@ -34,6 +35,9 @@ enum Command {
     Manifest(manifest_cmd::ManifestArgs),
     /// Measure every manifest image → images, stars, major_axis, crosstrack tables.
     Measure(measure::MeasureArgs),
+    /// Check that a measurement folder is complete: every manifest row once, every part
+    /// whole, every shard run.
+    Verify(verify_cmd::VerifyArgs),
     /// Run SQL over a data folder's tables (or a named query of the sql/ catalog).
     Sql(sql_cmd::SqlArgs),
     /// The HTML report (figures, candidate tables, selection effects, injection–recovery).
@@ -54,6 +58,7 @@ pub fn run() -> anyhow::Result<()> {
         Command::Baseline(a) => baseline::run(a),
         Command::Manifest(a) => manifest_cmd::run(a),
         Command::Measure(a) => measure::run_cmd(a),
+        Command::Verify(a) => verify_cmd::run(a),
         Command::Sql(a) => sql_cmd::run(a),
         Command::Report(a) => report_cmd::run(a),
         Command::Simulate(c) => simulate::run(c),

@@ -291,6 +291,17 @@ fn damaged_parts_are_named_and_measured_again_on_resume() {
     std::fs::write(part("images", 4), b"not parquet at all").unwrap();
     std::fs::remove_file(part("crosstrack", 6)).unwrap();
 
+    let (ok, _, err) = crate::cli::binast(&["verify", "--data", out.to_str().unwrap()]);
+    assert!(
+        !ok && err.contains("damaged part")
+            && err.contains("stars/shard=0/part-000002.parquet")
+            && err.contains("images/shard=0/part-000004.parquet")
+            && err.contains("part missing from a finished chunk")
+            && err.contains("crosstrack/shard=0/part-000006.parquet")
+            && err.contains("5 manifest row(s) missing")
+            && err.contains("is incomplete (4 problem(s))"),
+        "{err}"
+    );
     let (ok, _, err) = crate::cli::binast(&[
         "sql",
         "--data",
@@ -312,5 +323,40 @@ fn damaged_parts_are_named_and_measured_again_on_resume() {
     assert!(
         visible(&out) == want,
         "repaired tables differ from the uninterrupted run"
+    );
+    let (ok, stdout, err) = crate::cli::binast(&["verify", "--data", out.to_str().unwrap()]);
+    assert!(ok && stdout.contains("complete"), "{stdout} {err}");
+}
+
+/// Shards measured separately (as on different machines) and copied into one folder:
+/// `verify` names the shard not yet run and the rows it lacks, then passes once it is there.
+#[test]
+fn verify_accounts_for_every_shard_of_a_sharded_run() {
+    let (dir, manifest, _) = small_reference("shards");
+    let out = dir.join("sharded");
+    let shard = |s: &str| {
+        let mut c = measure(&manifest, &out, false);
+        c.args(["--shard", s]);
+        assert!(c.status().unwrap().success());
+    };
+    shard("0/3");
+    shard("2/3");
+    let (ok, _, err) = crate::cli::binast(&["verify", "--data", out.to_str().unwrap()]);
+    assert!(
+        !ok && err.contains("shard(s) [1] of 3 have not been run here")
+            && err.contains("13 manifest row(s) missing"),
+        "{err}"
+    );
+    shard("1/3");
+    let (ok, stdout, err) = crate::cli::binast(&[
+        "verify",
+        "--data",
+        out.to_str().unwrap(),
+        "--manifest",
+        manifest.to_str().unwrap(),
+    ]);
+    assert!(
+        ok && stdout.contains("40 images row(s) for 40 manifest row(s)"),
+        "{stdout} {err}"
     );
 }

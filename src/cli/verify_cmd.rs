@@ -1,0 +1,84 @@
+//! `binast verify`: is a measurement folder complete (every manifest row once, every part
+//! whole, every shard run)?
+
+use std::path::PathBuf;
+
+use anyhow::bail;
+use binast::pipeline::{Manifest, verify};
+use clap::Args;
+
+#[derive(Debug, Args)]
+pub struct VerifyArgs {
+    /// Measurement folder (`binast measure --out`, or shards copied together).
+    #[arg(long)]
+    data: PathBuf,
+    /// Check against this manifest's row count instead of the one the run records declare.
+    #[arg(long)]
+    manifest: Option<PathBuf>,
+}
+
+pub fn run(a: VerifyArgs) -> anyhow::Result<()> {
+    let rows = a
+        .manifest
+        .as_ref()
+        .map(|p| Manifest::read(p).map(|m| m.rows.len()))
+        .transpose()?;
+    let v = verify(&a.data, rows)?;
+    let shards: Vec<String> = v.shards.iter().map(|(i, n)| format!("{i}/{n}")).collect();
+    println!(
+        "{}: {} images row(s) for {} manifest row(s); shards run: {}",
+        a.data.display(),
+        v.image_rows,
+        v.manifest_rows.map_or("?".into(), |m| m.to_string()),
+        if shards.is_empty() {
+            "none".into()
+        } else {
+            shards.join(", ")
+        }
+    );
+    for (s, k) in &v.status {
+        println!("  {s:24} {k}");
+    }
+    let mut problems = v.records.clone();
+    if v.n_missing > 0 {
+        problems.push(format!(
+            "{} manifest row(s) missing from images (first: {:?}); rerun `binast measure` with --resume",
+            v.n_missing, v.missing
+        ));
+    }
+    if !v.duplicates.is_empty() {
+        problems.push(format!(
+            "{} row(s) appear more than once (first: {:?}): runs of different chunking mixed in one folder?",
+            v.duplicates.len(),
+            &v.duplicates[..v.duplicates.len().min(20)]
+        ));
+    }
+    for (_, why) in &v.damaged {
+        problems.push(format!("damaged part: {why}"));
+    }
+    for p in &v.absent_parts {
+        problems.push(format!(
+            "part missing from a finished chunk: {}",
+            p.display()
+        ));
+    }
+    if !v.unfinished.is_empty() {
+        problems.push(format!(
+            "{} part(s) of unfinished chunks (first: {}); --resume measures them again",
+            v.unfinished.len(),
+            v.unfinished[0].display()
+        ));
+    }
+    if !problems.is_empty() {
+        for p in &problems {
+            eprintln!("binast: {p}");
+        }
+        bail!(
+            "{} is incomplete ({} problem(s))",
+            a.data.display(),
+            problems.len()
+        );
+    }
+    println!("complete: every manifest row once, every part whole, every shard run");
+    Ok(())
+}
