@@ -116,30 +116,9 @@ fn check_visible(out: &Path, want: &[(PathBuf, Vec<u8>)]) {
 
 #[test]
 fn sigkill_at_random_moments_then_resume_equals_an_uninterrupted_run() {
-    let dir = scratch("crash");
-    let simulated = exe()
-        .args(["simulate", "warps", "--out"])
-        .arg(&dir)
-        .args([
-            "--images", "300", "--size", "300", "--stars", "60", "--seed", "4",
-        ])
-        .stdout(Stdio::null())
-        .status()
-        .unwrap();
-    assert!(simulated.success());
-    let manifest = dir.join("manifest.csv");
-    let reference = dir.join("reference");
-    let t0 = Instant::now();
-    assert!(
-        measure(&manifest, &reference, false)
-            .status()
-            .unwrap()
-            .success()
-    );
-    let full = t0.elapsed();
-    let want = visible(&reference);
+    let (dir, manifest, want, full) = reference_run("crash", 300, 4);
     let n_chunks = 300 / 5;
-    assert_eq!(chunks_done(&reference), n_chunks);
+    assert_eq!(chunks_done(&dir.join("reference")), n_chunks);
 
     let out = dir.join("crashed");
     let mut rng = item_rng(20261212, 0);
@@ -206,35 +185,54 @@ fn sigkill_at_random_moments_then_resume_equals_an_uninterrupted_run() {
     );
 }
 
-/// A disk that refuses writes mid-run (RLIMIT_FSIZE with SIGXFSZ ignored, set by the shell
-/// before it execs binast: each write past the limit fails with EFBIG as on a full disk). The
-/// run stops with an error naming the file, nothing partial is visible, and `--resume` without
-/// the limit completes to the uninterrupted run's bytes.
-/// 40 small warps and their uninterrupted measurement: (folder, manifest, reference files).
-fn small_reference(name: &str) -> (PathBuf, PathBuf, Vec<(PathBuf, Vec<u8>)>) {
+/// `images` warps of 300 px simulated with `seed` and their uninterrupted measurement:
+/// (folder, manifest, reference files, wall time of the measurement).
+fn reference_run(
+    name: &str,
+    images: usize,
+    seed: u64,
+) -> (PathBuf, PathBuf, Vec<(PathBuf, Vec<u8>)>, Duration) {
     let dir = scratch(name);
     let simulated = exe()
         .args(["simulate", "warps", "--out"])
         .arg(&dir)
         .args([
-            "--images", "40", "--size", "300", "--stars", "60", "--seed", "6",
+            "--images",
+            &images.to_string(),
+            "--size",
+            "300",
+            "--stars",
+            "60",
         ])
+        .args(["--seed", &seed.to_string()])
         .stdout(Stdio::null())
         .status()
         .unwrap();
     assert!(simulated.success());
     let manifest = dir.join("manifest.csv");
     let reference = dir.join("reference");
+    let t0 = Instant::now();
     assert!(
         measure(&manifest, &reference, false)
             .status()
             .unwrap()
             .success()
     );
+    let elapsed = t0.elapsed();
     let want = visible(&reference);
+    (dir, manifest, want, elapsed)
+}
+
+/// 40 small warps and their uninterrupted measurement: (folder, manifest, reference files).
+fn small_reference(name: &str) -> (PathBuf, PathBuf, Vec<(PathBuf, Vec<u8>)>) {
+    let (dir, manifest, want, _) = reference_run(name, 40, 6);
     (dir, manifest, want)
 }
 
+/// A disk that refuses writes mid-run (RLIMIT_FSIZE with SIGXFSZ ignored, set by the shell
+/// before it execs binast: each write past the limit fails with EFBIG as on a full disk). The
+/// run stops with an error naming the file, nothing partial is visible, and `--resume` without
+/// the limit completes to the uninterrupted run's bytes.
 #[test]
 fn a_failing_disk_stops_the_run_cleanly_and_resume_completes() {
     let (dir, manifest, want) = small_reference("diskfull");
