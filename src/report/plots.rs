@@ -1,5 +1,7 @@
 //! The report's figures as SVG text (plotters' SVG backend; the browser lays out the text).
 
+use plotters::coord::Shift;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
 use crate::kernels::baseline::BaselineMap;
@@ -13,13 +15,40 @@ fn err<E: std::fmt::Debug>(e: E) -> String {
 const ALL: RGBColor = RGBColor(150, 150, 150);
 const ANOMALOUS: RGBColor = RGBColor(200, 40, 40);
 
+type Root<'a> = DrawingArea<SVGBackend<'a>, Shift>;
+type Chart<'a, 'b> = ChartContext<'a, SVGBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// A figure of `size` px drawn by `draw` on a white SVG canvas, as SVG text.
+fn svg_figure(size: (u32, u32), draw: impl FnOnce(&Root) -> Result<()>) -> Result<String> {
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
+        root.fill(&WHITE).map_err(err)?;
+        draw(&root)?;
+        root.present().map_err(err)?;
+    }
+    Ok(svg)
+}
+
+/// The series legend, boxed the same way in every figure.
+fn draw_legend<'a, 'b: 'a>(chart: &mut Chart<'a, 'b>) -> Result<()> {
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.9))
+        .border_style(BLACK)
+        .draw()
+        .map_err(err)
+}
+
+/// A legend key for a line series: a 16-px stroke in `style`.
+fn line_key(style: ShapeStyle) -> impl Fn((i32, i32)) -> PathElement<(i32, i32)> {
+    move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], style)
+}
+
 /// Histogram of all vs anomalous measurements (fractions per bin), bars side by side.
 /// `bins`: (lo, hi, frac_all, frac_anomalous).
 pub fn histogram_pair(title: &str, x_label: &str, bins: &[(f64, f64, f64, f64)]) -> Result<String> {
-    let mut svg = String::new();
-    {
-        let root = SVGBackend::with_string(&mut svg, (520, 300)).into_drawing_area();
-        root.fill(&WHITE).map_err(err)?;
+    svg_figure((520, 300), |root| {
         let x0 = bins.iter().map(|b| b.0).fold(f64::INFINITY, f64::min);
         let x1 = bins.iter().map(|b| b.1).fold(f64::NEG_INFINITY, f64::max);
         let y1 = bins
@@ -33,7 +62,7 @@ pub fn histogram_pair(title: &str, x_label: &str, bins: &[(f64, f64, f64, f64)])
         } else {
             (0.0, 1.0)
         };
-        let mut chart = ChartBuilder::on(&root)
+        let mut chart = ChartBuilder::on(root)
             .caption(title, ("sans-serif", 16))
             .margin(10)
             .x_label_area_size(36)
@@ -62,25 +91,16 @@ pub fn histogram_pair(title: &str, x_label: &str, bins: &[(f64, f64, f64, f64)])
             .map_err(err)?
             .label("anomalous")
             .legend(|(x, y)| Rectangle::new([(x, y - 5), (x + 12, y + 5)], ANOMALOUS.filled()));
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.9))
-            .border_style(BLACK)
-            .draw()
-            .map_err(err)?;
-        root.present().map_err(err)?;
-    }
-    Ok(svg)
+        draw_legend(&mut chart)?;
+        Ok(())
+    })
 }
 
 /// A baseline hex-bin map (counts on a log colour scale) with measurements overlaid.
 pub fn hexmap(title: &str, map: &BaselineMap, points: &[(f64, f64, bool)]) -> Result<String> {
-    let mut svg = String::new();
-    {
-        let root = SVGBackend::with_string(&mut svg, (560, 380)).into_drawing_area();
-        root.fill(&WHITE).map_err(err)?;
+    svg_figure((560, 380), |root| {
         let g = &map.grid;
-        let mut chart = ChartBuilder::on(&root)
+        let mut chart = ChartBuilder::on(root)
             .caption(title, ("sans-serif", 16))
             .margin(10)
             .x_label_area_size(36)
@@ -125,9 +145,8 @@ pub fn hexmap(title: &str, map: &BaselineMap, points: &[(f64, f64, bool)]) -> Re
                 )
             }))
             .map_err(err)?;
-        root.present().map_err(err)?;
-    }
-    Ok(svg)
+        Ok(())
+    })
 }
 
 /// A target's cross-track profile against its star model (± σ band), fig. 12 style.
@@ -138,10 +157,7 @@ pub fn profile(
     model: &[f64],
     sigma: &[f64],
 ) -> Result<String> {
-    let mut svg = String::new();
-    {
-        let root = SVGBackend::with_string(&mut svg, (420, 280)).into_drawing_area();
-        root.fill(&WHITE).map_err(err)?;
+    svg_figure((420, 280), |root| {
         let n = target.len().max(1);
         let c = 0.5 * (n as f64 - 1.0);
         let x = |k: usize| (k as f64 - c) * bin_px;
@@ -157,7 +173,7 @@ pub fn profile(
             .iter()
             .filter(|v| finite(v))
             .fold(0.0f64, |m, v| m.min(*v));
-        let mut chart = ChartBuilder::on(&root)
+        let mut chart = ChartBuilder::on(root)
             .caption(title, ("sans-serif", 14))
             .margin(8)
             .x_label_area_size(32)
@@ -196,23 +212,15 @@ pub fn profile(
             .draw_series(LineSeries::new(line(model), BLACK.stroke_width(2)))
             .map_err(err)?
             .label("star model ± σ")
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], BLACK.stroke_width(2)));
+            .legend(line_key(BLACK.stroke_width(2)));
         chart
             .draw_series(LineSeries::new(line(target), ANOMALOUS.stroke_width(2)))
             .map_err(err)?
             .label("target")
-            .legend(|(x, y)| {
-                PathElement::new(vec![(x, y), (x + 16, y)], ANOMALOUS.stroke_width(2))
-            });
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.9))
-            .border_style(BLACK)
-            .draw()
-            .map_err(err)?;
-        root.present().map_err(err)?;
-    }
-    Ok(svg)
+            .legend(line_key(ANOMALOUS.stroke_width(2)));
+        draw_legend(&mut chart)?;
+        Ok(())
+    })
 }
 
 /// One line of [`rates`]: its label and points (x, rate, binomial error).
@@ -221,10 +229,7 @@ pub type RateSeries = (String, Vec<(f64, f64, f64)>);
 /// Completeness (with binomial error bars) against a binned variable, one line per technique.
 /// `series`: (label, points (x, rate, err)).
 pub fn rates(title: &str, x_label: &str, series: &[RateSeries]) -> Result<String> {
-    let mut svg = String::new();
-    {
-        let root = SVGBackend::with_string(&mut svg, (460, 300)).into_drawing_area();
-        root.fill(&WHITE).map_err(err)?;
+    svg_figure((460, 300), |root| {
         let xs = series.iter().flat_map(|s| s.1.iter().map(|p| p.0));
         let (x0, x1) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
             (a.min(x), b.max(x))
@@ -234,7 +239,7 @@ pub fn rates(title: &str, x_label: &str, series: &[RateSeries]) -> Result<String
         } else {
             (0.0, 1.0)
         };
-        let mut chart = ChartBuilder::on(&root)
+        let mut chart = ChartBuilder::on(root)
             .caption(title, ("sans-serif", 15))
             .margin(10)
             .x_label_area_size(36)
@@ -267,17 +272,9 @@ pub fn rates(title: &str, x_label: &str, series: &[RateSeries]) -> Result<String
                 ))
                 .map_err(err)?
                 .label(label.as_str())
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 16, y)], col.stroke_width(2))
-                });
+                .legend(line_key(col.stroke_width(2)));
         }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.9))
-            .border_style(BLACK)
-            .draw()
-            .map_err(err)?;
-        root.present().map_err(err)?;
-    }
-    Ok(svg)
+        draw_legend(&mut chart)?;
+        Ok(())
+    })
 }
