@@ -56,6 +56,17 @@ def show(name, rows):
     print()
 
 
+def binned(measured, tech, w, x_of):
+    """One technique's measurements by bin: lower edge → [(row, anomalous)]; x_of(row) gives
+    the binned value, None to leave the row out."""
+    bins = {}
+    for te, r, an in measured:
+        x = x_of(r) if te == tech else None
+        if x is not None:
+            bins.setdefault(math.floor(x / w) * w, []).append((r, an))
+    return bins
+
+
 def main():
     if sys.argv[1:] == ["fixture"]:
         print(sql_fixture(), end="")
@@ -135,13 +146,8 @@ def main():
     for var in sorted(widths):
         for tech in sorted({"major_axis", "crosstrack"}):
             w = widths[var]
-            bins = {}
-            for te, r, an in measured:
-                if te != tech:
-                    continue
-                b = math.floor(val[var][r] / w) * w
-                nall, nan_ = bins.get(b, (0, 0))
-                bins[b] = (nall + 1, nan_ + an)
+            bins = {b: (len(items), sum(an for _, an in items))
+                    for b, items in binned(measured, tech, w, lambda r: val[var][r]).items()}
             tot_all = sum(a for a, _ in bins.values())
             tot_an = sum(b for _, b in bins.values())
             for b in sorted(bins):
@@ -175,25 +181,17 @@ def main():
     for var in sorted(widths):
         for tech in sorted({"major_axis", "crosstrack"}):
             w = widths[var]
-            bins = {}
-            for te, r, an in measured:
-                if te != tech:
-                    continue
+            def x_of(r):
                 if var == "separation_px":
-                    x = BINARY[TARGET[r]][0] if truth_bin(r) else None
-                elif var == "contrast_mag":
-                    x = BINARY[TARGET[r]][1] if truth_bin(r) else None
-                else:
-                    x = {"seeing_px": FWHM, "vmag": VMAG, "trail_px": TRAIL}[var][r]
-                if x is None:
-                    continue
-                b = math.floor(x / w) * w
-                nb, kb, ns, ks = bins.get(b, (0, 0, 0, 0))
-                if truth_bin(r):
-                    nb, kb = nb + 1, kb + an
-                else:
-                    ns, ks = ns + 1, ks + an
-                bins[b] = (nb, kb, ns, ks)
+                    return BINARY[TARGET[r]][0] if truth_bin(r) else None
+                if var == "contrast_mag":
+                    return BINARY[TARGET[r]][1] if truth_bin(r) else None
+                return {"seeing_px": FWHM, "vmag": VMAG, "trail_px": TRAIL}[var][r]
+            bins = {}
+            for b, items in binned(measured, tech, w, x_of).items():
+                binaries = [an for r, an in items if truth_bin(r)]
+                singles = [an for r, an in items if not truth_bin(r)]
+                bins[b] = (len(binaries), sum(binaries), len(singles), sum(singles))
             for b in sorted(bins):
                 nb, kb, ns, ks = bins[b]
                 c = kb / nb if nb else None
