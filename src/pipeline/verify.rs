@@ -137,10 +137,8 @@ pub fn verify(out: &Path, manifest_rows: Option<usize>) -> Result<Verification, 
     v.manifest_rows = manifest_rows.or_else(|| declared.first().copied());
 
     // Parts: complete files, and chunks with their images part.
-    let images: BTreeSet<String> = parts(&out.join("images"))
-        .into_iter()
-        .map(|p| p.1)
-        .collect();
+    let image_parts = parts(&out.join("images"));
+    let images: BTreeSet<String> = image_parts.iter().map(|p| p.1.clone()).collect();
     for t in TABLES {
         let found = parts(&out.join(t));
         let here: BTreeSet<&String> = found.iter().map(|p| &p.1).collect();
@@ -161,7 +159,7 @@ pub fn verify(out: &Path, manifest_rows: Option<usize>) -> Result<Verification, 
 
     // Rows of the images table.
     let mut seen: BTreeMap<i64, usize> = BTreeMap::new();
-    for (path, _) in parts(&out.join("images")) {
+    for (path, _) in image_parts {
         if v.damaged.iter().any(|(p, _)| *p == path) {
             continue;
         }
