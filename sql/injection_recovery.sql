@@ -1,8 +1,10 @@
 -- injection_recovery: completeness on injected binaries and false-positive rate on solitary targets, per technique, overall and for the resolvable case (separation ≥ 2 px, contrast ≤ 1 mag)
 --
 -- Inputs:  truth (synthetic survey: binary, separation_px, contrast_mag per image), images,
---          major_axis, crosstrack; anomalies as in selection_effects.sql (technique i: 10 %
---          hits among images passing the 0.02 filter; technique ii: χ² in the 90–99 % band).
+--          major_axis, crosstrack, binary_fit; anomalies as in selection_effects.sql
+--          (technique i: 10 % hits among images passing the 0.02 filter; technique ii: χ² in
+--          the 90–99 % band); technique iii: p_single < 0.01 among calibrated fits whose PSF
+--          model is trusted (flag 'ok'), with no ellipticity filter.
 -- Output:  one row per (technique, sample): technique, sample ('all binaries' |
 --          'sep >= 2 px, contrast <= 1 mag' for completeness; 'singles' for the false-positive
 --          rate), n_images, n_flagged, rate (0–1), rate_err (binomial √(p(1−p)/n)).
@@ -21,6 +23,10 @@ measured AS (
     SELECT 'crosstrack' AS technique, i.image_id, c.chi2 >= q.q90 AND c.chi2 < q.q99 AS flagged
     FROM crosstrack c JOIN images i ON c.row = i.row CROSS JOIN q
     WHERE c.chi2 IS NOT NULL AND c.flag = 'ok'
+    UNION ALL
+    SELECT 'binary_fit' AS technique, i.image_id, f.p_single < 0.01 AS flagged
+    FROM binary_fit f JOIN images i ON f.row = i.row
+    WHERE i.status = 'ok' AND f.flag = 'ok' AND f.p_single IS NOT NULL
 ),
 labelled AS (
     SELECT m.technique, m.flagged, 'all binaries' AS sample

@@ -194,11 +194,12 @@ pub fn run(a: DemoArgs) -> anyhow::Result<()> {
         let ell = s.run(&q("star_ellipticity_fractions")).await?;
         let ma = s.run(&q("major_axis_candidates")).await?;
         let ct = s.run(&q("crosstrack_candidates")).await?;
+        let bf = s.run(&q("binary_fit_candidates")).await?;
         let ir = s.run(&q("injection_recovery")).await?;
         let rep = binast::report::build(&s, &cat, Some(&maps), &report_dir).await?;
-        anyhow::Ok((ell, ma, ct, ir, rep))
+        anyhow::Ok((ell, ma, ct, bf, ir, rep))
     })?;
-    let (ell, ma, ct, ir, rep) = out;
+    let (ell, ma, ct, bf, ir, rep) = out;
     let (filters, removed) = (strs(&ell, "filter"), f64s(&ell, "removed_fraction"));
     for (f, r) in filters.iter().zip(&removed) {
         println!(
@@ -247,6 +248,33 @@ pub fn run(a: DemoArgs) -> anyhow::Result<()> {
     println!(
         "  top technique (ii) candidates (90–99 % band):          {}",
         if c.is_empty() { "none".into() } else { c }
+    );
+    let bf_top: Vec<String> = {
+        let (t, h, fap) = (
+            strs(&bf, "target_id"),
+            strs(&bf, "hits"),
+            f64s(&bf, "combined_fap"),
+        );
+        (0..t.len())
+            .filter(|&i| h[i] != "0")
+            .take(3)
+            .map(|i| {
+                format!(
+                    "{} ({} hits, FAP {:.1e})",
+                    t[i],
+                    h[i],
+                    fap[i].unwrap_or(f64::NAN)
+                )
+            })
+            .collect()
+    };
+    println!(
+        "  top technique (iii) candidates (combined FAP):         {}",
+        if bf_top.is_empty() {
+            "none".into()
+        } else {
+            bf_top.join(", ")
+        }
     );
     println!("  injection–recovery (truth from the simulation; binomial errors):");
     let (tech, sample, n, rate, err) = (

@@ -124,7 +124,7 @@ pub fn run_cmd(a: MeasureArgs) -> anyhow::Result<()> {
         .filter(|r| r % a.shard.1 == a.shard.0)
         .count();
     let pb = bar(n_shard as u64, "measuring");
-    let rejected: Mutex<BTreeMap<String, usize>> = Mutex::new(BTreeMap::new());
+    let rejected: Mutex<BTreeMap<&str, usize>> = Mutex::new(BTreeMap::new());
     let t0 = Instant::now();
     let summary = with_threads(a.threads, || {
         run(
@@ -136,9 +136,9 @@ pub fn run_cmd(a: MeasureArgs) -> anyhow::Result<()> {
             &opts,
             &|row| {
                 pb.inc(1);
-                if row.status != "ok" {
+                if !row.status.is_ok() {
                     if let Ok(mut m) = rejected.lock() {
-                        *m.entry(row.status.clone()).or_default() += 1;
+                        *m.entry(row.status.code()).or_default() += 1;
                         let total: usize = m.values().sum();
                         pb.set_message(format!("measuring ({total} rejected)"));
                     }

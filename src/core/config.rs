@@ -31,6 +31,8 @@ pub struct Config {
     pub mask: MaskConfig,
     /// Background estimation and field-star selection in real images.
     pub detection: DetectionConfig,
+    /// Technique (iii): empirical PSF, single-versus-binary fit and its calibration.
+    pub binary_fit: BinaryFitConfig,
 }
 
 /// Image viability (paper §3.2, the three numbered requirements).
@@ -188,6 +190,115 @@ impl Default for CrossTrackHitConfig {
         CrossTrackHitConfig {
             chi2_quantiles: vec![0.90, 0.95, 0.99],
         }
+    }
+}
+
+/// Settings of the empirical-PSF builder (`kernels::epsf`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct EpsfParams {
+    /// Nodes per pixel along each axis (2: PS1's 4–6 px seeing is well sampled, and 10–30
+    /// stars fill a finer grid too sparsely).
+    pub oversampling: usize,
+    /// Half-size of the model in units of the seeing FWHM (|Δx|, |Δy| ≤ radius, rounded up
+    /// to whole pixels, at least 4 and at most 64 px).
+    pub radius_fwhm: f64,
+    /// Build iterations.
+    pub iterations: usize,
+    /// Star rejection: reduced χ² above median + `star_clip` × 1.4826 MAD.
+    pub star_clip: f64,
+    /// Sample rejection, σ.
+    pub pixel_clip: f64,
+    /// Fewest stars a model may rest on.
+    pub min_stars: usize,
+}
+
+impl Default for EpsfParams {
+    fn default() -> Self {
+        EpsfParams {
+            oversampling: 2,
+            radius_fwhm: 2.5,
+            iterations: 8,
+            star_clip: 5.0,
+            pixel_clip: 5.0,
+            min_stars: 5,
+        }
+    }
+}
+
+/// Settings of the single-versus-binary fit (`kernels::binary_fit`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FitParams {
+    /// Pixels within this many FWHM (plus half the trail) of the start enter the fit.
+    pub fit_radius_fwhm: f64,
+    /// Companions are searched within this many FWHM (plus half the trail) of the single fit.
+    pub search_radius_fwhm: f64,
+    /// Grid step of the companion search, px.
+    pub grid_step_px: f64,
+    /// Closest companion searched, px.
+    pub min_separation_px: f64,
+    /// Grid points refined by the local optimiser.
+    pub starts: usize,
+    /// Nelder–Mead iterations per refinement.
+    pub max_iterations: u64,
+}
+
+impl Default for FitParams {
+    fn default() -> Self {
+        FitParams {
+            fit_radius_fwhm: 2.0,
+            search_radius_fwhm: 1.5,
+            grid_step_px: 1.0,
+            min_separation_px: 0.5,
+            starts: 2,
+            max_iterations: 200,
+        }
+    }
+}
+
+/// Technique (iii): the empirical PSF, the fit, and the per-image null distribution.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct BinaryFitConfig {
+    /// The empirical PSF.
+    pub epsf: EpsfParams,
+    /// The fit.
+    pub fit: FitParams,
+    /// The calibration.
+    pub calibration: CalibrationConfig,
+    /// PSF models whose stars' median reduced χ² exceeds this are flagged `poor_psf`.
+    pub max_psf_star_chi2: f64,
+    /// Fits whose binary model leaves a reduced χ² above this are flagged `poor_fit`
+    /// (neither one nor two sources explain the pixels: a neighbour, a cosmic ray, a
+    /// galaxy).
+    pub max_reduced_chi2: f64,
+}
+
+impl Default for BinaryFitConfig {
+    fn default() -> Self {
+        BinaryFitConfig {
+            epsf: EpsfParams::default(),
+            fit: FitParams::default(),
+            calibration: CalibrationConfig::default(),
+            max_psf_star_chi2: 1.5,
+            max_reduced_chi2: 1.5,
+        }
+    }
+}
+
+/// How `p_single` is calibrated: singles drawn from the image's own fitted single model and
+/// noise, fitted as the target was.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CalibrationConfig {
+    /// Null draws per image (0: no calibration, `p_single` is NULL).
+    pub null_draws: usize,
+}
+
+impl Default for CalibrationConfig {
+    fn default() -> Self {
+        CalibrationConfig { null_draws: 24 }
     }
 }
 
@@ -400,6 +511,55 @@ impl Config {
         }
         if d.max_pixels == 0 {
             return Err(bad("detection.max_pixels", 0, "must be ≥ 1"));
+        }
+        let e = &self.binary_fit.epsf;
+        if !(1..=8).contains(&e.oversampling) {
+            return Err(bad(
+                "binary_fit.epsf.oversampling",
+                e.oversampling,
+                "must be 1..=8",
+            ));
+        }
+        pos("binary_fit.epsf.radius_fwhm", e.radius_fwhm)?;
+        if e.iterations == 0 {
+            return Err(bad("binary_fit.epsf.iterations", 0, "must be ≥ 1"));
+        }
+        if e.min_stars < 3 {
+            return Err(bad("binary_fit.epsf.min_stars", e.min_stars, "must be ≥ 3"));
+        }
+        pos("binary_fit.epsf.star_clip", e.star_clip)?;
+        pos("binary_fit.epsf.pixel_clip", e.pixel_clip)?;
+        pos(
+            "binary_fit.max_psf_star_chi2",
+            self.binary_fit.max_psf_star_chi2,
+        )?;
+        pos(
+            "binary_fit.max_reduced_chi2",
+            self.binary_fit.max_reduced_chi2,
+        )?;
+        let f = &self.binary_fit.fit;
+        pos("binary_fit.fit.fit_radius_fwhm", f.fit_radius_fwhm)?;
+        pos("binary_fit.fit.search_radius_fwhm", f.search_radius_fwhm)?;
+        if !(f.grid_step_px.is_finite() && f.grid_step_px >= 0.1) {
+            return Err(bad(
+                "binary_fit.fit.grid_step_px",
+                f.grid_step_px,
+                "must be ≥ 0.1",
+            ));
+        }
+        if !(f.min_separation_px.is_finite() && f.min_separation_px >= 0.0) {
+            return Err(bad(
+                "binary_fit.fit.min_separation_px",
+                f.min_separation_px,
+                "must be ≥ 0",
+            ));
+        }
+        if f.starts == 0 || f.max_iterations == 0 {
+            return Err(bad(
+                "binary_fit.fit.starts",
+                f.starts,
+                "starts and max_iterations must be ≥ 1",
+            ));
         }
         if q.windows(2).any(|w| w[0] >= w[1]) {
             return Err(bad(

@@ -7,8 +7,10 @@
 
 pub mod background;
 pub mod baseline;
+pub mod binary_fit;
 pub mod crosstrack;
 pub mod detect;
+pub mod epsf;
 pub mod fwhm;
 pub mod hexbin;
 pub mod moments;
@@ -17,6 +19,7 @@ pub mod psf;
 pub mod quadrature;
 pub mod spline;
 pub mod stats;
+pub mod tail;
 
 /// Why a kernel could not measure.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

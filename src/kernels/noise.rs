@@ -37,6 +37,33 @@ impl From<&crate::core::Survey> for NoiseModel {
     }
 }
 
+/// The variance of each pixel of a background-subtracted image, DN².
+#[derive(Debug, Clone, Copy)]
+pub enum PixelVariance<'a> {
+    /// A variance image of the same shape (PS1 `.var`, DECam's inverse `oow`).
+    Map(ndarray::ArrayView2<'a, f64>),
+    /// Sky noise plus the source's own photon noise: σ² = `sky_var` + max(v, 0)/`gain`
+    /// for a pixel of value v DN above the background, gain in e⁻/DN.
+    Model {
+        /// Background variance per pixel, DN².
+        sky_var: f64,
+        /// Gain, e⁻/DN.
+        gain: f64,
+    },
+}
+
+impl PixelVariance<'_> {
+    /// Variance of pixel (row `j`, column `i`) whose background-subtracted value is `v`;
+    /// NaN where the map has no such pixel.
+    #[inline]
+    pub fn at(&self, j: usize, i: usize, v: f64) -> f64 {
+        match self {
+            PixelVariance::Map(m) => m.get((j, i)).copied().unwrap_or(f64::NAN),
+            PixelVariance::Model { sky_var, gain } => sky_var + v.max(0.0) / gain,
+        }
+    }
+}
+
 /// Whether the noisy image keeps the sky level.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Sky {

@@ -178,9 +178,32 @@ pub fn separation_arcsec(ra1: f64, dec1: f64, ra2: f64, dec2: f64) -> f64 {
     2.0 * a.sqrt().min(1.0).asin().to_degrees() * 3600.0
 }
 
+/// Position angle of (ra2, dec2) seen from (ra1, dec1), degrees east of north in [0, 360).
+pub fn position_angle_deg(ra1: f64, dec1: f64, ra2: f64, dec2: f64) -> f64 {
+    let (d1, d2) = (dec1.to_radians(), dec2.to_radians());
+    let da = (ra2 - ra1).to_radians();
+    let pa = (da.sin() * d2.cos())
+        .atan2(d1.cos() * d2.sin() - d1.sin() * d2.cos() * da.cos())
+        .to_degrees();
+    crate::core::angle::wrap_degrees(pa)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn position_angles_point_east_of_north() {
+        let north = position_angle_deg(10.0, 20.0, 10.0, 20.001);
+        let east = position_angle_deg(10.0, 20.0, 10.001, 20.0);
+        let south_west = position_angle_deg(10.0, 20.0, 9.999, 19.999);
+        assert!(
+            north.abs() < 1e-6 || (north - 360.0).abs() < 1e-6,
+            "{north}"
+        );
+        assert!((east - 90.0).abs() < 1e-3, "{east}");
+        assert!(south_west > 180.0 && south_west < 270.0, "{south_west}");
+    }
 
     #[test]
     fn contaminants_follow_the_papers_rule() {

@@ -28,14 +28,12 @@ use rayon::prelude::*;
 
 use super::catalog::Catalog;
 use super::manifest::Manifest;
-use super::measure::{Context, ImageResult, measure_image, rejected_row};
+use super::measure::{Context, ImageResult, internal_error, measure_image, rejected_row};
 use crate::core::Config;
 use crate::kernels::baseline::BaselineMap;
-use crate::table::measurements::{self, ImageRow};
-use crate::table::{TableError, check_parquet, read_parquet, write_parquet_atomic};
-
-/// The four measurement tables, in the order their parts are written (images last).
-pub const TABLES: [&str; 4] = ["stars", "major_axis", "crosstrack", "images"];
+pub use crate::table::measurements::TABLES;
+use crate::table::measurements::{ImageRow, MeasurementParts};
+use crate::table::{TableError, check_parquet, read_parquet};
 
 /// Options of one run.
 #[derive(Debug, Clone)]
@@ -221,12 +219,6 @@ pub fn run(
         baselines,
         allow_outside_paths: opts.allow_outside_paths,
     };
-    let defs = (
-        measurements::images(),
-        measurements::stars(),
-        measurements::major_axis(),
-        measurements::crosstrack(),
-    );
     let mut summary = RunSummary {
         rows: mine.len(),
         ..RunSummary::default()
@@ -234,7 +226,7 @@ pub fn run(
     for (chunk, rows) in mine.chunks(opts.chunk_rows).enumerate() {
         let images_part = part_path(&opts.out, "images", shard, chunk);
         if images_part.exists() {
-            // A chunk is kept only when all four parts are complete Parquet files and its
+            // A chunk is kept only when all its parts are complete Parquet files and its
             // statuses read back; a part damaged after it was written (a failing disk, a
             // truncated copy) makes the chunk be measured again, not the run fail.
             let kept = TABLES
@@ -263,92 +255,40 @@ pub fn run(
             .map(|&r| {
                 let res = match &manifest.rows[r] {
                     Ok(m) => catch_unwind(AssertUnwindSafe(|| measure_image(m, &ctx)))
-                        .unwrap_or_else(|p| internal_error(m, p)),
+                        .unwrap_or_else(|p| internal_error(m, &panic_message(p))),
                     Err(e) => rejected_row(e),
                 };
                 on_image(&res.image);
                 res
             })
             .collect();
-        let stars: Vec<_> = results
-            .iter()
-            .flat_map(|r| r.stars.iter().cloned())
-            .collect();
-        let major: Vec<_> = results
-            .iter()
-            .filter_map(|r| r.major_axis.clone())
-            .collect();
-        let cross: Vec<_> = results
-            .iter()
-            .filter_map(|r| r.crosstrack.clone())
-            .collect();
-        let images: Vec<_> = results.into_iter().map(|r| r.image).collect();
-        let arrow = |path: PathBuf| {
-            move |source| TableError::Arrow {
-                path: path.clone(),
-                source,
-            }
-        };
-        let p = part_path(&opts.out, "stars", shard, chunk);
-        write_parquet_atomic(
-            &p,
-            defs.1.schema(),
-            &[defs.1.batch(&stars).map_err(arrow(p.clone()))?],
-        )?;
-        let p = part_path(&opts.out, "major_axis", shard, chunk);
-        write_parquet_atomic(
-            &p,
-            defs.2.schema(),
-            &[defs.2.batch(&major).map_err(arrow(p.clone()))?],
-        )?;
-        let p = part_path(&opts.out, "crosstrack", shard, chunk);
-        write_parquet_atomic(
-            &p,
-            defs.3.schema(),
-            &[defs.3.batch(&cross).map_err(arrow(p.clone()))?],
-        )?;
-        let p = images_part;
-        write_parquet_atomic(
-            &p,
-            defs.0.schema(),
-            &[defs.0.batch(&images).map_err(arrow(p.clone()))?],
-        )?;
-        for (t, k) in [
-            ("images", images.len()),
-            ("stars", stars.len()),
-            ("major_axis", major.len()),
-            ("crosstrack", cross.len()),
-        ] {
+        let mut parts = MeasurementParts::default();
+        for r in results {
+            parts.stars.extend(r.stars);
+            parts.major_axis.extend(r.major_axis);
+            parts.crosstrack.extend(r.crosstrack);
+            parts.binary_fit.extend(r.binary_fit);
+            parts.images.push(r.image);
+        }
+        parts.write_atomic(|t| part_path(&opts.out, t, shard, chunk))?;
+        for (t, k) in parts.counts() {
             *summary.written.entry(t.to_string()).or_default() += k;
         }
-        for im in &images {
-            *summary.status.entry(im.status.clone()).or_default() += 1;
+        for im in &parts.images {
+            *summary
+                .status
+                .entry(im.status.code().to_string())
+                .or_default() += 1;
         }
-        summary.measured += images.len();
+        summary.measured += parts.images.len();
     }
     Ok(summary)
 }
 
-/// The `images` row of an image whose measurement panicked (a bug, reported, not fatal).
-fn internal_error(
-    m: &super::manifest::ManifestRow,
-    p: Box<dyn std::any::Any + Send>,
-) -> ImageResult {
-    let msg = p
-        .downcast_ref::<&str>()
+/// The message of a panic payload.
+fn panic_message(p: Box<dyn std::any::Any + Send>) -> String {
+    p.downcast_ref::<&str>()
         .map(|s| s.to_string())
         .or_else(|| p.downcast_ref::<String>().cloned())
-        .unwrap_or_else(|| "unknown panic".into());
-    ImageResult {
-        image: ImageRow {
-            row: m.row as i64,
-            image_id: m.image_id.clone(),
-            target_id: Some(m.target_id.clone()),
-            path: Some(m.image_path.clone()),
-            status: "internal_error".into(),
-            reason: Some(format!("binast bug while measuring this image: {msg}")),
-            ..ImageRow::default()
-        },
-        ..ImageResult::default()
-    }
+        .unwrap_or_else(|| "unknown panic".into())
 }

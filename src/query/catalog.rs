@@ -27,6 +27,10 @@ pub struct QueryCatalog {
 /// carry it; `binast sql --catalog DIR` reads another.
 const BUILTIN: &[(&str, &str)] = &[
     (
+        "binary_fit_candidates",
+        include_str!("../../sql/binary_fit_candidates.sql"),
+    ),
+    (
         "cross_technique",
         include_str!("../../sql/cross_technique.sql"),
     ),

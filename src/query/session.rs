@@ -117,6 +117,7 @@ impl Session {
             .with_information_schema(true);
         let ctx = SessionContext::new_with_config(cfg);
         ctx.register_udaf(super::udf::QuantileCont::udaf());
+        ctx.register_udaf(super::udf::FisherP::udaf());
         let mut entries: Vec<PathBuf> = std::fs::read_dir(data)
             .map_err(|e| fail(data, e.to_string()))?
             .flatten()

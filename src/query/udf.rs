@@ -1,5 +1,10 @@
 //! SQL functions the catalog needs beyond DataFusion's own.
 //!
+//! `fisher_p(p)`: Fisher's combination of the non-null p-values of a group (technique (iii)'s
+//! per-target false-alarm probability): Q(n, −Σ ln pᵢ), see `kernels::tail`. NULL for none.
+//! DuckDB has no such aggregate, so the one catalog question using it is not in the DuckDB
+//! comparison.
+//!
 //! `quantile_cont(x, q)`: the exact linearly interpolated quantile of the non-null values of
 //! `x` (position q·(n − 1) between the order statistics — numpy's default and DuckDB's
 //! `quantile_cont`, same name and arguments, so the catalog runs unchanged in DuckDB).
@@ -152,10 +157,130 @@ impl Accumulator for QuantileAcc {
     }
 }
 
+/// The `fisher_p` aggregate.
+#[derive(Debug, PartialEq, Eq, Hash)]
+pub struct FisherP {
+    signature: Signature,
+}
+
+impl FisherP {
+    /// The function, ready to register.
+    pub fn udaf() -> AggregateUDF {
+        AggregateUDF::from(FisherP {
+            signature: Signature::exact(vec![DataType::Float64], Volatility::Immutable),
+        })
+    }
+}
+
+impl AggregateUDFImpl for FisherP {
+    fn name(&self) -> &str {
+        "fisher_p"
+    }
+
+    fn signature(&self) -> &Signature {
+        &self.signature
+    }
+
+    fn return_type(&self, _arg_types: &[DataType]) -> Result<DataType> {
+        Ok(DataType::Float64)
+    }
+
+    fn accumulator(&self, _acc_args: AccumulatorArgs) -> Result<Box<dyn Accumulator>> {
+        Ok(Box::new(FisherAcc::default()))
+    }
+
+    fn state_fields(&self, _args: StateFieldsArgs) -> Result<Vec<FieldRef>> {
+        Ok(vec![
+            Arc::new(Field::new("neg_log_sum", DataType::Float64, true)),
+            Arc::new(Field::new("n", DataType::Float64, true)),
+        ])
+    }
+}
+
+/// Σ −ln pᵢ and n.
+#[derive(Debug, Default)]
+struct FisherAcc {
+    neg_log_sum: f64,
+    n: f64,
+}
+
+impl FisherAcc {
+    fn add(&mut self, p: f64) {
+        if p.is_finite() {
+            self.neg_log_sum += -(p.clamp(1e-300, 1.0)).ln();
+            self.n += 1.0;
+        }
+    }
+}
+
+impl Accumulator for FisherAcc {
+    fn update_batch(&mut self, values: &[ArrayRef]) -> Result<()> {
+        for p in values[0].as_primitive::<Float64Type>().iter().flatten() {
+            self.add(p);
+        }
+        Ok(())
+    }
+
+    fn evaluate(&mut self) -> Result<ScalarValue> {
+        if self.n == 0.0 {
+            return Ok(ScalarValue::Float64(None));
+        }
+        Ok(ScalarValue::Float64(Some(crate::kernels::tail::gamma_q(
+            self.n,
+            self.neg_log_sum,
+        ))))
+    }
+
+    fn size(&self) -> usize {
+        size_of::<Self>()
+    }
+
+    fn state(&mut self) -> Result<Vec<ScalarValue>> {
+        Ok(vec![
+            ScalarValue::Float64(Some(self.neg_log_sum)),
+            ScalarValue::Float64(Some(self.n)),
+        ])
+    }
+
+    fn merge_batch(&mut self, states: &[ArrayRef]) -> Result<()> {
+        let s = states[0].as_primitive::<Float64Type>();
+        let n = states[1].as_primitive::<Float64Type>();
+        for i in 0..s.len() {
+            if !s.is_null(i) && !n.is_null(i) {
+                self.neg_log_sum += s.value(i);
+                self.n += n.value(i);
+            }
+        }
+        Ok(())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::kernels::stats::quantile_finite;
+
+    #[test]
+    fn fisher_accumulator_matches_the_kernel() {
+        let ps = [0.2, 0.01, 0.5, 0.03];
+        let mut a = FisherAcc::default();
+        let mut b = FisherAcc::default();
+        a.add(ps[0]);
+        a.add(ps[1]);
+        b.add(ps[2]);
+        b.add(ps[3]);
+        let ScalarValue::Float64(Some(sa)) = a.state().unwrap()[0].clone() else {
+            panic!()
+        };
+        let mut merged = FisherAcc::default();
+        merged.neg_log_sum = sa + b.neg_log_sum;
+        merged.n = a.n + b.n;
+        let ScalarValue::Float64(Some(got)) = merged.evaluate().unwrap() else {
+            panic!()
+        };
+        let want = crate::kernels::tail::fisher_combined_p(&ps);
+        assert!((got - want).abs() < 1e-15, "{got} vs {want}");
+    }
 
     #[test]
     fn selection_equals_the_sorting_reference() {

@@ -305,6 +305,19 @@ pub async fn build(
         ));
     }
 
+    if has("binary_fit") {
+        w.section("Technique (iii): empirical-PSF single-versus-binary fit");
+        w.body.push_str(
+            "<p>Each accepted image's target fitted as one and as two trailed sources with a PSF built \
+             from its own field stars (no ellipticity filter). p_single is the false-alarm probability of \
+             Δχ² = χ²_single − χ²_binary against singles simulated with the image's own PSF and noise; \
+             a target's combined FAP is Fisher's combination of its images' p_single. \
+             Separation and Δm are medians over the images with p_single &lt; 0.01.</p>",
+        );
+        let bf = w.query("binary_fit_candidates").await?;
+        w.table(&bf, 15);
+    }
+
     w.section("Selection effects (paper figs. 13–16)");
     let se = w.query("selection_effects").await?;
     let (var, tech) = (strs(&se, "variable"), strs(&se, "technique"));

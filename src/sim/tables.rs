@@ -15,8 +15,10 @@ use rand::Rng;
 use rand_distr::{Distribution, Normal};
 
 use crate::kernels::noise::item_rng;
-use crate::table::measurements::{self, CrossTrackRow, ImageRow, MajorAxisRow, StarRow};
-use crate::table::{TableError, write_parquet_atomic};
+use crate::table::measurements::{
+    CrossTrackRow, ImageRow, MajorAxisRow, MeasurementParts, StarRow, TABLES,
+};
+use crate::table::{Status, TableError};
 
 /// What to generate.
 #[derive(Debug, Clone, PartialEq)]
@@ -33,12 +35,12 @@ pub struct TablesSpec {
     pub seed: u64,
 }
 
-const REJECTIONS: &[&str] = &[
-    "too_few_stars",
-    "target_masked",
-    "contaminated",
-    "target_nonlinear",
-    "fits_unreadable",
+const REJECTIONS: &[Status] = &[
+    Status::TooFewStars,
+    Status::TargetMasked,
+    Status::Contaminated,
+    Status::TargetNonlinear,
+    Status::FitsUnreadable,
 ];
 
 fn image(
@@ -80,9 +82,9 @@ fn image(
         pass_e_loose: Some(loose),
         pass_e_strict: Some(strict),
         status: if ok {
-            "ok".into()
+            Status::Ok
         } else {
-            REJECTIONS[rng.random_range(0..REJECTIONS.len())].into()
+            REJECTIONS[rng.random_range(0..REJECTIONS.len())]
         },
         ..ImageRow::default()
     };
@@ -150,64 +152,31 @@ pub fn write_tables(
     progress: &(dyn Fn(usize) + Sync),
 ) -> Result<(), TableError> {
     use rayon::prelude::*;
-    let defs = (
-        measurements::images(),
-        measurements::stars(),
-        measurements::major_axis(),
-        measurements::crosstrack(),
-    );
     let per = s.rows_per_part.max(1);
     for (part, start) in (0..s.images).step_by(per).enumerate() {
         let rows: Vec<_> = (start..(start + per).min(s.images))
             .into_par_iter()
             .map(|i| image(s, i))
             .collect();
-        let mut im = Vec::with_capacity(rows.len());
-        let (mut st, mut ma, mut ct) = (Vec::new(), Vec::new(), Vec::new());
+        let mut parts = MeasurementParts::default();
         for (a, b, c, d) in rows {
-            im.push(a);
-            st.extend(b);
-            ma.extend(c);
-            ct.extend(d);
+            parts.images.push(a);
+            parts.stars.extend(b);
+            parts.major_axis.extend(c);
+            parts.crosstrack.extend(d);
         }
-        let path = |t: &str| {
-            dir.join(t)
-                .join("shard=0")
-                .join(format!("part-{part:06}.parquet"))
-        };
-        let arrow = |p: std::path::PathBuf| {
-            move |source| TableError::Arrow {
-                path: p.clone(),
-                source,
-            }
-        };
-        for t in ["images", "stars", "major_axis", "crosstrack"] {
+        for t in TABLES {
             let d = dir.join(t).join("shard=0");
             std::fs::create_dir_all(&d).map_err(|source| TableError::Io {
                 path: d.clone(),
                 source,
             })?;
         }
-        write_parquet_atomic(
-            &path("stars"),
-            defs.1.schema(),
-            &[defs.1.batch(&st).map_err(arrow(path("stars")))?],
-        )?;
-        write_parquet_atomic(
-            &path("major_axis"),
-            defs.2.schema(),
-            &[defs.2.batch(&ma).map_err(arrow(path("major_axis")))?],
-        )?;
-        write_parquet_atomic(
-            &path("crosstrack"),
-            defs.3.schema(),
-            &[defs.3.batch(&ct).map_err(arrow(path("crosstrack")))?],
-        )?;
-        write_parquet_atomic(
-            &path("images"),
-            defs.0.schema(),
-            &[defs.0.batch(&im).map_err(arrow(path("images")))?],
-        )?;
+        parts.write_atomic(|t| {
+            dir.join(t)
+                .join("shard=0")
+                .join(format!("part-{part:06}.parquet"))
+        })?;
         progress((start + per).min(s.images));
     }
     Ok(())

@@ -1,6 +1,7 @@
 //! A table described once as a list of columns, each a field (name, type, unit, meaning) and
 //! the function that builds its Arrow array from the rows, so schema and data cannot drift.
 
+use std::path::Path;
 use std::sync::Arc;
 
 use datafusion::arrow::array::{
@@ -10,7 +11,7 @@ use datafusion::arrow::array::{
 use datafusion::arrow::datatypes::{DataType, Field, Schema, SchemaRef, TimeUnit};
 use datafusion::arrow::error::ArrowError;
 
-use super::{field, schema_metadata};
+use super::{TableError, field, schema_metadata};
 
 /// One column of a table of rows `R`.
 pub struct Column<R> {
@@ -48,6 +49,16 @@ impl<R> TableDef<R> {
             self.schema(),
             self.columns.iter().map(|c| (c.build)(rows)).collect(),
         )
+    }
+
+    /// Writes `rows` as one Parquet file at `path`, atomically (see
+    /// [`write_parquet_atomic`](super::write_parquet_atomic)).
+    pub fn write_atomic(&self, path: &Path, rows: &[R]) -> Result<(), TableError> {
+        let batch = self.batch(rows).map_err(|source| TableError::Arrow {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        super::write_parquet_atomic(path, self.schema(), &[batch])
     }
 }
 

@@ -3,7 +3,53 @@
 //! `crosstrack` (technique ii). Rows are plain structs filled by the pipeline; the column
 //! lists below are the single source of each table's schema.
 
+use std::path::PathBuf;
+
+use crate::table::TableError;
+use crate::table::binary_fit::{BinaryFitRow, binary_fit};
 use crate::table::columns::{TableDef, col};
+use crate::table::status::Status;
+
+/// The measurement tables in the order a chunk writes them: `images` last, so that a chunk
+/// whose `images` part exists is complete (ARCHITECTURE decision 9).
+pub const TABLES: [&str; 5] = ["stars", "major_axis", "crosstrack", "binary_fit", "images"];
+
+/// The rows of one part (a chunk of manifest rows) of the measurement tables.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct MeasurementParts {
+    /// `images` rows, one per manifest row.
+    pub images: Vec<ImageRow>,
+    /// `stars` rows.
+    pub stars: Vec<StarRow>,
+    /// `major_axis` rows.
+    pub major_axis: Vec<MajorAxisRow>,
+    /// `crosstrack` rows.
+    pub crosstrack: Vec<CrossTrackRow>,
+    /// `binary_fit` rows.
+    pub binary_fit: Vec<BinaryFitRow>,
+}
+
+impl MeasurementParts {
+    /// Rows per table, in [`TABLES`] order.
+    pub fn counts(&self) -> [(&'static str, usize); 5] {
+        [
+            ("stars", self.stars.len()),
+            ("major_axis", self.major_axis.len()),
+            ("crosstrack", self.crosstrack.len()),
+            ("binary_fit", self.binary_fit.len()),
+            ("images", self.images.len()),
+        ]
+    }
+
+    /// Writes each table's rows atomically to `path_of(table)`, in [`TABLES`] order.
+    pub fn write_atomic(&self, path_of: impl Fn(&str) -> PathBuf) -> Result<(), TableError> {
+        stars().write_atomic(&path_of("stars"), &self.stars)?;
+        major_axis().write_atomic(&path_of("major_axis"), &self.major_axis)?;
+        crosstrack().write_atomic(&path_of("crosstrack"), &self.crosstrack)?;
+        binary_fit().write_atomic(&path_of("binary_fit"), &self.binary_fit)?;
+        images().write_atomic(&path_of("images"), &self.images)
+    }
+}
 
 /// One row of `images`.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -92,8 +138,8 @@ pub struct ImageRow {
     pub n_contaminants: Option<i32>,
     /// Whether a contaminant rejects the image.
     pub contaminated: Option<bool>,
-    /// `ok` or a rejection code.
-    pub status: String,
+    /// `ok` or the rejection that stopped the measurement.
+    pub status: Status,
     /// Human-readable reason (file, line, value) for a rejection.
     pub reason: Option<String>,
 }
@@ -508,7 +554,7 @@ pub fn images() -> TableDef<ImageRow> {
                 false,
                 "",
                 "ok or a rejection code",
-                |r| Some(r.status.as_str())
+                |r| Some(r.status.code())
             ),
             col!(
                 "reason",

@@ -5,11 +5,14 @@
 //! the schema carries `binast.table` (the table's name) and `binast.version`.
 
 pub mod baselines;
+pub mod binary_fit;
 pub mod columns;
 pub mod io;
 pub mod measurements;
+pub mod status;
 
 pub use io::{TableError, check_parquet, read_parquet, write_file_atomic, write_parquet_atomic};
+pub use status::Status;
 
 use std::collections::HashMap;
 

@@ -19,6 +19,12 @@ VMAG = [14.1, 14.3, 14.6, 15.0, 15.2, 15.4, 15.6, 15.9, 14.8, 15.1, 15.3, 14.9]
 TRAIL = [1.0, 1.2, 1.4, 1.6, 1.8, 2.0, 0.9, 1.1, 1.3, 1.5, 1.7, 1.9]
 ANGLE = [0.1, 0.2, -0.3, 0.5, -0.6, 0.7, 1.0, -1.2, 0.3, -0.1, 0.4, 0.8]
 BINARY = {"A": (2.5, 0.5), "C": (1.2, 2.0)}
+P_SINGLE = [0.5, 0.004, 0.2, 0.7, 0.009, 0.03, 0.001, 0.6, 0.0002, None, 0.3, 0.05]
+BFLAG = ["ok"] * 10 + ["poor_psf", "ok"]
+SEP = [2.0, 3.1, 1.0, 0.8, 2.4, 1.5, 4.2, 0.9, 3.8, None, 2.2, 1.1]
+DMAG = [1.5, 0.6, 2.0, 2.5, 0.9, 1.2, 0.4, 3.0, 0.7, None, 1.0, 1.8]
+PA_MOTION = [0.3, -1.2, 0.5, 2.0, 1.4, -0.2, -2.8, 0.1, 1.0, None, 0.6, -0.4]
+SCALE = 0.26
 EXTRA = [(12, "B", "too_few_stars"), (13, "C", "file_missing"), (14, "A", "too_few_stars")]
 
 
@@ -32,6 +38,10 @@ def sql_fixture():
     out.append(",\n".join(f"({r}, '{TARGET[r]}', {v(BIN[r])}, 100.0)" for r in ROWS))
     out += ["", "statement ok", "CREATE TABLE crosstrack (row BIGINT, target_id VARCHAR, chi2 DOUBLE, flag VARCHAR) AS VALUES"]
     out.append(",\n".join(f"({r}, '{TARGET[r]}', {v(CHI2[r])}, '{CFLAG[r]}')" for r in ROWS))
+    out += ["", "statement ok", "CREATE TABLE binary_fit (row BIGINT, target_id VARCHAR, p_single DOUBLE, separation_px DOUBLE, separation_arcsec DOUBLE, delta_mag DOUBLE, pa_motion_rad DOUBLE, flag VARCHAR) AS VALUES"]
+    out.append(",\n".join(
+        f"({r}, '{TARGET[r]}', {v(P_SINGLE[r])}, {v(SEP[r])}, {v(None if SEP[r] is None else SEP[r] * SCALE)}, {v(DMAG[r])}, {v(PA_MOTION[r])}, '{BFLAG[r]}')"
+        for r in ROWS))
     out += ["", "statement ok", "CREATE TABLE truth (image_id VARCHAR, binary BOOLEAN, separation_px DOUBLE, contrast_mag DOUBLE) AS VALUES"]
     out.append(",\n".join(
         f"('i{r}', {'true' if TARGET[r] in BINARY else 'false'}, {BINARY.get(TARGET[r], (0.0, None))[0]!r}, {v(BINARY.get(TARGET[r], (0.0, None))[1])})" for r in ROWS))
@@ -54,6 +64,29 @@ def show(name, rows):
     for r in rows:
         print(" ".join(fmt(x) for x in r))
     print()
+
+
+def fisher(ps):
+    """Q(n, s) for s = −Σ ln p: e^{−s} Σ_{k<n} s^k / k! (exact for integer n)."""
+    n, t = len(ps), -sum(math.log(p) for p in ps)
+    return math.exp(-t) * sum(t ** k / math.factorial(k) for k in range(n))
+
+
+def binary_fit_candidates():
+    per = {}
+    for r in ROWS:
+        if P_SINGLE[r] is None or BFLAG[r] != "ok":
+            continue
+        per.setdefault(TARGET[r], []).append(r)
+    med = lambda xs: float(np.median(xs)) if xs else None
+    out = []
+    for t, rs in per.items():
+        hits = [r for r in rs if P_SINGLE[r] < 0.01]
+        out.append([t, len(rs), len(hits), fisher([P_SINGLE[r] for r in rs]), min(P_SINGLE[r] for r in rs),
+                    med([SEP[r] for r in hits]), med([SEP[r] * SCALE for r in hits]),
+                    med([DMAG[r] for r in hits]), med([abs(PA_MOTION[r]) for r in hits])])
+    out.sort(key=lambda r: (r[3], -r[2], r[0]))
+    return [tuple(r) + (k + 1,) for k, r in enumerate(out)]
 
 
 def binned(measured, tech, w, x_of):
@@ -104,6 +137,7 @@ def main():
         ranked = sorted(per.items(), key=lambda kv: (-kv[1][1], -kv[1][1] / kv[1][0], kv[0]))
         rows += [(band, t, n, h, a, h / n, k + 1) for k, (t, (n, h, a)) in enumerate(ranked)]
     show("crosstrack_candidates", rows)
+    show("binary_fit_candidates", binary_fit_candidates())
 
     def ma_anom(r):
         return BIN[r] < 10
@@ -157,10 +191,12 @@ def main():
                 rows.append((var, tech, b, b + w, nall, nan_, fa, fan, None if fan is None else fan / fa))
     show("selection_effects", rows)
     truth_bin = lambda r: TARGET[r] in BINARY
+    bf_rows = [r for r in ROWS if P_SINGLE[r] is not None and BFLAG[r] == "ok"]
+    measured_iii = measured + [("binary_fit", r, P_SINGLE[r] < 0.01) for r in bf_rows]
     rows = []
-    for tech in sorted({"major_axis", "crosstrack"}):
+    for tech in sorted({"major_axis", "crosstrack", "binary_fit"}):
         samples = {"all binaries": [], "sep >= 2 px, contrast <= 1 mag": [], "singles": []}
-        for te, r, an in measured:
+        for te, r, an in measured_iii:
             if te != tech:
                 continue
             if truth_bin(r):

@@ -313,7 +313,7 @@ fn simulate_stamp_prints_spreads_as_json() {
 }
 
 /// `binast manifest` places a synthetic warp on the real Ceres ephemeris, and `binast
-/// measure` turns the manifest into the four tables, accounting for every row.
+/// measure` turns the manifest into the measurement tables, accounting for every row.
 #[test]
 fn manifest_then_measure_from_the_command_line() {
     use binast::orbit::horizons;
@@ -380,7 +380,7 @@ fn manifest_then_measure_from_the_command_line() {
         out.contains("measured 1 image(s)") && out.contains("ok"),
         "{out}"
     );
-    for t in ["images", "stars", "major_axis", "crosstrack"] {
+    for t in binast::table::measurements::TABLES {
         assert!(
             out_dir
                 .join(t)

@@ -2,6 +2,7 @@
 //! byte-identical files for one and three worker threads and across two runs with the same
 //! seed, and a different seed does change them (so the comparison can fail).
 
+use binast::table::measurements::TABLES;
 use std::path::Path;
 use std::process::Command;
 
@@ -140,7 +141,7 @@ fn baseline_survey_and_measure_are_byte_identical_across_threads_and_runs() {
     assert_same(&m1, &measure("m3", "3"), "measure, 1 vs 3 threads");
     assert_same(&m1, &measure("m1again", "1"), "measure, two runs");
     assert!(
-        m1.iter().filter(|(n, _)| n.ends_with(".parquet")).count() == 4 * 2,
-        "four tables × two chunks"
+        m1.iter().filter(|(n, _)| n.ends_with(".parquet")).count() == TABLES.len() * 2,
+        "every table × two chunks"
     );
 }

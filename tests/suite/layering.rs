@@ -115,7 +115,16 @@ fn only_the_cli_prints() {
             continue;
         }
         for (n, line) in code_lines(&f) {
-            if line.contains("println!") || line.contains("eprintln!") || line.contains("dbg!(") {
+            // `print!` also matches println!, eprint! and eprintln!.
+            let prints = [
+                "print!",
+                "dbg!(",
+                "stdout()",
+                "stderr()",
+                "io::stdout",
+                "io::stderr",
+            ];
+            if prints.iter().any(|p| line.contains(p)) {
                 bad.push(format!("{rel}:{n}"));
             }
         }
@@ -123,17 +132,122 @@ fn only_the_cli_prints() {
     assert!(bad.is_empty(), "printing outside the CLI: {bad:?}");
 }
 
-/// `crate::X` layers named in the code lines of every file under `src/<layer>`.
+/// The module path of a source file (`pipeline/measure/rows.rs` → pipeline, measure, rows;
+/// a `mod.rs` is its folder's module).
+fn module_path(f: &Path) -> Vec<String> {
+    let rel = f.strip_prefix(src()).unwrap().with_extension("");
+    let mut parts: Vec<String> = rel
+        .components()
+        .map(|c| c.as_os_str().to_string_lossy().to_string())
+        .collect();
+    if parts.last().is_some_and(|p| p == "mod" || p == "lib") {
+        parts.pop();
+    }
+    parts
+}
+
+/// The `use` statements of a file's code (comments removed), each as one string without
+/// whitespace, so a tree spanning lines is read whole.
+fn use_statements(code: &str) -> Vec<String> {
+    let mut out = Vec::new();
+    let mut rest = code;
+    while let Some(k) = rest.find("use ") {
+        let before = rest[..k].chars().last();
+        rest = &rest[k + 4..];
+        if before.is_some_and(|c| c.is_alphanumeric() || c == '_') {
+            continue;
+        }
+        let end = rest.find(';').unwrap_or(rest.len());
+        out.push(rest[..end].chars().filter(|c| !c.is_whitespace()).collect());
+        rest = &rest[end..];
+    }
+    out
+}
+
+/// The top-level modules of this crate a `use` tree names, for a file at module path `here`:
+/// `crate::a::…`, `crate::{a::…, b}`, and `super::…` resolved against `here`.
+fn modules_in_use_tree(tree: &str, here: &[String]) -> Vec<String> {
+    let tree = tree
+        .trim_start_matches("pub(crate)")
+        .trim_start_matches("pub");
+    let (base, rest): (Vec<String>, &str) = if let Some(r) = tree.strip_prefix("crate::") {
+        (Vec::new(), r)
+    } else if tree.starts_with("super::") {
+        let mut base = here.to_vec();
+        let mut r = tree;
+        while let Some(x) = r.strip_prefix("super::") {
+            base.pop();
+            r = x;
+        }
+        (base, r)
+    } else {
+        return Vec::new();
+    };
+    if let Some(layer) = base.first() {
+        return vec![layer.clone()];
+    }
+    // At the crate root: the first segment, or each first segment of a brace group.
+    let first_segments = |s: &str| -> Vec<String> {
+        let mut depth = 0;
+        let mut items = vec![String::new()];
+        for c in s.chars() {
+            match c {
+                '{' => depth += 1,
+                '}' => depth -= 1,
+                ',' if depth == 0 => items.push(String::new()),
+                _ => {}
+            }
+            if depth == 0 && c != ',' && c != '}' {
+                items.last_mut().unwrap().push(c);
+            }
+        }
+        items
+            .into_iter()
+            .map(|i| i.split("::").next().unwrap_or("").to_string())
+            .filter(|i| !i.is_empty())
+            .collect()
+    };
+    match rest.strip_prefix('{').and_then(|r| r.strip_suffix('}')) {
+        Some(inner) => first_segments(inner),
+        None => first_segments(rest),
+    }
+}
+
+/// Layers of this crate named by every file under `src/<layer>`: `crate::X` paths anywhere in
+/// the code and `use` trees (`crate::{…}` groups and `super::` paths included).
 fn layers_used(layer: &str) -> Vec<(String, String)> {
     let mut out = Vec::new();
     for f in rust_files(&src().join(layer)) {
-        for (n, line) in code_lines(&f) {
-            for ident in crate_idents(&line) {
+        let lines = code_lines(&f);
+        for (n, line) in &lines {
+            for ident in crate_idents(line) {
                 out.push((format!("{}:{n}", f.display()), ident));
+            }
+        }
+        let code: String = lines.iter().map(|(_, l)| format!("{l}\n")).collect();
+        for tree in use_statements(&code) {
+            for ident in modules_in_use_tree(&tree, &module_path(&f)) {
+                out.push((format!("{}: use {tree}", f.display()), ident));
             }
         }
     }
     out
+}
+
+#[test]
+fn use_trees_are_read_whole() {
+    let here = [
+        "pipeline".to_string(),
+        "measure".to_string(),
+        "rows".to_string(),
+    ];
+    let code = "use crate::{\n    fits::Wcs,\n    table::{Status, io},\n};\nuse super::super::super::sim::x;\nuse super::Loaded;\n";
+    let mut got: Vec<String> = use_statements(code)
+        .iter()
+        .flat_map(|t| modules_in_use_tree(t, &here))
+        .collect();
+    got.sort();
+    assert_eq!(got, ["fits", "pipeline", "sim", "table"]);
 }
 
 fn assert_only(layer: &str, allowed: &[&str]) {

@@ -2,11 +2,13 @@
 //! links once.
 
 mod baseline;
+mod binary_fit;
 mod cli;
 mod closed_forms;
 mod crash;
 mod crosstrack;
 mod determinism;
+mod docs;
 mod fuzz;
 mod horizons;
 mod hostile;

@@ -2,6 +2,7 @@
 //! WCSs, a trailed target whose residual angle must come out ≈ 0 and whose trail length must
 //! match the ephemeris, and every kind of bad input becoming a named rejection.
 
+use binast::table::measurements::TABLES;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -418,7 +419,7 @@ fn tables_do_not_depend_on_the_thread_count() {
             .collect::<Vec<_>>()
     };
     let (one, two) = (bytes(1), bytes(2));
-    assert_eq!(one.len(), 8, "4 tables × 2 chunks");
+    assert_eq!(one.len(), TABLES.len() * 2, "every table × 2 chunks");
     assert!(one == two, "1 and 2 threads wrote different tables");
 }
 

@@ -231,12 +231,11 @@ fn decam_ccd_through_the_pipeline_gives_the_header_fwhm() {
 
 #[test]
 fn ps1_warps_from_shared_data_when_present() {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../shared/data/real/ps1_warp_cutout_H1413_tractor");
-    let Ok(rd) = std::fs::read_dir(&dir) else {
-        println!("shared PS1 warps not present; skipped");
+    let Some(dir) = crate::util::shared_real_data("ps1_warp_cutout_H1413_tractor") else {
+        println!("shared PS1 warps not present; skipped (CI fails instead)");
         return;
     };
+    let rd = std::fs::read_dir(&dir).expect("shared PS1 warp folder");
     let mut sci: Vec<PathBuf> = rd
         .flatten()
         .map(|e| e.path())

@@ -15,9 +15,7 @@ use fitsio::FitsFile;
 use ndarray::Array2;
 
 fn sep_data() -> Option<std::path::PathBuf> {
-    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../shared/data/real/sep_eso_emmi_image");
-    p.is_dir().then_some(p)
+    crate::util::shared_real_data("sep_eso_emmi_image")
 }
 
 fn read_primary(path: &std::path::Path) -> Array2<f64> {
@@ -34,7 +32,7 @@ fn read_primary(path: &std::path::Path) -> Array2<f64> {
 #[test]
 fn windowed_centroids_and_orientation_follow_sextractor() {
     let Some(dir) = sep_data() else {
-        println!("skipped: ../shared/data/real/sep_eso_emmi_image not present");
+        println!("skipped: shared sep_eso_emmi_image not present (CI fails instead)");
         return;
     };
     let img = read_primary(&dir.join("image.fits"));

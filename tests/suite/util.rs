@@ -34,3 +34,26 @@ pub fn wide_params() -> MomentParams {
 pub fn close(a: f64, b: f64, tol: f64) -> bool {
     (a - b).abs() <= tol * b.abs().max(1.0)
 }
+
+/// A folder of the shared real-data collection (`shared/data/real/NAME`, found beside the
+/// project or beside any of its ancestors; `BINAST_SHARED_DATA` names the `data` folder
+/// directly). `None` when it is absent — unless `CI` is set, where the data is always present
+/// and its absence must fail the test rather than skip it.
+pub fn shared_real_data(name: &str) -> Option<std::path::PathBuf> {
+    let manifest = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut roots: Vec<std::path::PathBuf> = std::env::var_os("BINAST_SHARED_DATA")
+        .map(std::path::PathBuf::from)
+        .into_iter()
+        .collect();
+    roots.extend(manifest.ancestors().skip(1).map(|a| a.join("shared/data")));
+    let found = roots
+        .iter()
+        .map(|r| r.join("real").join(name))
+        .find(|p| p.is_dir());
+    if found.is_none() && std::env::var_os("CI").is_some() {
+        panic!(
+            "shared real data `{name}` not found (looked in {roots:?}); CI is set, so this test may not skip"
+        );
+    }
+    found
+}

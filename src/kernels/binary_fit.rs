@@ -1,0 +1,738 @@
+//! Technique (iii): the target's pixels fitted as one trailed source and as two, with the
+//! image's own PSF ([`super::epsf`]) integrated along the ephemeris trail.
+//!
+//! **Models** (pixel (i, j) = (column, row), variance V_ij):
+//! - single: m = F·T(i − x, j − y) + b;
+//! - binary: m = F₁·T(i − x₁, j − y₁) + F₂·T(i − x₂, j − y₂) + b, F₁ ≥ F₂ ≥ 0;
+//!
+//! where T(Δx, Δy) = Σₖ wₖ ψ(Δx − tₖ cos φ, Δy − tₖ sin φ) is the ePSF ψ averaged over the
+//! trail of length L at angle φ (Gauss–Legendre nodes tₖ ∈ [−L/2, L/2], weights wₖ summing to 1,
+//! spacing ≤ ¼ px), tabulated once on a grid of step 1/[`TEMPLATE_STEPS_PER_PX`] px and read
+//! bilinearly. Fluxes and background enter linearly and are solved exactly (weighted least
+//! squares) for any trial positions — variable projection (Golub & Pereyra 1973) — so the
+//! non-linear search runs over positions only: 2 for the single, 4 for the binary.
+//!
+//! **Search.** Single: Nelder–Mead from the given start. Binary: the companion on a square
+//! grid (step `grid_step_px`) over the disk of radius `search_radius_fwhm` × FWHM around the
+//! single fit, primary held at the single fit; the best `starts` grid points, each also tried
+//! with the pair placed symmetrically about the photocentre, are refined by Nelder–Mead over
+//! all four coordinates. Statistic Δχ² = χ²_single − χ²_binary (≥ 0 up to the optimiser).
+//!
+//! **Uncertainties** come from the inverse Fisher matrix (JᵀV⁻¹J)⁻¹ of all seven binary
+//! parameters at the optimum, propagated to the separation d, position angle
+//! ψ = atan2(y₂ − y₁, x₂ − x₁) (image frame, rad in (−π, π]) and Δm = −2.5 log₁₀(F₂/F₁).
+//!
+//! The variance of each pixel is the caller's (variance map, or gain/sky model) plus the PSF
+//! model's own, (F·σ_T)², evaluated once at the single fit, so that both models are judged
+//! on the same weights.
+
+use argmin::core::{CostFunction, Error as ArgminError, Executor, State};
+use argmin::solver::neldermead::NelderMead;
+use ndarray::{Array2, ArrayView2};
+
+use super::KernelError;
+use super::epsf::{Epsf, solve3};
+use super::noise::PixelVariance;
+use super::quadrature::gauss_legendre;
+
+/// Template grid nodes per pixel.
+pub const TEMPLATE_STEPS_PER_PX: usize = 8;
+
+/// The ePSF integrated along the trail, tabulated for fast bilinear lookup.
+#[derive(Debug, Clone)]
+pub struct TrailedPsf {
+    values: Array2<f64>,
+    sigma: Array2<f64>,
+    half_px: f64,
+    /// Trail length, px.
+    pub trail_px: f64,
+    /// Trail angle, rad.
+    pub angle_rad: f64,
+}
+
+impl TrailedPsf {
+    /// T of `psf` along a trail of `trail_px` at `angle_rad` (radians from +x towards +y).
+    pub fn new(psf: &Epsf, trail_px: f64, angle_rad: f64) -> TrailedPsf {
+        let l = if trail_px.is_finite() {
+            trail_px.max(0.0)
+        } else {
+            0.0
+        };
+        let n_nodes = ((4.0 * l).ceil() as usize + 1).min(super::quadrature::MAX_ORDER);
+        let (t, w) = gauss_legendre(n_nodes);
+        let (c, s) = (angle_rad.cos(), angle_rad.sin());
+        let nodes: Vec<(f64, f64, f64)> = t
+            .iter()
+            .zip(w)
+            .map(|(&tk, &wk)| (0.5 * l * tk * c, 0.5 * l * tk * s, 0.5 * wk))
+            .collect();
+        let half_px = psf.radius_px as f64 + 0.5 * l + 1.0;
+        let steps = TEMPLATE_STEPS_PER_PX as f64;
+        let n = 2 * (half_px * steps).ceil() as usize + 1;
+        let c0 = ((n - 1) / 2) as f64;
+        let mut values = Array2::zeros((n, n));
+        let mut sigma = Array2::zeros((n, n));
+        for ((j, i), v) in values.indexed_iter_mut() {
+            let (dx, dy) = ((i as f64 - c0) / steps, (j as f64 - c0) / steps);
+            let (mut acc, mut sacc) = (0.0, 0.0);
+            for &(ox, oy, wk) in &nodes {
+                acc += wk * psf.value(dx - ox, dy - oy);
+                sacc += wk * psf.sigma_at(dx - ox, dy - oy);
+            }
+            *v = acc;
+            sigma[[j, i]] = sacc;
+        }
+        TrailedPsf {
+            values,
+            sigma,
+            half_px,
+            trail_px: l,
+            angle_rad,
+        }
+    }
+
+    #[inline]
+    fn bilinear(a: &Array2<f64>, half_px: f64, dx: f64, dy: f64) -> f64 {
+        let steps = TEMPLATE_STEPS_PER_PX as f64;
+        let u = (dx + half_px) * steps;
+        let v = (dy + half_px) * steps;
+        let n = a.nrows();
+        if !(u >= 0.0 && v >= 0.0) || u >= (n - 1) as f64 || v >= (n - 1) as f64 {
+            return 0.0;
+        }
+        let (iu, iv) = (u as usize, v as usize);
+        let (fu, fv) = (u - iu as f64, v - iv as f64);
+        let a00 = a[[iv, iu]];
+        let a01 = a[[iv, iu + 1]];
+        let a10 = a[[iv + 1, iu]];
+        let a11 = a[[iv + 1, iu + 1]];
+        (a00 * (1.0 - fu) + a01 * fu) * (1.0 - fv) + (a10 * (1.0 - fu) + a11 * fu) * fv
+    }
+
+    /// T(dx, dy): the fraction of a unit-flux trailed source in a pixel at offset (dx, dy)
+    /// from the trail's midpoint.
+    #[inline]
+    pub fn value(&self, dx: f64, dy: f64) -> f64 {
+        // Offsets are measured from the template centre, which sits at half_px·steps nodes.
+        Self::bilinear(&self.values, self.centre_offset(), dx, dy)
+    }
+
+    /// σ_T(dx, dy), the template's own uncertainty.
+    pub fn sigma_at(&self, dx: f64, dy: f64) -> f64 {
+        Self::bilinear(&self.sigma, self.centre_offset(), dx, dy)
+    }
+
+    fn centre_offset(&self) -> f64 {
+        ((self.values.nrows() - 1) / 2) as f64 / TEMPLATE_STEPS_PER_PX as f64
+    }
+
+    /// Half-size of the template, px.
+    pub fn half_px(&self) -> f64 {
+        self.half_px
+    }
+}
+
+pub use crate::core::config::FitParams;
+
+/// One fitted source.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Source {
+    /// Trail midpoint, column px.
+    pub x: f64,
+    /// Trail midpoint, row px.
+    pub y: f64,
+    /// Flux, DN.
+    pub flux: f64,
+}
+
+/// The result of the single and binary fits.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BinaryFit {
+    /// The single-source fit.
+    pub single: Source,
+    /// Background of the single fit, DN/px.
+    pub single_background: f64,
+    /// χ² of the single fit.
+    pub chi2_single: f64,
+    /// The brighter component of the binary fit.
+    pub primary: Source,
+    /// The fainter component (flux 0 when the fit found none).
+    pub companion: Source,
+    /// Background of the binary fit, DN/px.
+    pub binary_background: f64,
+    /// χ² of the binary fit.
+    pub chi2_binary: f64,
+    /// Pixels fitted.
+    pub n_pixels: usize,
+    /// χ²_single − χ²_binary, ≥ 0.
+    pub delta_chi2: f64,
+    /// Separation, px, and its 1σ error.
+    pub separation_px: (f64, f64),
+    /// Position angle of the companion from the primary in the image frame (radians from +x
+    /// towards +y, in (−π, π]), and its 1σ error.
+    pub position_angle_rad: (f64, f64),
+    /// Δm = −2.5 log₁₀(F₂/F₁) ≥ 0, and its 1σ error (∞ when F₂ = 0).
+    pub delta_mag: (f64, f64),
+}
+
+/// The fitted pixels: offsets from the stamp origin, values, weights 1/V.
+struct Pixels {
+    x: Vec<f64>,
+    y: Vec<f64>,
+    v: Vec<f64>,
+    w: Vec<f64>,
+}
+
+impl Pixels {
+    fn len(&self) -> usize {
+        self.v.len()
+    }
+}
+
+/// Weighted least squares of `v` on the columns `cols` (one or two templates, and the
+/// background): (coefficients, χ²), or `None` when singular.
+fn linear_fit(px: &Pixels, t1: &[f64], t2: Option<&[f64]>) -> Option<([f64; 3], f64)> {
+    let k = if t2.is_some() { 3 } else { 2 };
+    let mut a = [[0.0f64; 3]; 3];
+    let mut b = [0.0f64; 3];
+    for p in 0..px.len() {
+        let row = [t1[p], t2.map_or(1.0, |t| t[p]), 1.0];
+        let w = px.w[p];
+        for r in 0..k {
+            b[r] += w * row[r] * px.v[p];
+            for c in 0..k {
+                a[r][c] += w * row[r] * row[c];
+            }
+        }
+    }
+    let coef = if k == 3 {
+        solve3(a, b)?
+    } else {
+        a[2][2] = 1.0;
+        let s = solve3(a, [b[0], b[1], 0.0])?;
+        [s[0], 0.0, s[1]]
+    };
+    let chi2 = (0..px.len())
+        .map(|p| {
+            let m = coef[0] * t1[p]
+                + if k == 3 {
+                    coef[1] * t2.map_or(0.0, |t| t[p])
+                } else {
+                    0.0
+                }
+                + coef[2];
+            let r = px.v[p] - m;
+            px.w[p] * r * r
+        })
+        .sum();
+    Some((coef, chi2))
+}
+
+fn template(model: &TrailedPsf, px: &Pixels, x: f64, y: f64) -> Vec<f64> {
+    px.x.iter()
+        .zip(&px.y)
+        .map(|(&i, &j)| model.value(i - x, j - y))
+        .collect()
+}
+
+/// χ² and (F, b) of the single model at (x, y).
+fn single_at(model: &TrailedPsf, px: &Pixels, x: f64, y: f64) -> (f64, [f64; 3]) {
+    match linear_fit(px, &template(model, px, x, y), None) {
+        Some((c, chi2)) if c[0] > 0.0 => (chi2, c),
+        _ => (f64::INFINITY, [0.0; 3]),
+    }
+}
+
+/// χ² and (F₁, F₂, b) of the binary model at the two positions, both fluxes ≥ 0 (a
+/// component with a negative flux is dropped and the other refitted alone).
+fn binary_at(model: &TrailedPsf, px: &Pixels, p: &[f64]) -> (f64, [f64; 3]) {
+    let t1 = template(model, px, p[0], p[1]);
+    binary_with(model, px, &t1, (p[2], p[3]))
+}
+
+/// [`binary_at`] with the primary's template `t1` already evaluated (the grid search holds
+/// the primary fixed).
+fn binary_with(
+    model: &TrailedPsf,
+    px: &Pixels,
+    t1: &[f64],
+    (x2, y2): (f64, f64),
+) -> (f64, [f64; 3]) {
+    let t2 = template(model, px, x2, y2);
+    if let Some((c, chi2)) = linear_fit(px, t1, Some(&t2)) {
+        if c[0] >= 0.0 && c[1] >= 0.0 {
+            return (chi2, c);
+        }
+    }
+    let one = |t: &[f64]| linear_fit(px, t, None).filter(|(c, _)| c[0] > 0.0);
+    match (one(t1), one(&t2)) {
+        (Some((_, ca)), Some((b, cb))) if cb < ca => (cb, [0.0, b[0], b[2]]),
+        (Some((a, ca)), _) => (ca, [a[0], 0.0, a[2]]),
+        (None, Some((b, cb))) => (cb, [0.0, b[0], b[2]]),
+        (None, None) => (f64::INFINITY, [0.0; 3]),
+    }
+}
+
+/// A χ² surface over positions for the Nelder–Mead solver; binary positions farther than
+/// `limit.2` from (`limit.0`, `limit.1`) are out of bounds (the search region).
+struct Surface<'a> {
+    model: &'a TrailedPsf,
+    px: &'a Pixels,
+    limit: Option<(f64, f64, f64)>,
+}
+
+impl CostFunction for Surface<'_> {
+    type Param = Vec<f64>;
+    type Output = f64;
+
+    fn cost(&self, p: &Vec<f64>) -> Result<f64, ArgminError> {
+        let outside = |x: f64, y: f64| {
+            self.limit
+                .is_some_and(|(cx, cy, r)| (x - cx).hypot(y - cy) > r)
+        };
+        let c = if p.len() == 2 {
+            single_at(self.model, self.px, p[0], p[1]).0
+        } else if outside(p[0], p[1]) || outside(p[2], p[3]) {
+            f64::INFINITY
+        } else {
+            binary_at(self.model, self.px, p).0
+        };
+        // Nelder–Mead needs finite values; an impossible model is merely very bad.
+        Ok(if c.is_finite() { c } else { 1e300 })
+    }
+}
+
+/// Spread of the simplex's χ² values at which Nelder–Mead stops: far below the Δχ² of 1
+/// that separates parameter values by 1σ.
+const SIMPLEX_TOLERANCE: f64 = 1e-3;
+
+/// Nelder–Mead from `start` with an initial simplex of side `step`: (best position, χ²).
+fn minimise(surface: Surface, start: &[f64], step: f64, iters: u64) -> (Vec<f64>, f64) {
+    let mut simplex = vec![start.to_vec()];
+    for k in 0..start.len() {
+        let mut v = start.to_vec();
+        v[k] += step;
+        simplex.push(v);
+    }
+    let run = NelderMead::new(simplex)
+        .with_sd_tolerance(SIMPLEX_TOLERANCE)
+        .map_err(|_| ())
+        .and_then(|s| {
+            Executor::new(surface, s)
+                .configure(|st| st.max_iters(iters))
+                .run()
+                .map_err(|_| ())
+        });
+    match run {
+        Ok(res) => {
+            let st = res.state();
+            match st.get_best_param() {
+                Some(p) => (p.clone(), st.get_best_cost()),
+                None => (start.to_vec(), f64::INFINITY),
+            }
+        }
+        Err(()) => (start.to_vec(), f64::INFINITY),
+    }
+}
+
+/// The pixels of the fit box around (x0, y0) with finite values and positive variance.
+fn gather(
+    image: &ArrayView2<f64>,
+    variance: &PixelVariance,
+    bad: &ArrayView2<bool>,
+    (x0, y0): (f64, f64),
+    radius: f64,
+    exclude: &[(f64, f64, f64)],
+) -> Pixels {
+    let (ny, nx) = image.dim();
+    let r = radius.ceil() as isize;
+    let (cx, cy) = (x0.round() as isize, y0.round() as isize);
+    let mut px = Pixels {
+        x: vec![],
+        y: vec![],
+        v: vec![],
+        w: vec![],
+    };
+    for j in (cy - r).max(0)..=(cy + r).min(ny as isize - 1) {
+        for i in (cx - r).max(0)..=(cx + r).min(nx as isize - 1) {
+            let (ju, iu) = (j as usize, i as usize);
+            let v = image[[ju, iu]];
+            let var = variance.at(ju, iu, v);
+            let (fi, fj) = (i as f64, j as f64);
+            let inside = (fi - x0).hypot(fj - y0) <= radius;
+            let excluded = exclude
+                .iter()
+                .any(|&(ex, ey, er)| (fi - ex).hypot(fj - ey) <= er);
+            if inside
+                && !excluded
+                && !bad[[ju, iu]]
+                && v.is_finite()
+                && var > 0.0
+                && var.is_finite()
+            {
+                px.x.push(i as f64);
+                px.y.push(j as f64);
+                px.v.push(v);
+                px.w.push(1.0 / var);
+            }
+        }
+    }
+    px
+}
+
+/// The pixels a fit reads: background-subtracted image, per-pixel variance, bad pixels.
+#[derive(Debug, Clone, Copy)]
+pub struct Frame<'a> {
+    /// Image − background, DN.
+    pub image: ArrayView2<'a, f64>,
+    /// Variance of each pixel, DN².
+    pub variance: PixelVariance<'a>,
+    /// Pixels no fit may use.
+    pub bad: ArrayView2<'a, bool>,
+}
+
+/// Fits the target near `start` in `frame` (a residual background is fitted) as one and as
+/// two trailed sources, leaving out pixels within the `exclude` circles (x, y, radius px:
+/// unrelated neighbours, cosmic rays).
+///
+/// Fails with [`KernelError::InvalidParameter`] for a non-positive FWHM,
+/// [`KernelError::NonFinitePixels`] with fewer than 10 usable pixels and
+/// [`KernelError::NonPositiveFlux`] when no single source of positive flux fits.
+pub fn fit_single_and_binary(
+    frame: &Frame,
+    model: &TrailedPsf,
+    start: (f64, f64),
+    exclude: &[(f64, f64, f64)],
+    fwhm_px: f64,
+    p: &FitParams,
+) -> Result<BinaryFit, KernelError> {
+    if !(fwhm_px > 0.0 && fwhm_px.is_finite()) {
+        return Err(KernelError::InvalidParameter {
+            name: "fwhm_px",
+            value: fwhm_px,
+            reason: "must be a finite number > 0",
+        });
+    }
+    let radius = p.fit_radius_fwhm * fwhm_px + 0.5 * model.trail_px;
+    let mut px = gather(
+        &frame.image,
+        &frame.variance,
+        &frame.bad,
+        start,
+        radius,
+        exclude,
+    );
+    if px.len() < 10 {
+        return Err(KernelError::NonFinitePixels { count: px.len() });
+    }
+
+    let (s, _) = minimise(
+        Surface {
+            model,
+            px: &px,
+            limit: None,
+        },
+        &[start.0, start.1],
+        0.5,
+        p.max_iterations,
+    );
+    let (_, c) = single_at(model, &px, s[0], s[1]);
+    if !(c[0] > 0.0) {
+        return Err(KernelError::NonPositiveFlux);
+    }
+    // Add the model's own variance, then refit the single on the final weights.
+    for k in 0..px.len() {
+        let sig = c[0] * model.sigma_at(px.x[k] - s[0], px.y[k] - s[1]);
+        px.w[k] = 1.0 / (1.0 / px.w[k] + sig * sig);
+    }
+    let (s, chi2_s) = minimise(
+        Surface {
+            model,
+            px: &px,
+            limit: None,
+        },
+        &s,
+        0.25,
+        p.max_iterations,
+    );
+    let (_, cs) = single_at(model, &px, s[0], s[1]);
+    let (b, chi2_b) = search_binary(model, &px, (s[0], s[1]), fwhm_px, p);
+    let (_, cb) = binary_at(model, &px, &b);
+    Ok(summarise(model, &px, (&s, chi2_s, cs), (&b, chi2_b, cb)))
+}
+
+/// Grid search of the companion, then local refinement of the best starts.
+fn search_binary(
+    model: &TrailedPsf,
+    px: &Pixels,
+    (xs, ys): (f64, f64),
+    fwhm_px: f64,
+    p: &FitParams,
+) -> (Vec<f64>, f64) {
+    let rmax = p.search_radius_fwhm * fwhm_px + 0.5 * model.trail_px;
+    let step = p.grid_step_px.max(0.1);
+    let k = (rmax / step).ceil() as i64;
+    let mut grid: Vec<(f64, [f64; 4])> = Vec::new();
+    let t1 = template(model, px, xs, ys);
+    for gy in -k..=k {
+        for gx in -k..=k {
+            let (dx, dy) = (gx as f64 * step, gy as f64 * step);
+            let d = dx.hypot(dy);
+            if d < p.min_separation_px || d > rmax {
+                continue;
+            }
+            let q = [xs, ys, xs + dx, ys + dy];
+            grid.push((binary_with(model, px, &t1, (q[2], q[3])).0, q));
+        }
+    }
+    grid.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut best = (vec![xs, ys, xs, ys], f64::INFINITY);
+    // Both components stay within the search region (plus a pixel for the primary's shift).
+    let limit = Some((xs, ys, rmax + 1.0));
+    for (_, q) in grid.iter().take(p.starts.max(1)) {
+        let (dx, dy) = (q[2] - q[0], q[3] - q[1]);
+        let symmetric = [xs - 0.5 * dx, ys - 0.5 * dy, xs + 0.5 * dx, ys + 0.5 * dy];
+        for start in [q.as_slice(), symmetric.as_slice()] {
+            let surface = Surface { model, px, limit };
+            let (b, c) = minimise(surface, start, 0.3, p.max_iterations);
+            if c < best.1 {
+                best = (b, c);
+            }
+        }
+    }
+    best
+}
+
+/// Orders the components (brighter first), computes Δχ², separation, angle and Δm with their
+/// errors from the Fisher matrix.
+fn summarise(
+    model: &TrailedPsf,
+    px: &Pixels,
+    (s, chi2_s, cs): (&[f64], f64, [f64; 3]),
+    (b, chi2_b, cb): (&[f64], f64, [f64; 3]),
+) -> BinaryFit {
+    let (mut p1, mut p2) = (
+        Source {
+            x: b[0],
+            y: b[1],
+            flux: cb[0],
+        },
+        Source {
+            x: b[2],
+            y: b[3],
+            flux: cb[1],
+        },
+    );
+    if p2.flux > p1.flux {
+        std::mem::swap(&mut p1, &mut p2);
+    }
+    let (dx, dy) = (p2.x - p1.x, p2.y - p1.y);
+    let d = dx.hypot(dy);
+    let pa = dy.atan2(dx);
+    let dm = if p2.flux > 0.0 {
+        -2.5 * (p2.flux / p1.flux).log10()
+    } else {
+        f64::INFINITY
+    };
+    let errs = if p2.flux > 0.0 && d > 0.0 {
+        propagate(model, px, &p1, &p2)
+    } else {
+        [f64::INFINITY; 3]
+    };
+    BinaryFit {
+        single: Source {
+            x: s[0],
+            y: s[1],
+            flux: cs[0],
+        },
+        single_background: cs[2],
+        chi2_single: chi2_s,
+        primary: p1,
+        companion: p2,
+        binary_background: cb[2],
+        chi2_binary: chi2_b,
+        n_pixels: px.len(),
+        delta_chi2: (chi2_s - chi2_b).max(0.0),
+        separation_px: (d, errs[0]),
+        position_angle_rad: (pa, errs[1]),
+        delta_mag: (dm, errs[2]),
+    }
+}
+
+/// Δχ² of `draws` singles made from the fitted single model of `fit` and the pixels' own
+/// noise, each fitted exactly as the target was: the null distribution of the statistic for
+/// this image, PSF, trail, brightness and noise (a parametric bootstrap).
+///
+/// Each draw is the single model F·T + b on the target's fit box (the same bad and excluded
+/// pixels) plus Gaussian noise of the pixel variance (`frame.variance` at the model value,
+/// plus the PSF model's (F·σ_T)²). Draws whose fit fails are left out.
+#[allow(clippy::too_many_arguments)]
+pub fn null_delta_chi2<R: rand::Rng>(
+    frame: &Frame,
+    model: &TrailedPsf,
+    fit: &BinaryFit,
+    exclude: &[(f64, f64, f64)],
+    fwhm_px: f64,
+    p: &FitParams,
+    draws: usize,
+    rng: &mut R,
+) -> Vec<f64> {
+    let (ny, nx) = frame.bad.dim();
+    let radius = p.fit_radius_fwhm * fwhm_px + 0.5 * model.trail_px;
+    let r = radius.ceil() as usize + 1;
+    let s = fit.single;
+    let (cx, cy) = (s.x.round().max(0.0) as usize, s.y.round().max(0.0) as usize);
+    let (i0, j0) = (cx.saturating_sub(r), cy.saturating_sub(r));
+    let (i1, j1) = ((cx + r + 1).min(nx), (cy + r + 1).min(ny));
+    if i1 <= i0 || j1 <= j0 {
+        return Vec::new();
+    }
+    let shape = (j1 - j0, i1 - i0);
+    let offset = |i: usize, j: usize| ((i0 + i) as f64 - s.x, (j0 + j) as f64 - s.y);
+    let mean = Array2::from_shape_fn(shape, |(j, i)| {
+        let (dx, dy) = offset(i, j);
+        s.flux * model.value(dx, dy) + fit.single_background
+    });
+    // Fitting a draw adds the PSF term again: it gets the pixel variance alone.
+    let pixel_var = Array2::from_shape_fn(shape, |(j, i)| {
+        frame.variance.at(j0 + j, i0 + i, mean[[j, i]])
+    });
+    let sd = Array2::from_shape_fn(shape, |(j, i)| {
+        let (dx, dy) = offset(i, j);
+        let psf_sig = s.flux * model.sigma_at(dx, dy);
+        (pixel_var[[j, i]] + psf_sig * psf_sig).sqrt()
+    });
+    let box_bad = frame.bad.slice(ndarray::s![j0..j1, i0..i1]);
+    let shifted: Vec<(f64, f64, f64)> = exclude
+        .iter()
+        .map(|&(x, y, r)| (x - i0 as f64, y - j0 as f64, r))
+        .collect();
+    let start = (s.x - i0 as f64, s.y - j0 as f64);
+    let normal = rand_distr::StandardNormal;
+    let mut out = Vec::with_capacity(draws);
+    for _ in 0..draws {
+        let img = ndarray::Zip::from(&mean)
+            .and(&sd)
+            .map_collect(|&m, &sd| m + sd * rand_distr::Distribution::<f64>::sample(&normal, rng));
+        let f = Frame {
+            image: img.view(),
+            variance: PixelVariance::Map(pixel_var.view()),
+            bad: box_bad.view(),
+        };
+        if let Ok(fit) = fit_single_and_binary(&f, model, start, &shifted, fwhm_px, p) {
+            out.push(fit.delta_chi2);
+        }
+    }
+    out
+}
+
+/// 1σ errors of (d, ψ, Δm) from the inverse Fisher matrix of (x₁, y₁, x₂, y₂, F₁, F₂, b).
+fn propagate(model: &TrailedPsf, px: &Pixels, p1: &Source, p2: &Source) -> [f64; 3] {
+    const H: f64 = 1e-3;
+    let mut fisher = [[0.0f64; 7]; 7];
+    for k in 0..px.len() {
+        let (i, j) = (px.x[k], px.y[k]);
+        let grad = |s: &Source| {
+            let gx =
+                (model.value(i - s.x - H, j - s.y) - model.value(i - s.x + H, j - s.y)) / (2.0 * H);
+            let gy =
+                (model.value(i - s.x, j - s.y - H) - model.value(i - s.x, j - s.y + H)) / (2.0 * H);
+            (s.flux * gx, s.flux * gy, model.value(i - s.x, j - s.y))
+        };
+        let (a1, b1, t1) = grad(p1);
+        let (a2, b2, t2) = grad(p2);
+        let row = [a1, b1, a2, b2, t1, t2, 1.0];
+        for r in 0..7 {
+            for c in 0..7 {
+                fisher[r][c] += px.w[k] * row[r] * row[c];
+            }
+        }
+    }
+    let Some(cov) = invert7(fisher) else {
+        return [f64::INFINITY; 3];
+    };
+    let (dx, dy) = (p2.x - p1.x, p2.y - p1.y);
+    let d2 = dx * dx + dy * dy;
+    let d = d2.sqrt();
+    let ln10 = std::f64::consts::LN_10;
+    let g_d = [-dx / d, -dy / d, dx / d, dy / d, 0.0, 0.0, 0.0];
+    let g_pa = [dy / d2, -dx / d2, -dy / d2, dx / d2, 0.0, 0.0, 0.0];
+    let g_m = [
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        2.5 / (ln10 * p1.flux),
+        -2.5 / (ln10 * p2.flux),
+        0.0,
+    ];
+    let quad = |g: &[f64; 7]| {
+        let mut s = 0.0;
+        for r in 0..7 {
+            for c in 0..7 {
+                s += g[r] * cov[r][c] * g[c];
+            }
+        }
+        s.max(0.0).sqrt()
+    };
+    [quad(&g_d), quad(&g_pa), quad(&g_m)]
+}
+
+/// Inverse of a symmetric positive-definite 7×7 matrix by Gauss–Jordan elimination with
+/// partial pivoting; `None` when (numerically) singular.
+fn invert7(a: [[f64; 7]; 7]) -> Option<[[f64; 7]; 7]> {
+    const N: usize = 7;
+    let mut m = a;
+    let mut inv = [[0.0f64; N]; N];
+    for (k, row) in inv.iter_mut().enumerate() {
+        row[k] = 1.0;
+    }
+    let scale = (0..N).map(|k| a[k][k].abs()).fold(0.0, f64::max);
+    for col in 0..N {
+        let piv = (col..N).max_by(|&r, &s| m[r][col].abs().total_cmp(&m[s][col].abs()))?;
+        if !(m[piv][col].abs() > 1e-14 * scale) {
+            return None;
+        }
+        m.swap(col, piv);
+        inv.swap(col, piv);
+        let p = m[col][col];
+        for c in 0..N {
+            m[col][c] /= p;
+            inv[col][c] /= p;
+        }
+        for r in 0..N {
+            if r != col {
+                let f = m[r][col];
+                if f != 0.0 {
+                    for c in 0..N {
+                        m[r][c] -= f * m[col][c];
+                        inv[r][c] -= f * inv[col][c];
+                    }
+                }
+            }
+        }
+    }
+    Some(inv)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn invert7_inverts() {
+        let mut a = [[0.0; 7]; 7];
+        for r in 0..7 {
+            for c in 0..7 {
+                a[r][c] = 1.0 / (1.0 + r as f64 + c as f64) + if r == c { 1.0 } else { 0.0 };
+            }
+        }
+        let inv = invert7(a).unwrap();
+        for r in 0..7 {
+            for c in 0..7 {
+                let s: f64 = (0..7).map(|k| a[r][k] * inv[k][c]).sum();
+                assert!((s - if r == c { 1.0 } else { 0.0 }).abs() < 1e-10);
+            }
+        }
+    }
+}

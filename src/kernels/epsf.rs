@@ -1,0 +1,570 @@
+//! An empirical, pixel-integrated PSF ("effective PSF") built from an image's own field stars
+//! (Anderson & King 2000, PASP 112, 1360; as photutils' `EPSFBuilder` and PSFEx's pixel basis,
+//! Bertin 2011, ASP Conf. 442, 435), for technique (iii).
+//!
+//! **Model.** ψ(Δx, Δy) is the fraction of a point source's flux that falls in a pixel whose
+//! centre lies at offset (Δx, Δy) px from the source; a source of flux F at (x₀, y₀) is
+//! predicted as F·ψ(i − x₀, j − y₀) in pixel (column i, row j). Because ψ is sampled at pixel
+//! centres it already holds the pixel response: no further integration over the pixel. ψ is
+//! tabulated on a grid of step 1/`oversampling` px covering |Δx|, |Δy| ≤ `radius_fwhm` × FWHM,
+//! evaluated between nodes by the cubic B-spline of [`super::spline`], zero outside, and
+//! normalised so that the sum over a pixel grid is 1 (Σ nodes / os² = 1).
+//!
+//! **Building it.** Start from a circular Gaussian of the measured seeing. Then iterate:
+//! (1) fit each star's flux and position to the current ψ by weighted least squares (three
+//! Gauss–Newton steps, weights 1/variance); (2) remove the stars' mean position shift, so the
+//! model stays centred where the windowed centroids put the stars (the gauge of the model);
+//! (3) reject stars whose reduced χ² is an outlier (median + `star_clip` × 1.4826 MAD — blends,
+//! galaxies, cosmic rays) and single samples beyond `pixel_clip` σ; (4) add to each node the
+//! weighted mean of the normalised residuals (pixel/F − ψ) that fall nearest it, smoothed by a
+//! normalised [1 2 1]-type convolution over neighbouring nodes (the fixed point still has zero
+//! mean residual per node: the kernel's transfer function is positive below Nyquist);
+//! (5) renormalise. Nodes no star sampled are filled by the smoothing.
+//!
+//! **Uncertainty.** Per node, the standard error of the smoothed correction: with S = Σ w·r
+//! and W = Σ w over a node's samples (w = F²/V, the weight of a normalised residual r),
+//! σ_ψ² = Σ_K t²·Σw²r² / (Σ_K t·W)² for the kernel taps t — the scatter of the samples
+//! themselves, pooled exactly as the model was. A model pixel then has variance F²σ_ψ².
+//!
+//! Fails (typed [`KernelError`]) with fewer than `min_stars` usable stars or bad parameters.
+//! Variation of the PSF across the field is not modelled: callers give the stars nearest the
+//! target, which share its PSF.
+
+use ndarray::{Array2, ArrayView2, ArrayViewMut2};
+
+use super::KernelError;
+use super::noise::PixelVariance;
+use super::spline::{interpolate, prefilter};
+
+/// Spline padding of the node grid (zeros), so evaluation at the edge sees zeros.
+const PAD: usize = 3;
+
+pub use crate::core::config::EpsfParams;
+
+/// A star as the builder used it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EpsfStar {
+    /// Fitted centre, px.
+    pub x: f64,
+    /// Fitted centre, px.
+    pub y: f64,
+    /// Fitted flux (within the model's extent), DN.
+    pub flux: f64,
+    /// Reduced χ² of the star against the final model.
+    pub chi2_red: f64,
+    /// Whether the star entered the final model.
+    pub kept: bool,
+}
+
+/// An empirical PSF on an oversampled grid, with its per-node uncertainty.
+#[derive(Debug, Clone)]
+pub struct Epsf {
+    /// Nodes per pixel.
+    pub oversampling: usize,
+    /// Half-size, px.
+    pub radius_px: usize,
+    /// Node values ψ, (2·radius·os + 1)², centre node at the source.
+    pub values: Array2<f64>,
+    /// Node uncertainties σ_ψ, same grid.
+    pub sigma: Array2<f64>,
+    /// The stars, in input order.
+    pub stars: Vec<EpsfStar>,
+    /// Spline coefficients of the padded value grid.
+    coef: Array2<f64>,
+}
+
+impl Epsf {
+    /// Wraps a node grid (odd side, centre node at the source), normalised to unit sum per
+    /// pixel grid. Used by the builder, and to make a model from a known PSF in tests.
+    pub fn from_nodes(values: Array2<f64>, sigma: Array2<f64>, oversampling: usize) -> Epsf {
+        let n = values.nrows();
+        let radius_px = (n - 1) / (2 * oversampling);
+        let mut e = Epsf {
+            oversampling,
+            radius_px,
+            values,
+            sigma,
+            stars: Vec::new(),
+            coef: Array2::zeros((1, 1)),
+        };
+        e.normalise();
+        e
+    }
+
+    fn centre(&self) -> f64 {
+        (self.radius_px * self.oversampling) as f64
+    }
+
+    fn normalise(&mut self) {
+        let os2 = (self.oversampling * self.oversampling) as f64;
+        let s = self.values.sum() / os2;
+        if s > 0.0 && s.is_finite() {
+            self.values.mapv_inplace(|v| v / s);
+            self.sigma.mapv_inplace(|v| v / s);
+        }
+        let n = self.values.nrows();
+        let mut padded = Array2::zeros((n + 2 * PAD, n + 2 * PAD));
+        padded
+            .slice_mut(ndarray::s![PAD..PAD + n, PAD..PAD + n])
+            .assign(&self.values);
+        self.coef = prefilter(padded.view());
+    }
+
+    /// Node coordinates (column, row) of offset (dx, dy), or `None` outside the grid.
+    fn node(&self, dx: f64, dy: f64) -> Option<(f64, f64)> {
+        let os = self.oversampling as f64;
+        let c = self.centre();
+        let (u, v) = (dx * os + c, dy * os + c);
+        let last = (self.values.nrows() - 1) as f64;
+        (u >= 0.0 && v >= 0.0 && u <= last && v <= last).then_some((u, v))
+    }
+
+    /// ψ at offset (dx, dy) px of a pixel centre from the source; 0 outside the model.
+    #[inline]
+    pub fn value(&self, dx: f64, dy: f64) -> f64 {
+        match self.node(dx, dy) {
+            Some((u, v)) => interpolate(&self.coef.view(), u + PAD as f64, v + PAD as f64),
+            None => 0.0,
+        }
+    }
+
+    /// σ_ψ at offset (dx, dy) (nearest node); 0 outside the model.
+    pub fn sigma_at(&self, dx: f64, dy: f64) -> f64 {
+        match self.node(dx, dy) {
+            Some((u, v)) => self.sigma[[v.round() as usize, u.round() as usize]],
+            None => 0.0,
+        }
+    }
+
+    /// Adds F·ψ of a source at (x0, y0) to every pixel of `out` (pixel (0, 0) of `out` is
+    /// image pixel (`origin.0`, `origin.1`)).
+    pub fn add_to(
+        &self,
+        out: &mut ArrayViewMut2<f64>,
+        origin: (usize, usize),
+        x0: f64,
+        y0: f64,
+        flux: f64,
+    ) {
+        for ((j, i), v) in out.indexed_iter_mut() {
+            let dx = (origin.0 + i) as f64 - x0;
+            let dy = (origin.1 + j) as f64 - y0;
+            *v += flux * self.value(dx, dy);
+        }
+    }
+
+    /// Number of stars in the final model.
+    pub fn n_kept(&self) -> usize {
+        self.stars.iter().filter(|s| s.kept).count()
+    }
+}
+
+/// One star's pixels: (column, row, value, variance), good pixels within the model's extent.
+struct Samples {
+    px: Vec<(usize, usize, f64, f64)>,
+}
+
+fn samples(
+    image: &ArrayView2<f64>,
+    variance: &PixelVariance,
+    bad: &ArrayView2<bool>,
+    x: f64,
+    y: f64,
+    r: usize,
+) -> Option<Samples> {
+    let (ny, nx) = image.dim();
+    let (cx, cy) = (x.round() as isize, y.round() as isize);
+    let r = r as isize;
+    if cx - r < 0 || cy - r < 0 || cx + r >= nx as isize || cy + r >= ny as isize {
+        return None;
+    }
+    let mut px = Vec::with_capacity(((2 * r + 1) * (2 * r + 1)) as usize);
+    for j in (cy - r) as usize..=(cy + r) as usize {
+        for i in (cx - r) as usize..=(cx + r) as usize {
+            let v = image[[j, i]];
+            let var = variance.at(j, i, v);
+            if !bad[[j, i]] && v.is_finite() && var > 0.0 && var.is_finite() {
+                px.push((i, j, v, var));
+            }
+        }
+    }
+    (px.len() > 9).then_some(Samples { px })
+}
+
+/// Weighted least-squares fit of (F, x, y) of one star to ψ: three Gauss–Newton steps from
+/// (x, y) with the flux solved linearly first. Returns (F, x, y, reduced χ²).
+fn fit_star(psf: &Epsf, s: &Samples, x: f64, y: f64) -> (f64, f64, f64, f64) {
+    let (mut x, mut y) = (x, y);
+    let mut flux = linear_flux(psf, s, x, y);
+    let h = 1e-3;
+    for _ in 0..3 {
+        // Normal equations for (dF, dx, dy).
+        let mut a = [[0.0f64; 3]; 3];
+        let mut b = [0.0f64; 3];
+        for &(i, j, v, var) in &s.px {
+            let (dx, dy) = (i as f64 - x, j as f64 - y);
+            let p = psf.value(dx, dy);
+            let gx = -(psf.value(dx + h, dy) - psf.value(dx - h, dy)) / (2.0 * h) * flux;
+            let gy = -(psf.value(dx, dy + h) - psf.value(dx, dy - h)) / (2.0 * h) * flux;
+            let jrow = [p, -gx, -gy];
+            let r = v - flux * p;
+            let w = 1.0 / var;
+            for k in 0..3 {
+                b[k] += w * jrow[k] * r;
+                for l in 0..3 {
+                    a[k][l] += w * jrow[k] * jrow[l];
+                }
+            }
+        }
+        let Some(d) = solve3(a, b) else { break };
+        flux += d[0];
+        x -= d[1].clamp(-1.0, 1.0);
+        y -= d[2].clamp(-1.0, 1.0);
+    }
+    let chi2: f64 =
+        s.px.iter()
+            .map(|&(i, j, v, var)| {
+                let r = v - flux * psf.value(i as f64 - x, j as f64 - y);
+                r * r / var
+            })
+            .sum();
+    (
+        flux,
+        x,
+        y,
+        chi2 / (s.px.len().saturating_sub(3)).max(1) as f64,
+    )
+}
+
+/// The weighted least-squares flux of ψ at (x, y).
+fn linear_flux(psf: &Epsf, s: &Samples, x: f64, y: f64) -> f64 {
+    let (mut num, mut den) = (0.0, 0.0);
+    for &(i, j, v, var) in &s.px {
+        let p = psf.value(i as f64 - x, j as f64 - y);
+        num += p * v / var;
+        den += p * p / var;
+    }
+    if den > 0.0 { num / den } else { 0.0 }
+}
+
+/// Solves the 3×3 system `a·x = b` (Cramer's rule); `None` when singular.
+pub(crate) fn solve3(a: [[f64; 3]; 3], b: [f64; 3]) -> Option<[f64; 3]> {
+    let det = |m: &[[f64; 3]; 3]| {
+        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+            - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
+    };
+    let d = det(&a);
+    if !(d.abs() > 1e-300) || !d.is_finite() {
+        return None;
+    }
+    let mut x = [0.0; 3];
+    for (k, xk) in x.iter_mut().enumerate() {
+        let mut m = a;
+        for r in 0..3 {
+            m[r][k] = b[r];
+        }
+        *xk = det(&m) / d;
+    }
+    Some(x)
+}
+
+/// A circular Gaussian of FWHM `fwhm_px` sampled at the nodes (the starting model).
+fn gaussian_nodes(fwhm_px: f64, radius_px: usize, os: usize) -> Array2<f64> {
+    let n = 2 * radius_px * os + 1;
+    let c = (radius_px * os) as f64;
+    let s2 = (fwhm_px / (8.0 * std::f64::consts::LN_2).sqrt()).powi(2);
+    Array2::from_shape_fn((n, n), |(j, i)| {
+        let (dx, dy) = ((i as f64 - c) / os as f64, (j as f64 - c) / os as f64);
+        (-(dx * dx + dy * dy) / (2.0 * s2)).exp()
+    })
+}
+
+/// The separable smoothing kernel [1 2 … os+1 … 2 1] (half-width `os` nodes = 1 px).
+fn taps(os: usize) -> Vec<f64> {
+    let half = os as isize;
+    (-half..=half)
+        .map(|k| (half + 1 - k.abs()) as f64)
+        .collect()
+}
+
+/// `a` convolved separably with `taps` (zero outside the grid).
+fn convolve(a: &Array2<f64>, taps: &[f64]) -> Array2<f64> {
+    let half = (taps.len() / 2) as isize;
+    let (ny, nx) = a.dim();
+    let pass = |src: &Array2<f64>, along_x: bool| {
+        Array2::from_shape_fn((ny, nx), |(j, i)| {
+            let mut acc = 0.0;
+            for (k, t) in taps.iter().enumerate() {
+                let o = k as isize - half;
+                let (jj, ii) = if along_x {
+                    (j as isize, i as isize + o)
+                } else {
+                    (j as isize + o, i as isize)
+                };
+                if jj >= 0 && ii >= 0 && (jj as usize) < ny && (ii as usize) < nx {
+                    acc += t * src[[jj as usize, ii as usize]];
+                }
+            }
+            acc
+        })
+    };
+    pass(&pass(a, true), false)
+}
+
+/// Normalised convolution: Σ_K sum / Σ_K w per node (0 where no weight is near).
+fn smooth_ratio(sum: &Array2<f64>, w: &Array2<f64>, os: usize) -> Array2<f64> {
+    let t = taps(os);
+    let (s, ww) = (convolve(sum, &t), convolve(w, &t));
+    ndarray::Zip::from(&s)
+        .and(&ww)
+        .map_collect(|&a, &b| if b > 0.0 { a / b } else { 0.0 })
+}
+
+/// Builds the ePSF of the stars at `centres` (windowed centroids, px) on the
+/// background-subtracted `image` with per-pixel `variance` (DN²) and `bad` pixels.
+pub fn build_epsf(
+    image: ArrayView2<f64>,
+    variance: &PixelVariance,
+    bad: ArrayView2<bool>,
+    centres: &[(f64, f64)],
+    fwhm_px: f64,
+    p: &EpsfParams,
+) -> Result<Epsf, KernelError> {
+    check_params(image.dim(), variance, bad.dim(), fwhm_px, p)?;
+    let (os, r) = (p.oversampling, radius_px(fwhm_px, p));
+    let stamps: Vec<Option<Samples>> = centres
+        .iter()
+        .map(|&(x, y)| samples(&image, variance, &bad, x, y, r))
+        .collect();
+    let usable = stamps.iter().filter(|s| s.is_some()).count();
+    if usable < p.min_stars {
+        return Err(KernelError::TooFewStars {
+            need: p.min_stars,
+            got: usable,
+        });
+    }
+    let n = 2 * r * os + 1;
+    let mut psf = Epsf::from_nodes(gaussian_nodes(fwhm_px, r, os), Array2::zeros((n, n)), os);
+    let mut stars: Vec<EpsfStar> = centres
+        .iter()
+        .zip(&stamps)
+        .map(|(&(x, y), s)| EpsfStar {
+            x,
+            y,
+            flux: s.as_ref().map_or(0.0, |s| linear_flux(&psf, s, x, y)),
+            chi2_red: f64::NAN,
+            kept: s.is_some(),
+        })
+        .collect();
+    for it in 0..p.iterations {
+        refit_stars(&psf, &stamps, &mut stars, centres);
+        reject_stars(&mut stars, p.star_clip);
+        let last = it + 1 == p.iterations;
+        let (delta, sigma) = node_update(&psf, &stamps, &stars, p.pixel_clip);
+        let mut values = &psf.values + &delta;
+        values.mapv_inplace(|v| if v.is_finite() { v } else { 0.0 });
+        psf = Epsf::from_nodes(values, if last { sigma } else { psf.sigma.clone() }, os);
+    }
+    refit_stars(&psf, &stamps, &mut stars, centres);
+    let kept = stars.iter().filter(|s| s.kept).count();
+    if kept < p.min_stars {
+        return Err(KernelError::TooFewStars {
+            need: p.min_stars,
+            got: kept,
+        });
+    }
+    psf.stars = stars;
+    Ok(psf)
+}
+
+/// The model's half-size, px: `radius_fwhm` × FWHM rounded up, within 4 … 64.
+pub fn radius_px(fwhm_px: f64, p: &EpsfParams) -> usize {
+    ((p.radius_fwhm * fwhm_px).ceil() as usize).clamp(4, 64)
+}
+
+fn check_params(
+    dim: (usize, usize),
+    variance: &PixelVariance,
+    bad_dim: (usize, usize),
+    fwhm_px: f64,
+    p: &EpsfParams,
+) -> Result<(), KernelError> {
+    let var_dim = match variance {
+        PixelVariance::Map(m) => m.dim(),
+        PixelVariance::Model { .. } => dim,
+    };
+    for (what, got) in [("variance", var_dim), ("bad-pixel map", bad_dim)] {
+        if got != dim {
+            return Err(KernelError::ShapeMismatch {
+                what,
+                expected: dim,
+                got,
+            });
+        }
+    }
+    let invalid = |name, value: f64, reason| KernelError::InvalidParameter {
+        name,
+        value,
+        reason,
+    };
+    if !(fwhm_px > 0.0 && fwhm_px.is_finite()) {
+        return Err(invalid("fwhm_px", fwhm_px, "must be a finite number > 0"));
+    }
+    if p.oversampling == 0 || p.oversampling > 8 {
+        return Err(invalid(
+            "oversampling",
+            p.oversampling as f64,
+            "must be 1 … 8",
+        ));
+    }
+    if !(p.radius_fwhm > 0.0 && p.radius_fwhm.is_finite()) {
+        return Err(invalid(
+            "radius_fwhm",
+            p.radius_fwhm,
+            "must be a finite number > 0",
+        ));
+    }
+    Ok(())
+}
+
+/// Fits every usable star to `psf`, then removes the stars' mean shift from their windowed
+/// centroids (the model's gauge).
+fn refit_stars(
+    psf: &Epsf,
+    stamps: &[Option<Samples>],
+    stars: &mut [EpsfStar],
+    centres: &[(f64, f64)],
+) {
+    for ((st, s), &(x0, y0)) in stars.iter_mut().zip(stamps).zip(centres) {
+        if let Some(s) = s {
+            let (f, x, y, c) = fit_star(psf, s, st.x, st.y);
+            let moved = (x - x0).hypot(y - y0);
+            if f > 0.0 && moved < 2.0 && c.is_finite() {
+                *st = EpsfStar {
+                    x,
+                    y,
+                    flux: f,
+                    chi2_red: c,
+                    kept: st.kept,
+                };
+            } else {
+                st.kept = false;
+            }
+        }
+    }
+    let kept: Vec<usize> = (0..stars.len()).filter(|&k| stars[k].kept).collect();
+    if kept.is_empty() {
+        return;
+    }
+    let (mut sx, mut sy) = (0.0, 0.0);
+    for &k in &kept {
+        sx += stars[k].x - centres[k].0;
+        sy += stars[k].y - centres[k].1;
+    }
+    let (mx, my) = (sx / kept.len() as f64, sy / kept.len() as f64);
+    for st in stars.iter_mut() {
+        st.x -= mx;
+        st.y -= my;
+    }
+}
+
+/// Marks as not kept the stars whose reduced χ² lies above median + `clip` × 1.4826 MAD.
+fn reject_stars(stars: &mut [EpsfStar], clip: f64) {
+    let mut c: Vec<f64> = stars
+        .iter()
+        .filter(|s| s.kept)
+        .map(|s| s.chi2_red)
+        .collect();
+    if c.len() < 3 {
+        return;
+    }
+    let med = super::stats::median_finite(&mut c);
+    let mut dev: Vec<f64> = c.iter().map(|v| (v - med).abs()).collect();
+    let mad = super::stats::median_finite(&mut dev);
+    let limit = med + clip * 1.4826 * mad.max(0.05 * med);
+    for s in stars.iter_mut() {
+        if s.kept && s.chi2_red > limit {
+            s.kept = false;
+        }
+    }
+}
+
+/// The smoothed weighted mean residual per node (the correction), and the per-node standard
+/// error of the mean, both in units of ψ.
+fn node_update(
+    psf: &Epsf,
+    stamps: &[Option<Samples>],
+    stars: &[EpsfStar],
+    pixel_clip: f64,
+) -> (Array2<f64>, Array2<f64>) {
+    let n = psf.values.nrows();
+    let os = psf.oversampling as f64;
+    let c = psf.centre();
+    let (mut sum, mut w, mut sum2) = (
+        Array2::<f64>::zeros((n, n)),
+        Array2::<f64>::zeros((n, n)),
+        Array2::<f64>::zeros((n, n)),
+    );
+    for (st, s) in stars.iter().zip(stamps) {
+        let (Some(s), true) = (s, st.kept) else {
+            continue;
+        };
+        for &(i, j, v, var) in &s.px {
+            let (dx, dy) = (i as f64 - st.x, j as f64 - st.y);
+            let (u, q) = ((dx * os + c).round(), (dy * os + c).round());
+            if u < 0.0 || q < 0.0 || u >= n as f64 || q >= n as f64 {
+                continue;
+            }
+            let r = v / st.flux - psf.value(dx, dy);
+            let wt = st.flux * st.flux / var;
+            if r * r * wt > pixel_clip * pixel_clip {
+                continue;
+            }
+            let at = [q as usize, u as usize];
+            sum[at] += wt * r;
+            w[at] += wt;
+            sum2[at] += wt * wt * r * r;
+        }
+    }
+    let delta = smooth_ratio(&sum, &w, psf.oversampling);
+    // The smoothed correction is Σ_K t·S / Σ_K t·W with S = Σ w·r per node; its variance,
+    // with Var(S) estimated by the samples' own Σ w²r², is Σ_K t²·Σw²r² / (Σ_K t·W)².
+    let t = taps(psf.oversampling);
+    let t2: Vec<f64> = t.iter().map(|v| v * v).collect();
+    let num = convolve(&sum2, &t2);
+    let den = convolve(&w, &t);
+    let sigma = ndarray::Zip::from(&num)
+        .and(&den)
+        .map_collect(|&n, &d| if d > 0.0 { (n / (d * d)).sqrt() } else { 0.0 });
+    (delta, sigma)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn solve3_solves() {
+        let a = [[4.0, 1.0, 0.5], [1.0, 3.0, 0.2], [0.5, 0.2, 2.0]];
+        let x = [1.0, -2.0, 0.5];
+        let b = [0, 1, 2].map(|r| a[r][0] * x[0] + a[r][1] * x[1] + a[r][2] * x[2]);
+        let got = solve3(a, b).unwrap();
+        for k in 0..3 {
+            assert!((got[k] - x[k]).abs() < 1e-12);
+        }
+        assert!(solve3([[0.0; 3]; 3], b).is_none());
+    }
+
+    #[test]
+    fn a_gaussian_model_sums_to_one_over_pixels_at_any_phase() {
+        let e = Epsf::from_nodes(gaussian_nodes(4.0, 10, 2), Array2::zeros((41, 41)), 2);
+        for &(x0, y0) in &[(0.0, 0.0), (0.3, -0.2), (0.5, 0.5)] {
+            let s: f64 = (-10..=10)
+                .flat_map(|j| (-10..=10).map(move |i| (i, j)))
+                .map(|(i, j)| e.value(i as f64 - x0, j as f64 - y0))
+                .sum();
+            assert!((s - 1.0).abs() < 2e-3, "phase ({x0}, {y0}): {s}");
+        }
+    }
+}

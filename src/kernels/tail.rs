@@ -1,0 +1,161 @@
+//! Tail probabilities for technique (iii): the per-image null distribution of Δχ² as a scaled
+//! χ², and Fisher's combination of independent p-values.
+//!
+//! **Scaled χ².** The maximum over companion positions of the Δχ² of a source that is not
+//! there is not χ²-distributed with a fixed number of degrees of freedom (the companion's
+//! position exists only under the alternative; Davies 1977, Biometrika 64, 247), but a scaled
+//! χ², Δχ² ≈ a·χ²_k, matched to the mean μ and variance v of simulated null draws
+//! (a = v / 2μ, k = 2μ² / v; Satterthwaite 1946) describes it well and extends it beyond the
+//! last draw. `p_single` = Q(k/2, Δχ²/2a), with Q the regularised upper incomplete gamma
+//! function; its precision is the jackknife standard error over the draws. The rank-based
+//! p = (1 + #{draws ≥ Δχ²}) / (n + 1) is reported beside it.
+//!
+//! **Fisher's method** (Fisher 1932): for n independent p-values, X = −2 Σ ln pᵢ is χ²_{2n}
+//! under the null, so the combined p = Q(n, −Σ ln pᵢ).
+
+/// Smallest p-value kept (ln 0 would be −∞).
+const P_FLOOR: f64 = 1e-300;
+
+/// Q(a, x), the regularised upper incomplete gamma function; NaN outside a > 0, x ≥ 0.
+pub fn gamma_q(a: f64, x: f64) -> f64 {
+    if !(a > 0.0 && a.is_finite()) || !(x >= 0.0) {
+        return f64::NAN;
+    }
+    if x.is_infinite() {
+        return 0.0;
+    }
+    puruspe::gammq(a, x)
+}
+
+/// The null distribution of an image's Δχ² and the target's false-alarm probability.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NullFit {
+    /// Draws used.
+    pub n_draws: usize,
+    /// Mean of the draws.
+    pub mean: f64,
+    /// Scale a of a·χ²_k.
+    pub scale: f64,
+    /// Degrees of freedom k of a·χ²_k.
+    pub dof: f64,
+    /// Q(k/2, Δχ²/2a): the probability that a single gives a Δχ² at least this large.
+    pub p_single: f64,
+    /// Jackknife standard error of `p_single` over the draws.
+    pub p_single_err: f64,
+    /// (1 + #{draws ≥ Δχ²}) / (n + 1).
+    pub p_empirical: f64,
+}
+
+fn moments(d: &[f64]) -> Option<(f64, f64, f64)> {
+    let n = d.len() as f64;
+    let mean = d.iter().sum::<f64>() / n;
+    let var = d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0);
+    if !(mean > 0.0 && var > 0.0) {
+        return None;
+    }
+    let scale = var / (2.0 * mean);
+    Some((mean, scale, mean / scale))
+}
+
+/// Fits a·χ²_k to the null `draws` (at least 5 finite, positive spread) and evaluates the
+/// tail at `observed`; `None` when the draws cannot define it.
+pub fn scaled_chi2_fit(draws: &[f64], observed: f64) -> Option<NullFit> {
+    let d: Vec<f64> = draws.iter().copied().filter(|x| x.is_finite()).collect();
+    if d.len() < 5 || !observed.is_finite() {
+        return None;
+    }
+    let (mean, scale, dof) = moments(&d)?;
+    let tail = |scale: f64, dof: f64| gamma_q(dof / 2.0, observed.max(0.0) / (2.0 * scale));
+    let p = tail(scale, dof);
+    let n = d.len();
+    let jack: Vec<f64> = (0..n)
+        .filter_map(|k| {
+            let rest: Vec<f64> = d
+                .iter()
+                .enumerate()
+                .filter(|&(i, _)| i != k)
+                .map(|(_, &x)| x)
+                .collect();
+            moments(&rest).map(|(_, a, k)| tail(a, k))
+        })
+        .collect();
+    let jm = jack.iter().sum::<f64>() / jack.len().max(1) as f64;
+    let jvar = jack.iter().map(|x| (x - jm).powi(2)).sum::<f64>() * (n as f64 - 1.0) / n as f64;
+    let above = d.iter().filter(|&&x| x >= observed).count();
+    Some(NullFit {
+        n_draws: n,
+        mean,
+        scale,
+        dof,
+        p_single: p,
+        p_single_err: jvar.sqrt(),
+        p_empirical: (1 + above) as f64 / (n + 1) as f64,
+    })
+}
+
+/// Fisher's combined p-value of independent p-values (NaN for none).
+pub fn fisher_combined_p(ps: &[f64]) -> f64 {
+    if ps.is_empty() {
+        return f64::NAN;
+    }
+    let s: f64 = ps.iter().map(|p| -(p.clamp(P_FLOOR, 1.0)).ln()).sum();
+    gamma_q(ps.len() as f64, s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gamma_q_matches_closed_forms() {
+        // Q(1, x) = e^{-x}; Q(1/2, x) = erfc(√x); relative accuracy as puruspe's series and
+        // continued fraction give it (≈ 1e-10 and better).
+        for &x in &[0.0, 0.3, 1.0, 4.0, 20.0] {
+            let (a, b) = (gamma_q(1.0, x), (-x).exp());
+            assert!((a - b).abs() <= 1e-9 * b, "Q(1, {x}) = {a} vs {b}");
+            let (a, b) = (gamma_q(0.5, x), libm::erfc(x.sqrt()));
+            assert!((a - b).abs() <= 1e-9 * b, "Q(1/2, {x}) = {a} vs {b}");
+        }
+        assert!(gamma_q(-1.0, 1.0).is_nan());
+    }
+
+    #[test]
+    fn fisher_of_one_p_is_that_p_and_of_many_nulls_is_not_small() {
+        assert!((fisher_combined_p(&[0.03]) - 0.03).abs() < 1e-12);
+        // Two p of 0.05: X = −2(2 ln 0.05) = 11.98 on 4 dof → 0.0175.
+        assert!((fisher_combined_p(&[0.05, 0.05]) - 0.017_479).abs() < 1e-5);
+        assert!(fisher_combined_p(&[0.5; 8]) > 0.3);
+    }
+
+    #[test]
+    fn scaled_chi2_recovers_a_scaled_chi2() {
+        // Draws of 2·χ²_3 by the inverse CDF on a regular grid of probabilities.
+        let draws: Vec<f64> = (1..400)
+            .map(|i| {
+                let u = i as f64 / 400.0;
+                // Bisection on Q(1.5, x/4) = 1 − u.
+                let (mut lo, mut hi) = (0.0, 200.0);
+                for _ in 0..80 {
+                    let mid = 0.5 * (lo + hi);
+                    if gamma_q(1.5, mid / 4.0) > 1.0 - u {
+                        lo = mid
+                    } else {
+                        hi = mid
+                    }
+                }
+                0.5 * (lo + hi)
+            })
+            .collect();
+        let f = scaled_chi2_fit(&draws, 20.0).unwrap();
+        assert!(
+            (f.scale - 2.0).abs() < 0.1 && (f.dof - 3.0).abs() < 0.2,
+            "{f:?}"
+        );
+        let want = gamma_q(1.5, 5.0);
+        assert!(
+            (f.p_single - want).abs() < 0.2 * want,
+            "{} vs {want}",
+            f.p_single
+        );
+    }
+}

@@ -1,0 +1,163 @@
+//! Stage *technique (iii)*: the image's empirical PSF from its field stars, the target fitted
+//! as one and as two trailed sources, and the per-image null distribution of the statistic.
+
+use super::{BadPixels, FieldStars, Loaded, Motion, Sky};
+use crate::core::Config;
+use crate::kernels::binary_fit::{
+    BinaryFit, Frame, TrailedPsf, fit_single_and_binary, null_delta_chi2,
+};
+use crate::kernels::epsf::{Epsf, build_epsf};
+use crate::kernels::noise::{PixelVariance, item_rng};
+use crate::kernels::stats::median_finite;
+use crate::kernels::tail::{NullFit, scaled_chi2_fit};
+
+/// Seed of the calibration draws; image `row` draws from stream `row`, so the null
+/// distribution of an image does not depend on threads, shards or chunks.
+const CALIBRATION_SEED: u64 = 0x0b1a_5717_0003;
+
+/// The empirical PSF's summary.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PsfSummary {
+    /// Stars in the final model.
+    pub n_stars: usize,
+    /// Median reduced χ² of those stars against it (≈ 1 for a good model).
+    pub star_chi2_median: f64,
+}
+
+/// Technique (iii) of one image: whatever could be computed, and the first failure as a flag.
+#[derive(Debug, Clone, Default)]
+pub struct BinaryStage {
+    /// The PSF model, when one could be built.
+    pub psf: Option<PsfSummary>,
+    /// The fits.
+    pub fit: Option<BinaryFit>,
+    /// The null distribution of Δχ² and the target's false-alarm probability.
+    pub null: Option<NullFit>,
+    /// `ok`, a kernel error code, `poor_psf` (the model does not fit its own stars) or
+    /// `poor_fit` (neither model explains the target's pixels).
+    pub flag: &'static str,
+}
+
+/// Stage *technique (iii)*: from the field stars' ePSF, the fits at `start` along `motion`.
+#[allow(clippy::too_many_arguments)]
+pub fn binary_fit(
+    sky: &Sky,
+    bad: &BadPixels,
+    l: &Loaded,
+    stars: &FieldStars,
+    start: (f64, f64),
+    motion: &Motion,
+    row: u64,
+    cfg: &Config,
+) -> BinaryStage {
+    let bc = &cfg.binary_fit;
+    let frame = Frame {
+        image: sky.sub.view(),
+        variance: match &bad.variance {
+            Some(v) => PixelVariance::Map(v.view()),
+            None => PixelVariance::Model {
+                sky_var: sky.rms * sky.rms,
+                gain: l.meta.gain.unwrap_or(cfg.survey.gain_e_per_dn),
+            },
+        },
+        bad: bad.map.view(),
+    };
+    let mut out = BinaryStage {
+        flag: "ok",
+        ..BinaryStage::default()
+    };
+    let centres: Vec<(f64, f64)> = stars
+        .stars
+        .iter()
+        .filter(|s| s.moments.flags.usable())
+        .map(|s| (s.moments.x, s.moments.y))
+        .collect();
+    let epsf = match build_epsf(
+        frame.image,
+        &frame.variance,
+        frame.bad,
+        &centres,
+        stars.fwhm,
+        &bc.epsf,
+    ) {
+        Ok(e) => e,
+        Err(e) => {
+            out.flag = e.code();
+            return out;
+        }
+    };
+    let summary = summarise_psf(&epsf);
+    out.psf = Some(summary);
+    let model = TrailedPsf::new(&epsf, motion.trail_px, motion.angle_rad);
+    let exclude = neighbours(stars, start, sky.rms, motion.trail_px, &bc.fit);
+    let fit = match fit_single_and_binary(&frame, &model, start, &exclude, stars.fwhm, &bc.fit) {
+        Ok(f) => f,
+        Err(e) => {
+            out.flag = e.code();
+            return out;
+        }
+    };
+    if bc.calibration.null_draws > 0 {
+        let mut rng = item_rng(CALIBRATION_SEED, row);
+        let draws = null_delta_chi2(
+            &frame,
+            &model,
+            &fit,
+            &exclude,
+            stars.fwhm,
+            &bc.fit,
+            bc.calibration.null_draws,
+            &mut rng,
+        );
+        out.null = scaled_chi2_fit(&draws, fit.delta_chi2);
+    }
+    if !(summary.star_chi2_median <= bc.max_psf_star_chi2) {
+        out.flag = "poor_psf";
+    } else if !(fit.chi2_binary / fit.n_pixels as f64 <= bc.max_reduced_chi2) {
+        out.flag = "poor_fit";
+    }
+    out.fit = Some(fit);
+    out
+}
+
+/// Detections outside the companion search region whose light reaches the fit box, each as
+/// an exclusion circle (x, y, r): r is where a Gaussian of the seeing with the peak's height
+/// falls to the noise, times 1.5 for the heavier wings of real PSFs.
+fn neighbours(
+    stars: &FieldStars,
+    start: (f64, f64),
+    rms: f64,
+    trail_px: f64,
+    p: &crate::kernels::binary_fit::FitParams,
+) -> Vec<(f64, f64, f64)> {
+    let fwhm = stars.fwhm;
+    let search = p.search_radius_fwhm * fwhm + 0.5 * trail_px;
+    let fit_r = p.fit_radius_fwhm * fwhm + 0.5 * trail_px;
+    stars
+        .peaks
+        .iter()
+        .filter_map(|pk| {
+            let (x, y) = (pk.x as f64, pk.y as f64);
+            let d = (x - start.0).hypot(y - start.1);
+            let r = 0.75 * fwhm * (pk.value / rms).max(2.0).log2().sqrt();
+            (d > search + 1.0 && d < fit_r + r).then_some((x, y, r))
+        })
+        .collect()
+}
+
+fn summarise_psf(e: &Epsf) -> PsfSummary {
+    let mut c: Vec<f64> = e
+        .stars
+        .iter()
+        .filter(|s| s.kept)
+        .map(|s| s.chi2_red)
+        .collect();
+    PsfSummary {
+        n_stars: c.len(),
+        star_chi2_median: if c.is_empty() {
+            f64::NAN
+        } else {
+            median_finite(&mut c)
+        },
+    }
+}

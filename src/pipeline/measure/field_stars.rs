@@ -1,0 +1,205 @@
+//! Stage *field stars* (paper §3.2): bright, linear, isolated point sources near the target,
+//! their half-maximum widths (the image's seeing is their median) and their windowed moments
+//! (the ellipticity filter of paper §6 and the cross-track star model of §5).
+
+use ndarray::{Array2, s};
+
+use super::{BadPixels, Loaded, Placement, Rejection, Sky};
+use crate::core::Config;
+use crate::fits::Wcs;
+use crate::kernels::crosstrack::aperture_side;
+use crate::kernels::detect::{Peak, isolated, local_maxima};
+use crate::kernels::fwhm::star_fwhm;
+use crate::kernels::moments::{Moments, weighted_moments};
+use crate::kernels::stats::median_finite;
+use crate::table::Status;
+
+/// How many of the brightest stars give the first seeing estimate.
+const FIRST_SEEING_STARS: usize = 50;
+
+/// One field star: its peak, its own half-maximum width and its moments.
+#[derive(Debug, Clone)]
+pub struct FieldStar {
+    /// The detection peak (pixel and background-subtracted value).
+    pub peak: Peak,
+    /// Half-maximum FWHM of the star itself, px.
+    pub fwhm_px: f64,
+    /// Distance of the peak from the target's predicted position, px.
+    pub dist_target_px: f64,
+    /// Windowed moments with the image's seeing as the window.
+    pub moments: Moments,
+}
+
+/// The field stars of an image, nearest the target first, and the seeing they give.
+#[derive(Debug, Clone)]
+pub struct FieldStars {
+    /// Qualifying stars, nearest the target first (at most `detection.max_stars`).
+    pub stars: Vec<FieldStar>,
+    /// Seeing FWHM, px: the median half-maximum width of `stars`.
+    pub fwhm: f64,
+    /// Peaks above the detection threshold.
+    pub n_detections: usize,
+    /// Every detection (the target's and its companion's peaks among them).
+    pub peaks: Vec<Peak>,
+}
+
+impl FieldStars {
+    /// Number of qualifying stars.
+    pub fn len(&self) -> usize {
+        self.stars.len()
+    }
+
+    /// Whether no star qualified.
+    pub fn is_empty(&self) -> bool {
+        self.stars.is_empty()
+    }
+
+    /// The measured ellipticities (stars whose moments are usable).
+    pub fn ellipticities(&self) -> Vec<f64> {
+        self.stars
+            .iter()
+            .filter(|s| s.moments.flags.usable())
+            .map(|s| s.moments.shape.e)
+            .collect()
+    }
+}
+
+/// Whether the `(2h+1)²` box around (cx, cy) lies inside the image with no bad pixel.
+fn clean_box(bad: &Array2<bool>, cx: isize, cy: isize, h: isize) -> bool {
+    let (ny, nx) = bad.dim();
+    if cx - h < 0 || cy - h < 0 || cx + h >= nx as isize || cy + h >= ny as isize {
+        return false;
+    }
+    !bad.slice(s![cy - h..=cy + h, cx - h..=cx + h])
+        .iter()
+        .any(|&b| b)
+}
+
+/// Half-side of the cutout a cross-track profile reads (see `kernels::crosstrack`).
+fn cutout_half(fwhm: f64, factor: f64) -> isize {
+    let side = aperture_side(fwhm, factor);
+    (side as f64 * 0.5 * std::f64::consts::SQRT_2).ceil() as isize + 2
+}
+
+/// The median of the widths, or `fallback` when there are none.
+fn median_or(widths: impl Iterator<Item = f64>, fallback: f64) -> f64 {
+    let mut w: Vec<f64> = widths.collect();
+    if w.is_empty() {
+        fallback
+    } else {
+        median_finite(&mut w)
+    }
+}
+
+/// A candidate star before its moments: peak, own FWHM, distance to the target.
+type Candidate = (Peak, f64, f64);
+
+/// Stage *field stars*: detection, the seeing, the qualifying stars and their moments.
+pub fn select(
+    sky: &Sky,
+    bad: &BadPixels,
+    l: &Loaded,
+    wcs: &Wcs,
+    place: &Placement,
+    cfg: &Config,
+) -> Result<FieldStars, Rejection> {
+    let det = &cfg.detection;
+    let peaks = local_maxima(sky.sub.view(), bad.map.view(), det.detect_snr * sky.rms, 2);
+    let nominal = cfg.survey.seeing_fwhm_arcsec / wcs.pixel_scale_arcsec();
+    let (cands, fwhm) = candidates(sky, bad, l, &peaks, place, nominal, cfg);
+    let stars = cands
+        .into_iter()
+        .map(|(peak, fwhm_px, dist_target_px)| {
+            let moments = weighted_moments(
+                sky.sub.view(),
+                Some(bad.map.view()),
+                peak.x as f64,
+                peak.y as f64,
+                fwhm,
+                &cfg.moments,
+            )
+            .map_err(|e| Rejection::new(Status::MeasurementFailed, e.to_string()))?;
+            Ok(FieldStar {
+                peak,
+                fwhm_px,
+                dist_target_px,
+                moments,
+            })
+        })
+        .collect::<Result<Vec<_>, Rejection>>()?;
+    Ok(FieldStars {
+        stars,
+        fwhm,
+        n_detections: peaks.len(),
+        peaks,
+    })
+}
+
+/// Bright, linear, isolated peaks with a measurable width, away from the target, of about
+/// the seeing's width and with a clean cutout, nearest the target first; and the seeing.
+///
+/// The seeing is found in three steps so that neither the target nor blends set it: the
+/// median width of the brightest [`FIRST_SEEING_STARS`] (isolation and target exclusion are
+/// scaled by it), then of the isolated ones, then of those within `fwhm_outlier_factor` of
+/// it that are kept.
+fn candidates(
+    sky: &Sky,
+    bad: &BadPixels,
+    l: &Loaded,
+    peaks: &[Peak],
+    place: &Placement,
+    nominal_fwhm: f64,
+    cfg: &Config,
+) -> (Vec<Candidate>, f64) {
+    let det = &cfg.detection;
+    let linear_limit = cfg
+        .viability
+        .linearity_dn
+        .min(l.meta.saturate_dn.unwrap_or(f64::INFINITY));
+    // Each peak's width is measured once: (index into `peaks`, FWHM).
+    let bright: Vec<(usize, f64)> = peaks
+        .iter()
+        .enumerate()
+        .filter(|(_, p)| {
+            p.value >= det.star_min_snr * sky.rms
+                && p.value + sky.background.level_at(p.x as f64, p.y as f64) < linear_limit
+        })
+        .filter_map(|(i, p)| star_fwhm(sky.sub.view(), p.y, p.x).map(|f| (i, f)))
+        .collect();
+    let mut by_brightness: Vec<(f64, f64)> =
+        bright.iter().map(|&(i, f)| (peaks[i].value, f)).collect();
+    by_brightness.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let fwhm0 = median_or(
+        by_brightness.iter().take(FIRST_SEEING_STARS).map(|x| x.1),
+        nominal_fwhm,
+    );
+    let iso = isolated(
+        peaks,
+        det.isolation_fwhm * fwhm0,
+        det.isolation_peak_fraction,
+    );
+    let excl = det.target_exclusion_fwhm * fwhm0;
+    let mut cands: Vec<Candidate> = bright
+        .iter()
+        .filter(|&&(i, _)| iso[i])
+        .filter_map(|&(i, f)| {
+            let p = peaks[i];
+            let d = (p.x as f64 - place.x).hypot(p.y as f64 - place.y);
+            (d >= excl).then_some((p, f, d))
+        })
+        .collect();
+    let fwhm = median_or(cands.iter().map(|c| c.1), fwhm0);
+    let k = det.fwhm_outlier_factor;
+    let h = cutout_half(fwhm, cfg.crosstrack.aperture_fwhm_factor);
+    cands.retain(|(p, f, _)| {
+        *f <= fwhm * k && *f >= fwhm / k && clean_box(&bad.map, p.x as isize, p.y as isize, h)
+    });
+    cands.sort_by(|a, b| {
+        a.2.total_cmp(&b.2)
+            .then(a.0.y.cmp(&b.0.y))
+            .then(a.0.x.cmp(&b.0.x))
+    });
+    cands.truncate(det.max_stars);
+    let fwhm = median_or(cands.iter().map(|c| c.1), fwhm);
+    (cands, fwhm)
+}

@@ -1,0 +1,206 @@
+//! Stages about the target: where the WCS puts it, how it moves, what its aperture holds,
+//! and the viability (paper §3.2) and contamination (paper §6) rules.
+
+use std::path::Path;
+
+use ndarray::s;
+
+use super::{BadPixels, Loaded, Rejection, Sky};
+use crate::core::Config;
+use crate::core::angle::wrap_half_pi;
+use crate::fits::Wcs;
+use crate::kernels::crosstrack::aperture_side;
+use crate::pipeline::catalog::Source;
+use crate::pipeline::manifest::ManifestRow;
+use crate::table::Status;
+
+/// The target's predicted position, px (0-based, x = column).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Placement {
+    /// Column, px.
+    pub x: f64,
+    /// Row, px.
+    pub y: f64,
+}
+
+/// The target's motion during the exposure, in the image.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Motion {
+    /// Direction of motion, rad in (−π/2, π/2] (an axis: the trail as a line).
+    pub angle_rad: f64,
+    /// Trail length (rate × exposure time), px.
+    pub trail_px: f64,
+}
+
+/// What the target's aperture (side `aperture_fwhm_factor` × seeing) holds.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Aperture {
+    /// Side of the square aperture, px.
+    pub side: usize,
+    /// Masked or undefined pixels inside it.
+    pub n_masked: usize,
+    /// Highest raw pixel inside it, DN (`-inf` when none is finite).
+    pub raw_max: f64,
+    /// Highest background-subtracted pixel within ½ FWHM of the centre, DN.
+    pub peak: f64,
+}
+
+/// Stage *target placement*: the target's RA/Dec through the WCS; off the image is a rejection.
+pub fn place(
+    m: &ManifestRow,
+    wcs: &Wcs,
+    (ny, nx): (usize, usize),
+    path: &Path,
+) -> Result<Placement, Rejection> {
+    let on_image =
+        |&(x, y): &(f64, f64)| x >= -0.5 && y >= -0.5 && x < nx as f64 - 0.5 && y < ny as f64 - 0.5;
+    let (x, y) = wcs
+        .world_to_pixel(m.ra_deg, m.dec_deg)
+        .filter(on_image)
+        .ok_or_else(|| {
+            Rejection::new(
+                Status::TargetOffImage,
+                format!(
+                    "RA {:.6} Dec {:.6} falls outside the {nx}×{ny} image {}",
+                    m.ra_deg,
+                    m.dec_deg,
+                    path.display()
+                ),
+            )
+        })?;
+    Ok(Placement { x, y })
+}
+
+/// Stage *motion*: the ephemeris rates pushed through the WCS Jacobian at the target
+/// (design §3); trail length = rate × exposure time.
+pub fn motion(m: &ManifestRow, wcs: &Wcs, exptime_s: f64) -> Result<Motion, Rejection> {
+    let (vx, vy) = wcs
+        .motion_px_per_hr(
+            m.ra_deg,
+            m.dec_deg,
+            m.dra_cosdec_arcsec_per_hr,
+            m.ddec_arcsec_per_hr,
+        )
+        .ok_or_else(|| Rejection::new(Status::BadWcs, "no WCS Jacobian at the target (pole?)"))?;
+    Ok(Motion {
+        angle_rad: wrap_half_pi(vy.atan2(vx)),
+        trail_px: vx.hypot(vy) * exptime_s / 3600.0,
+    })
+}
+
+/// Stage *target aperture*: the aperture must lie on the image; returns what it holds.
+pub fn aperture(
+    l: &Loaded,
+    sky: &Sky,
+    bad: &BadPixels,
+    place: &Placement,
+    fwhm: f64,
+    cfg: &Config,
+) -> Result<Aperture, Rejection> {
+    let (ny, nx) = l.img.data.dim();
+    let side = aperture_side(fwhm, cfg.crosstrack.aperture_fwhm_factor);
+    let (cx, cy) = (place.x.round() as isize, place.y.round() as isize);
+    let ha = side as isize / 2;
+    if cx - ha < 0 || cy - ha < 0 || cx + ha >= nx as isize || cy + ha >= ny as isize {
+        return Err(Rejection::new(
+            Status::TargetAtEdge,
+            format!(
+                "the {side}-px target aperture at ({:.1}, {:.1}) leaves the image",
+                place.x, place.y
+            ),
+        ));
+    }
+    let win = s![cy - ha..=cy + ha, cx - ha..=cx + ha];
+    let n_masked = bad.map.slice(win).iter().filter(|&&b| b).count();
+    let raw_max = l
+        .img
+        .data
+        .slice(win)
+        .iter()
+        .copied()
+        .fold(f64::NEG_INFINITY, f64::max);
+    let hp = ((fwhm / 2.0).round() as isize).max(1);
+    let peak = sky
+        .sub
+        .slice(s![cy - hp..=cy + hp, cx - hp..=cx + hp])
+        .iter()
+        .copied()
+        .filter(|v| v.is_finite())
+        .fold(f64::NEG_INFINITY, f64::max);
+    Ok(Aperture {
+        side,
+        n_masked,
+        raw_max,
+        peak,
+    })
+}
+
+/// Stage *viability* (paper §3.2): a clean, linear, detected target and enough field stars.
+pub fn check_viability(
+    a: &Aperture,
+    sky: &Sky,
+    n_stars: usize,
+    cfg: &Config,
+) -> Result<(), Rejection> {
+    let side = a.side;
+    if a.n_masked > 0 {
+        return Err(Rejection::new(
+            Status::TargetMasked,
+            format!(
+                "{} masked or undefined pixel(s) in the {side}×{side} target aperture",
+                a.n_masked
+            ),
+        ));
+    }
+    let limit = cfg.viability.linearity_dn;
+    if a.raw_max >= limit {
+        return Err(Rejection::new(
+            Status::TargetNonlinear,
+            format!(
+                "target aperture reaches {:.0} DN, linearity limit {limit:.0} DN",
+                a.raw_max
+            ),
+        ));
+    }
+    let (snr, rms) = (cfg.detection.target_min_snr, sky.rms);
+    if !(a.peak >= snr * rms) {
+        return Err(Rejection::new(
+            Status::TargetNotDetected,
+            format!(
+                "target peak {:.1} DN is below {snr} × the background noise {rms:.2} DN",
+                a.peak
+            ),
+        ));
+    }
+    let need = cfg.viability.min_field_stars;
+    if n_stars < need {
+        return Err(Rejection::new(
+            Status::TooFewStars,
+            format!(
+                "{n_stars} qualifying field star(s) (isolated, unsaturated, unmasked), {need} needed"
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// Stage *contamination* (paper §6): the nearest contaminating catalogue source rejects.
+pub fn check_contamination(
+    hits: &[(&Source, f64)],
+    m: &ManifestRow,
+    cfg: &Config,
+) -> Result<(), Rejection> {
+    let Some((s, sep)) = hits.first() else {
+        return Ok(());
+    };
+    let target_v = m.vmag.map_or(", target V unknown".to_string(), |v| {
+        format!(" vs target V {v:.2}")
+    });
+    Err(Rejection::new(
+        Status::Contaminated,
+        format!(
+            "catalogue source at {sep:.2}″ (mag {:.2}{target_v}) within {}″",
+            s.mag, cfg.contamination.radius_arcsec
+        ),
+    ))
+}

@@ -1,0 +1,291 @@
+//! The `binary_fit` table: technique (iii), one row per image measured to the end (no
+//! field-star ellipticity filter applies), keyed like the other measurement tables. NULL
+//! means "not measured" (the stage that gives the column failed or did not run; `flag` says
+//! which).
+
+use crate::table::columns::{TableDef, col};
+
+/// One row of `binary_fit`.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct BinaryFitRow {
+    /// Manifest row.
+    pub row: i64,
+    /// Image identifier.
+    pub image_id: String,
+    /// Target identifier.
+    pub target_id: String,
+    /// Stars in the empirical PSF.
+    pub n_psf_stars: Option<i32>,
+    /// Median reduced χ² of those stars against the PSF.
+    pub psf_star_chi2: Option<f64>,
+    /// Pixels fitted.
+    pub n_pixels: Option<i32>,
+    /// Single fit: trail midpoint x, px.
+    pub x: Option<f64>,
+    /// Single fit: trail midpoint y, px.
+    pub y: Option<f64>,
+    /// Single fit: flux, DN.
+    pub flux_dn: Option<f64>,
+    /// χ² of the single fit.
+    pub chi2_single: Option<f64>,
+    /// χ² of the binary fit.
+    pub chi2_binary: Option<f64>,
+    /// χ²_single − χ²_binary.
+    pub delta_chi2: Option<f64>,
+    /// Companion flux over primary flux, F₂/F₁ ∈ [0, 1].
+    pub flux_ratio: Option<f64>,
+    /// Separation, px.
+    pub separation_px: Option<f64>,
+    /// Its 1σ error, px.
+    pub separation_err_px: Option<f64>,
+    /// Separation, arcsec.
+    pub separation_arcsec: Option<f64>,
+    /// Companion position angle in the image (from +x towards +y), rad.
+    pub pa_image_rad: Option<f64>,
+    /// Its 1σ error, rad.
+    pub pa_err_rad: Option<f64>,
+    /// Position angle from the trail axis (`images.trail_angle_rad`), rad in (−π, π].
+    pub pa_motion_rad: Option<f64>,
+    /// Position angle on the sky, east of north, deg in [0, 360).
+    pub pa_sky_deg: Option<f64>,
+    /// Δm = −2.5 log₁₀(F₂/F₁), mag.
+    pub delta_mag: Option<f64>,
+    /// Its 1σ error, mag.
+    pub delta_mag_err: Option<f64>,
+    /// Null draws used for the calibration.
+    pub null_draws: Option<i32>,
+    /// Mean Δχ² of the null draws.
+    pub null_mean: Option<f64>,
+    /// Scale a of the null's a·χ²_k.
+    pub null_scale: Option<f64>,
+    /// Degrees of freedom k of the null's a·χ²_k.
+    pub null_dof: Option<f64>,
+    /// False-alarm probability: P(Δχ² ≥ observed | single).
+    pub p_single: Option<f64>,
+    /// Its jackknife standard error.
+    pub p_single_err: Option<f64>,
+    /// Rank-based p from the draws alone, (1 + #≥) / (n + 1).
+    pub p_empirical: Option<f64>,
+    /// `ok`, `poor_psf`, or why the technique could not run.
+    pub flag: String,
+}
+
+/// The `binary_fit` table.
+pub fn binary_fit() -> TableDef<BinaryFitRow> {
+    TableDef {
+        name: "binary_fit",
+        description: "technique (iii): the target fitted as one and as two trailed sources with the image's empirical PSF",
+        columns: vec![
+            col!("row", i64, false, "", "manifest row", |r| Some(r.row)),
+            col!("image_id", str, false, "", "image identifier", |r| Some(
+                r.image_id.as_str()
+            )),
+            col!("target_id", str, false, "", "target identifier", |r| Some(
+                r.target_id.as_str()
+            )),
+            col!(
+                "n_psf_stars",
+                i32,
+                true,
+                "",
+                "stars in the empirical PSF",
+                |r| r.n_psf_stars
+            ),
+            col!(
+                "psf_star_chi2",
+                f64,
+                true,
+                "",
+                "median reduced χ² of the PSF stars against the PSF",
+                |r| r.psf_star_chi2
+            ),
+            col!("n_pixels", i32, true, "", "pixels fitted", |r| r.n_pixels),
+            col!(
+                "x",
+                f64,
+                true,
+                "px",
+                "single fit: trail midpoint column (0-based)",
+                |r| r.x
+            ),
+            col!(
+                "y",
+                f64,
+                true,
+                "px",
+                "single fit: trail midpoint row (0-based)",
+                |r| r.y
+            ),
+            col!("flux_dn", f64, true, "DN", "single fit: flux", |r| r
+                .flux_dn),
+            col!(
+                "chi2_single",
+                f64,
+                true,
+                "",
+                "χ² of the single fit",
+                |r| r.chi2_single
+            ),
+            col!(
+                "chi2_binary",
+                f64,
+                true,
+                "",
+                "χ² of the binary fit",
+                |r| r.chi2_binary
+            ),
+            col!(
+                "delta_chi2",
+                f64,
+                true,
+                "",
+                "χ²_single − χ²_binary",
+                |r| r.delta_chi2
+            ),
+            col!(
+                "flux_ratio",
+                f64,
+                true,
+                "",
+                "companion over primary flux F2/F1 in [0, 1]",
+                |r| r.flux_ratio
+            ),
+            col!(
+                "separation_px",
+                f64,
+                true,
+                "px",
+                "companion separation",
+                |r| r.separation_px
+            ),
+            col!(
+                "separation_err_px",
+                f64,
+                true,
+                "px",
+                "1σ error of the separation",
+                |r| r.separation_err_px
+            ),
+            col!(
+                "separation_arcsec",
+                f64,
+                true,
+                "arcsec",
+                "companion separation on the sky",
+                |r| r.separation_arcsec
+            ),
+            col!(
+                "pa_image_rad",
+                f64,
+                true,
+                "rad",
+                "companion position angle in the image, from +x towards +y",
+                |r| r.pa_image_rad
+            ),
+            col!(
+                "pa_err_rad",
+                f64,
+                true,
+                "rad",
+                "1σ error of the position angle",
+                |r| r.pa_err_rad
+            ),
+            col!(
+                "pa_motion_rad",
+                f64,
+                true,
+                "rad",
+                "position angle from the trail axis, in (−π, π]",
+                |r| r.pa_motion_rad
+            ),
+            col!(
+                "pa_sky_deg",
+                f64,
+                true,
+                "deg",
+                "position angle on the sky, east of north",
+                |r| r.pa_sky_deg
+            ),
+            col!(
+                "delta_mag",
+                f64,
+                true,
+                "mag",
+                "companion contrast −2.5 log10(F2/F1)",
+                |r| r.delta_mag
+            ),
+            col!(
+                "delta_mag_err",
+                f64,
+                true,
+                "mag",
+                "1σ error of the contrast",
+                |r| r.delta_mag_err
+            ),
+            col!(
+                "null_draws",
+                i32,
+                true,
+                "",
+                "simulated singles of the calibration",
+                |r| r.null_draws
+            ),
+            col!(
+                "null_mean",
+                f64,
+                true,
+                "",
+                "mean Δχ² of the simulated singles",
+                |r| r.null_mean
+            ),
+            col!(
+                "null_scale",
+                f64,
+                true,
+                "",
+                "scale a of the null a·χ²_k",
+                |r| r.null_scale
+            ),
+            col!(
+                "null_dof",
+                f64,
+                true,
+                "",
+                "degrees of freedom k of the null a·χ²_k",
+                |r| r.null_dof
+            ),
+            col!(
+                "p_single",
+                f64,
+                true,
+                "",
+                "false-alarm probability P(Δχ² ≥ observed | single)",
+                |r| r.p_single
+            ),
+            col!(
+                "p_single_err",
+                f64,
+                true,
+                "",
+                "jackknife standard error of p_single",
+                |r| r.p_single_err
+            ),
+            col!(
+                "p_empirical",
+                f64,
+                true,
+                "",
+                "rank-based p from the draws, (1 + #draws ≥ Δχ²)/(n + 1)",
+                |r| r.p_empirical
+            ),
+            col!(
+                "flag",
+                str,
+                false,
+                "",
+                "ok, poor_psf, or why technique (iii) could not run",
+                |r| Some(r.flag.as_str())
+            ),
+        ],
+    }
+}

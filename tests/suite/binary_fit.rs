@@ -1,0 +1,340 @@
+//! Technique (iii) kernels: the empirical PSF against the PSF that made the stars, and the
+//! single-versus-binary fit against known singles and binaries. The images are drawn here with
+//! an elliptical Moffat profile integrated over pixels and along the trail by brute-force
+//! sub-sampling — not with binast's renderers — so the tests do not share the kernels'
+//! assumptions (the ePSF starts from a Gaussian; these stars are not Gaussian).
+
+use binast::kernels::binary_fit::{
+    BinaryFit, FitParams, Frame, TrailedPsf, fit_single_and_binary, null_delta_chi2,
+};
+use binast::kernels::epsf::{Epsf, EpsfParams, build_epsf};
+use binast::kernels::noise::{PixelVariance, item_rng};
+use binast::kernels::tail::scaled_chi2_fit;
+use ndarray::Array2;
+use rand::Rng;
+use rand_distr::{Distribution, Normal};
+
+/// An elliptical Moffat PSF: FWHM along the major axis `fwhm`, axis ratio `q`, major axis at
+/// `theta`, index `beta`; unit total flux (over the plane).
+#[derive(Clone, Copy)]
+struct Moffat {
+    fwhm: f64,
+    beta: f64,
+    q: f64,
+    theta: f64,
+}
+
+impl Moffat {
+    fn intensity(&self, dx: f64, dy: f64) -> f64 {
+        let alpha = self.fwhm / (2.0 * (2f64.powf(1.0 / self.beta) - 1.0).sqrt());
+        let (s, c) = self.theta.sin_cos();
+        let u = (dx * c + dy * s) / alpha;
+        let v = (-dx * s + dy * c) / (alpha * self.q);
+        let norm = (self.beta - 1.0) / (std::f64::consts::PI * alpha * alpha * self.q);
+        norm * (1.0 + u * u + v * v).powf(-self.beta)
+    }
+
+    /// Flux in pixel (i, j) of a source of unit flux whose trail of length `l` at angle `phi`
+    /// is centred on (x0, y0): 6×6 sub-pixels × 12 points along the trail.
+    fn pixel(&self, i: usize, j: usize, x0: f64, y0: f64, l: f64, phi: f64) -> f64 {
+        const SUB: usize = 6;
+        const TRAIL: usize = 12;
+        let mut acc = 0.0;
+        for t in 0..TRAIL {
+            let f = (t as f64 + 0.5) / TRAIL as f64 - 0.5;
+            let (cx, cy) = (x0 + f * l * phi.cos(), y0 + f * l * phi.sin());
+            for a in 0..SUB {
+                for b in 0..SUB {
+                    let x = i as f64 - 0.5 + (a as f64 + 0.5) / SUB as f64;
+                    let y = j as f64 - 0.5 + (b as f64 + 0.5) / SUB as f64;
+                    acc += self.intensity(x - cx, y - cy);
+                }
+            }
+        }
+        acc / (SUB * SUB * TRAIL) as f64
+    }
+}
+
+/// Adds a source of `flux` DN to `img` within `r` px of (x0, y0).
+fn add_source(
+    img: &mut Array2<f64>,
+    psf: &Moffat,
+    (x0, y0): (f64, f64),
+    flux: f64,
+    trail: (f64, f64),
+    r: usize,
+) {
+    let (ny, nx) = img.dim();
+    let (cx, cy) = (x0.round() as usize, y0.round() as usize);
+    for j in cy.saturating_sub(r)..(cy + r + 1).min(ny) {
+        for i in cx.saturating_sub(r)..(cx + r + 1).min(nx) {
+            img[[j, i]] += flux * psf.pixel(i, j, x0, y0, trail.0, trail.1);
+        }
+    }
+}
+
+const SKY_VAR: f64 = 2000.0 / 1.3;
+const GAIN: f64 = 1.3;
+
+/// Gaussian noise of the variance model (sky + the source's photons).
+fn add_noise(img: &mut Array2<f64>, seed: u64, stream: u64) {
+    let mut rng = item_rng(seed, stream);
+    let n = Normal::new(0.0, 1.0).unwrap();
+    for v in img.iter_mut() {
+        let var = SKY_VAR + v.max(0.0) / GAIN;
+        *v += var.sqrt() * n.sample(&mut rng);
+    }
+}
+
+/// A 240×240 field of 24 bright stars of `psf` at random sub-pixel positions.
+fn star_field(psf: &Moffat, seed: u64) -> (Array2<f64>, Vec<(f64, f64)>) {
+    let mut img = Array2::zeros((240, 240));
+    let mut rng = item_rng(seed, 0);
+    let mut centres = Vec::new();
+    for k in 0..24 {
+        let (gx, gy) = (k % 6, k / 6);
+        let x = 25.0 + gx as f64 * 38.0 + rng.random_range(-0.5..0.5);
+        let y = 25.0 + gy as f64 * 50.0 + rng.random_range(-0.5..0.5);
+        let flux = rng.random_range(1.5e5..6e5);
+        add_source(&mut img, psf, (x, y), flux, (0.0, 0.0), 14);
+        centres.push((x, y));
+    }
+    add_noise(&mut img, seed, 1);
+    (img, centres)
+}
+
+fn psf() -> Moffat {
+    Moffat {
+        fwhm: 4.6,
+        beta: 3.0,
+        q: 0.93,
+        theta: 0.6,
+    }
+}
+
+fn variance<'a>() -> PixelVariance<'a> {
+    PixelVariance::Model {
+        sky_var: SKY_VAR,
+        gain: GAIN,
+    }
+}
+
+/// The ePSF of the stars at `centres` with default settings and no bad pixels.
+fn epsf_of(img: &Array2<f64>, centres: &[(f64, f64)]) -> Epsf {
+    let bad = Array2::from_elem(img.dim(), false);
+    build_epsf(
+        img.view(),
+        &variance(),
+        bad.view(),
+        centres,
+        4.6,
+        &EpsfParams::default(),
+    )
+    .unwrap()
+}
+
+#[test]
+fn epsf_reproduces_the_moffat_that_made_the_stars() {
+    let truth = psf();
+    let (img, centres) = star_field(&truth, 11);
+    let e = epsf_of(&img, &centres);
+    assert!(e.n_kept() >= 20, "kept {}", e.n_kept());
+    // ψ against the true pixel-integrated PSF, renormalised over the model's extent, at
+    // offsets on and between pixel centres.
+    let r = e.radius_px as i64;
+    let mut within = 0.0;
+    for j in -r..=r {
+        for i in -r..=r {
+            within += truth.pixel((40 + i) as usize, (40 + j) as usize, 40.0, 40.0, 0.0, 0.0);
+        }
+    }
+    let peak = truth.pixel(40, 40, 40.0, 40.0, 0.0, 0.0) / within;
+    let mut worst: f64 = 0.0;
+    for &(dx, dy) in &[
+        (0.0, 0.0),
+        (0.5, 0.0),
+        (0.0, -0.5),
+        (1.25, 0.75),
+        (-2.0, 1.5),
+        (3.0, -3.0),
+        (5.5, 0.0),
+    ] {
+        let want = truth.pixel(40, 40, 40.0 - dx, 40.0 - dy, 0.0, 0.0) / within;
+        worst = worst.max((e.value(dx, dy) - want).abs() / peak);
+    }
+    assert!(
+        worst < 0.01,
+        "largest ψ error {worst:.4} of the peak (radius {r})"
+    );
+    // The stated uncertainty is of the size of the errors, not zero and not huge.
+    let s0 = e.sigma_at(0.0, 0.0) / peak;
+    assert!(
+        s0 > 1e-5 && s0 < 0.02,
+        "σ_ψ at the centre {s0:.5} of the peak"
+    );
+}
+
+#[test]
+fn epsf_rejects_a_blended_star() {
+    let truth = psf();
+    let (mut img, centres) = star_field(&truth, 12);
+    // A neighbour 3 px from star 5 makes it a blend.
+    let (x, y) = centres[5];
+    add_source(&mut img, &truth, (x + 3.0, y + 1.0), 2e5, (0.0, 0.0), 14);
+    let e = epsf_of(&img, &centres);
+    assert!(
+        !e.stars[5].kept,
+        "the blend stayed in the model: {:?}",
+        e.stars[5]
+    );
+    assert!(e.n_kept() >= 20);
+}
+
+/// The ePSF of the star field, trailed along (l, phi).
+fn trailed_model(seed: u64, l: f64, phi: f64) -> TrailedPsf {
+    let (img, centres) = star_field(&psf(), seed);
+    let e = epsf_of(&img, &centres);
+    TrailedPsf::new(&e, l, phi)
+}
+
+/// A 61×61 stamp holding a trailed single (companion flux 0) or binary, with noise.
+fn target(
+    primary: (f64, f64),
+    flux: f64,
+    companion: Option<((f64, f64), f64)>,
+    trail: (f64, f64),
+    stream: u64,
+) -> Array2<f64> {
+    let mut img = Array2::zeros((61, 61));
+    add_source(&mut img, &psf(), primary, flux, trail, 18);
+    if let Some((p, f)) = companion {
+        add_source(&mut img, &psf(), p, f, trail, 18);
+    }
+    add_noise(&mut img, 99, stream);
+    img
+}
+
+/// Fits a stamp with no bad pixels and the variance model.
+fn fit_stamp(img: &Array2<f64>, model: &TrailedPsf, start: (f64, f64)) -> BinaryFit {
+    let bad = Array2::from_elem(img.dim(), false);
+    let frame = Frame {
+        image: img.view(),
+        variance: variance(),
+        bad: bad.view(),
+    };
+    fit_single_and_binary(&frame, model, start, &[], 4.6, &FitParams::default()).unwrap()
+}
+
+#[test]
+fn a_known_binary_is_recovered_within_its_errors() {
+    let (l, phi) = (2.0, 0.4);
+    let model = trailed_model(21, l, phi);
+    let (sep, pa, dm) = (3.0_f64, 1.9_f64, 0.75_f64);
+    let (f1, f2) = (3.0e5, 3.0e5 * 10f64.powf(-0.4 * dm));
+    let p1 = (30.2, 29.7);
+    let p2 = (p1.0 + sep * pa.cos(), p1.1 + sep * pa.sin());
+    let img = target(p1, f1, Some((p2, f2)), (l, phi), 1);
+    let fit = fit_stamp(&img, &model, (31.0, 30.5));
+    assert!(fit.delta_chi2 > 200.0, "Δχ² {}", fit.delta_chi2);
+    let z = |got: f64, want: f64, err: f64| (got - want).abs() / err;
+    assert!(
+        z(fit.separation_px.0, sep, fit.separation_px.1) < 4.0,
+        "separation {:?}",
+        fit.separation_px
+    );
+    assert!(
+        z(fit.position_angle_rad.0, pa, fit.position_angle_rad.1) < 4.0,
+        "angle {:?}",
+        fit.position_angle_rad
+    );
+    assert!(
+        z(fit.delta_mag.0, dm, fit.delta_mag.1) < 4.0,
+        "Δm {:?}",
+        fit.delta_mag
+    );
+    assert!(
+        fit.separation_px.1 < 0.3 && fit.delta_mag.1 < 0.3,
+        "errors too loose to mean anything: {fit:?}"
+    );
+    assert!(
+        (fit.primary.x - p1.0).hypot(fit.primary.y - p1.1) < 0.3,
+        "primary at {:?}",
+        fit.primary
+    );
+}
+
+#[test]
+fn singles_give_small_delta_chi2_and_binaries_large() {
+    let (l, phi) = (1.5, -0.9);
+    let model = trailed_model(31, l, phi);
+    let mut singles = Vec::new();
+    let mut binaries = Vec::new();
+    for k in 0..12u64 {
+        let p = (30.0 + 0.37 * k as f64 % 1.0, 30.0 - 0.23 * k as f64 % 1.0);
+        let img = target(p, 2e5, None, (l, phi), 100 + k);
+        let fit = fit_stamp(&img, &model, p);
+        // The single fits to its noise: χ²/n near 1 (PSF model errors included in the variance).
+        let red = fit.chi2_single / fit.n_pixels as f64;
+        assert!((0.7..1.4).contains(&red), "single χ²/n {red}");
+        singles.push(fit.delta_chi2);
+        let a = 0.5 * k as f64;
+        let c = (p.0 + 2.5 * a.cos(), p.1 + 2.5 * a.sin());
+        let img = target(p, 2e5, Some((c, 2e5 * 0.5)), (l, phi), 200 + k);
+        let fit = fit_stamp(&img, &model, p);
+        binaries.push(fit.delta_chi2);
+    }
+    singles.sort_by(f64::total_cmp);
+    binaries.sort_by(f64::total_cmp);
+    // Δχ² of singles: a few units (the search's look-elsewhere effect), never hundreds.
+    assert!(singles[11] < 40.0, "singles' Δχ² {singles:?}");
+    assert!(
+        binaries[0] > 4.0 * singles[11],
+        "binaries {binaries:?} vs singles {singles:?}"
+    );
+}
+
+/// The calibration is honest: for singles drawn with a PSF the model only approximates
+/// (Moffat stars, Gaussian-started ePSF), `p_single` is uniform (one-sample Kolmogorov–Smirnov
+/// against U(0, 1), 5 % level) and a binary at 2.5 px, Δm 0.75 gets p < 10⁻³.
+#[test]
+fn p_single_is_uniform_for_singles() {
+    let (l, phi) = (1.2, 0.3);
+    let model = trailed_model(41, l, phi);
+    let bad = Array2::from_elem((61, 61), false);
+    let p_of = |img: &Array2<f64>, start: (f64, f64), seed: u64| {
+        let frame = Frame {
+            image: img.view(),
+            variance: variance(),
+            bad: bad.view(),
+        };
+        let params = FitParams::default();
+        let f = fit_single_and_binary(&frame, &model, start, &[], 4.6, &params).unwrap();
+        let mut rng = item_rng(7, seed);
+        let draws = null_delta_chi2(&frame, &model, &f, &[], 4.6, &params, 24, &mut rng);
+        scaled_chi2_fit(&draws, f.delta_chi2).unwrap().p_single
+    };
+    let n = 40;
+    let mut ps: Vec<f64> = (0..n as u64)
+        .map(|k| {
+            let p = (30.0 + 0.13 * k as f64 % 1.0, 30.0 + 0.29 * k as f64 % 1.0);
+            p_of(&target(p, 1.5e5, None, (l, phi), 300 + k), p, k)
+        })
+        .collect();
+    ps.sort_by(f64::total_cmp);
+    let d = ps
+        .iter()
+        .enumerate()
+        .map(|(i, &p)| (p - i as f64 / n as f64).max((i + 1) as f64 / n as f64 - p))
+        .fold(0.0, f64::max);
+    assert!(
+        d < 1.36 / (n as f64).sqrt(),
+        "KS distance {d:.3} for p = {ps:?}"
+    );
+    let c = (30.0 + 2.5 * 1.1f64.cos(), 30.0 + 2.5 * 1.1f64.sin());
+    let pb = p_of(
+        &target((30.0, 30.0), 1.5e5, Some((c, 1.5e5 * 0.5)), (l, phi), 999),
+        (30.0, 30.0),
+        999,
+    );
+    assert!(pb < 1e-3, "binary p_single {pb}");
+}
