@@ -720,6 +720,7 @@ mod tests {
     use super::*;
 
     #[test]
+    #[allow(clippy::needless_range_loop)] // matrix indices read as the algebra does
     fn invert7_inverts() {
         let mut a = [[0.0; 7]; 7];
         for r in 0..7 {

@@ -18,7 +18,7 @@ const P_FLOOR: f64 = 1e-300;
 
 /// Q(a, x), the regularised upper incomplete gamma function; NaN outside a > 0, x ≥ 0.
 pub fn gamma_q(a: f64, x: f64) -> f64 {
-    if !(a > 0.0 && a.is_finite()) || !(x >= 0.0) {
+    if !(a > 0.0 && a.is_finite() && x >= 0.0) {
         return f64::NAN;
     }
     if x.is_infinite() {

@@ -272,9 +272,10 @@ mod tests {
         let ScalarValue::Float64(Some(sa)) = a.state().unwrap()[0].clone() else {
             panic!()
         };
-        let mut merged = FisherAcc::default();
-        merged.neg_log_sum = sa + b.neg_log_sum;
-        merged.n = a.n + b.n;
+        let mut merged = FisherAcc {
+            neg_log_sum: sa + b.neg_log_sum,
+            n: a.n + b.n,
+        };
         let ScalarValue::Float64(Some(got)) = merged.evaluate().unwrap() else {
             panic!()
         };
