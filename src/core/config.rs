@@ -248,7 +248,7 @@ impl Default for FitParams {
     fn default() -> Self {
         FitParams {
             fit_radius_fwhm: 2.0,
-            search_radius_fwhm: 1.5,
+            search_radius_fwhm: 1.2,
             grid_step_px: 1.0,
             min_separation_px: 0.5,
             starts: 2,
