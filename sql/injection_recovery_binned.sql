@@ -21,6 +21,10 @@ measured AS (
     SELECT 'crosstrack' AS technique, c.row, c.chi2 >= q.q90 AND c.chi2 < q.q99 AS flagged
     FROM crosstrack c CROSS JOIN q
     WHERE c.chi2 IS NOT NULL AND c.flag = 'ok'
+    UNION ALL
+    SELECT 'binary_fit' AS technique, f.row, f.p_single < 0.01 AS flagged
+    FROM binary_fit f JOIN images i ON f.row = i.row
+    WHERE i.status = 'ok' AND f.flag = 'ok' AND f.p_single IS NOT NULL
 ),
 valued AS (
     SELECT m.technique, m.flagged, t.binary, v.variable, v.width,

@@ -374,7 +374,7 @@ pub async fn build(
             ("separation_px", "separation (px)"),
             ("contrast_mag", "contrast (mag)"),
         ] {
-            let series: Vec<plots::RateSeries> = ["major_axis", "crosstrack"]
+            let series: Vec<plots::RateSeries> = ["major_axis", "crosstrack", "binary_fit"]
                 .iter()
                 .map(|t| {
                     let pts = (0..var.len())

@@ -215,7 +215,7 @@ def main():
     widths = {"separation_px": 0.5, "contrast_mag": 0.5, "seeing_px": 0.5, "vmag": 0.25, "trail_px": 0.25}
     rows = []
     for var in sorted(widths):
-        for tech in sorted({"major_axis", "crosstrack"}):
+        for tech in sorted({"major_axis", "crosstrack", "binary_fit"}):
             w = widths[var]
             def x_of(r):
                 if var == "separation_px":
@@ -224,7 +224,7 @@ def main():
                     return BINARY[TARGET[r]][1] if truth_bin(r) else None
                 return {"seeing_px": FWHM, "vmag": VMAG, "trail_px": TRAIL}[var][r]
             bins = {}
-            for b, items in binned(measured, tech, w, x_of).items():
+            for b, items in binned(measured_iii, tech, w, x_of).items():
                 binaries = [an for r, an in items if truth_bin(r)]
                 singles = [an for r, an in items if not truth_bin(r)]
                 bins[b] = (len(binaries), sum(binaries), len(singles), sum(singles))
