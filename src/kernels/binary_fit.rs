@@ -43,7 +43,8 @@ pub const TEMPLATE_STEPS_PER_PX: usize = 8;
 pub struct TrailedPsf {
     values: Array2<f64>,
     sigma: Array2<f64>,
-    half_px: f64,
+    /// Offset of the template's centre node from its first node, px.
+    centre_px: f64,
     /// Trail length, px.
     pub trail_px: f64,
     /// Trail angle, rad.
@@ -85,17 +86,17 @@ impl TrailedPsf {
         TrailedPsf {
             values,
             sigma,
-            half_px,
+            centre_px: c0 / steps,
             trail_px: l,
             angle_rad,
         }
     }
 
     #[inline]
-    fn bilinear(a: &Array2<f64>, half_px: f64, dx: f64, dy: f64) -> f64 {
+    fn bilinear(a: &Array2<f64>, centre_px: f64, dx: f64, dy: f64) -> f64 {
         let steps = TEMPLATE_STEPS_PER_PX as f64;
-        let u = (dx + half_px) * steps;
-        let v = (dy + half_px) * steps;
+        let u = (dx + centre_px) * steps;
+        let v = (dy + centre_px) * steps;
         let n = a.nrows();
         if !(u >= 0.0 && v >= 0.0) || u >= (n - 1) as f64 || v >= (n - 1) as f64 {
             return 0.0;
@@ -113,22 +114,12 @@ impl TrailedPsf {
     /// from the trail's midpoint.
     #[inline]
     pub fn value(&self, dx: f64, dy: f64) -> f64 {
-        // Offsets are measured from the template centre, which sits at half_px·steps nodes.
-        Self::bilinear(&self.values, self.centre_offset(), dx, dy)
+        Self::bilinear(&self.values, self.centre_px, dx, dy)
     }
 
     /// σ_T(dx, dy), the template's own uncertainty.
     pub fn sigma_at(&self, dx: f64, dy: f64) -> f64 {
-        Self::bilinear(&self.sigma, self.centre_offset(), dx, dy)
-    }
-
-    fn centre_offset(&self) -> f64 {
-        ((self.values.nrows() - 1) / 2) as f64 / TEMPLATE_STEPS_PER_PX as f64
-    }
-
-    /// Half-size of the template, px.
-    pub fn half_px(&self) -> f64 {
-        self.half_px
+        Self::bilinear(&self.sigma, self.centre_px, dx, dy)
     }
 }
 

@@ -30,7 +30,7 @@
 //! Variation of the PSF across the field is not modelled: callers give the stars nearest the
 //! target, which share its PSF.
 
-use ndarray::{Array2, ArrayView2, ArrayViewMut2};
+use ndarray::{Array2, ArrayView2};
 
 use super::KernelError;
 use super::noise::PixelVariance;
@@ -133,23 +133,6 @@ impl Epsf {
         match self.node(dx, dy) {
             Some((u, v)) => self.sigma[[v.round() as usize, u.round() as usize]],
             None => 0.0,
-        }
-    }
-
-    /// Adds F·ψ of a source at (x0, y0) to every pixel of `out` (pixel (0, 0) of `out` is
-    /// image pixel (`origin.0`, `origin.1`)).
-    pub fn add_to(
-        &self,
-        out: &mut ArrayViewMut2<f64>,
-        origin: (usize, usize),
-        x0: f64,
-        y0: f64,
-        flux: f64,
-    ) {
-        for ((j, i), v) in out.indexed_iter_mut() {
-            let dx = (origin.0 + i) as f64 - x0;
-            let dy = (origin.1 + j) as f64 - y0;
-            *v += flux * self.value(dx, dy);
         }
     }
 
