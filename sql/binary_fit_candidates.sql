@@ -1,10 +1,11 @@
--- binary_fit_candidates: technique (iii) per target: images, hits at p_single < 0.01, the combined false-alarm probability (Fisher's method) and the median fitted companion
+-- binary_fit_candidates: technique (iii) per target: images, hits at p_single below binary_fit_p_max (default 0.01), the combined false-alarm probability (Fisher's method) and the median fitted companion
 --
 -- Inputs:  binary_fit (p_single, separation, contrast, flag per image measured to the end;
---          no field-star ellipticity filter), images (status).
+--          no field-star ellipticity filter) through binary_fit_anomalies
+--          (sql/_definitions.sql).
 -- Rule:    an image counts when its fit is calibrated (p_single not NULL) and its PSF model
 --          fits its own stars (flag = 'ok'; 'poor_psf' images are left out, not trusted); a
---          hit is p_single < 0.01. The target's combined FAP is fisher_p(p_single) =
+--          hit is p_single < settings.binary_fit_p_max. The target's combined FAP is fisher_p(p_single) =
 --          Q(n, −Σ ln p): the probability that n solitary images give evidence this strong.
 -- Output:  one row per target with a calibrated image: target_id, n_images, hits,
 --          combined_fap (0–1), min_p (smallest p_single), separation_px and
@@ -13,21 +14,20 @@
 --          hits, rad in [0, π]), rank (1 = smallest combined FAP, ties by more hits then
 --          target_id).
 WITH b AS (
-    SELECT f.*
-    FROM binary_fit f JOIN images i ON f.row = i.row
-    WHERE i.status = 'ok' AND f.flag = 'ok' AND f.p_single IS NOT NULL
+    SELECT f.*, a.anomalous
+    FROM binary_fit f JOIN binary_fit_anomalies a ON f.row = a.row
 ),
 per_target AS (
     SELECT
         target_id,
         count(*) AS n_images,
-        sum(CASE WHEN p_single < 0.01 THEN 1 ELSE 0 END) AS hits,
+        sum(CASE WHEN anomalous THEN 1 ELSE 0 END) AS hits,
         fisher_p(p_single) AS combined_fap,
         min(p_single) AS min_p,
-        quantile_cont(CASE WHEN p_single < 0.01 THEN separation_px END, 0.5) AS separation_px,
-        quantile_cont(CASE WHEN p_single < 0.01 THEN separation_arcsec END, 0.5) AS separation_arcsec,
-        quantile_cont(CASE WHEN p_single < 0.01 THEN delta_mag END, 0.5) AS delta_mag,
-        quantile_cont(CASE WHEN p_single < 0.01 THEN abs(pa_motion_rad) END, 0.5) AS pa_motion_rad
+        quantile_cont(CASE WHEN anomalous THEN separation_px END, 0.5) AS separation_px,
+        quantile_cont(CASE WHEN anomalous THEN separation_arcsec END, 0.5) AS separation_arcsec,
+        quantile_cont(CASE WHEN anomalous THEN delta_mag END, 0.5) AS delta_mag,
+        quantile_cont(CASE WHEN anomalous THEN abs(pa_motion_rad) END, 0.5) AS pa_motion_rad
     FROM b
     GROUP BY target_id
 )

@@ -1,12 +1,10 @@
--- crosstrack_thresholds: χ² quantiles (90, 95, 99 %) of technique (ii) over all measured images (paper §6)
+-- crosstrack_thresholds: χ² quantiles of technique (ii) at the configured levels (default 90, 95, 99 %) over all measured images (paper §6)
 --
--- Inputs:  crosstrack (chi2 of each accepted image's target profile against its star model).
--- Output:  one row: n_images (images with a χ²), q90, q95, q99 (reduced χ², dimensionless;
---          exact linearly interpolated quantiles: binast's quantile_cont UDAF, numpy's default and DuckDB's quantile_cont).
-SELECT
-    count(chi2) AS n_images,
-    quantile_cont(chi2, 0.90) AS q90,
-    quantile_cont(chi2, 0.95) AS q95,
-    quantile_cont(chi2, 0.99) AS q99
-FROM crosstrack
-WHERE chi2 IS NOT NULL AND flag = 'ok';
+-- Inputs:  crosstrack_bands (sql/_definitions.sql: the χ² of each accepted image's target
+--          profile against its star model; levels from settings).
+-- Output:  one row: n_images (images with a χ²), then each level (0–1) and its quantile
+--          (reduced χ², dimensionless; exact linear interpolation between order statistics,
+--          numpy's default and DuckDB's quantile_cont): level_lo, q_lo, level_mid, q_mid,
+--          level_hi, q_hi.
+SELECT n_images, level_lo, q_lo, level_mid, q_mid, level_hi, q_hi
+FROM crosstrack_bands;

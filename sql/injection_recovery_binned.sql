@@ -6,28 +6,15 @@
 --          0.5 mag, 0.5 px, 0.25 mag, 0.25 px), n_binary, completeness, completeness_err,
 --          n_single, false_positive_rate, false_positive_rate_err (binomial; the
 --          separation and contrast rows have no singles).
-WITH q AS (
-    SELECT
-        quantile_cont(chi2, 0.90) AS q90,
-        quantile_cont(chi2, 0.99) AS q99
-    FROM crosstrack
-    WHERE chi2 IS NOT NULL AND flag = 'ok'
-),
-measured AS (
-    SELECT 'major_axis' AS technique, a.row, a.bin_count < 0.10 * a.mean_bin_count AS flagged
-    FROM major_axis a JOIN images i ON a.row = i.row
-    WHERE i.status = 'ok' AND i.pass_e_loose AND a.bin_count IS NOT NULL
+WITH measured AS (
+    SELECT 'major_axis' AS technique, row, anomalous AS flagged FROM major_axis_anomalies
     UNION ALL
-    SELECT 'crosstrack' AS technique, c.row, c.chi2 >= q.q90 AND c.chi2 < q.q99 AS flagged
-    FROM crosstrack c CROSS JOIN q
-    WHERE c.chi2 IS NOT NULL AND c.flag = 'ok'
+    SELECT 'crosstrack' AS technique, row, anomalous AS flagged FROM crosstrack_anomalies
     UNION ALL
-    SELECT 'binary_fit' AS technique, f.row, f.p_single < 0.01 AS flagged
-    FROM binary_fit f JOIN images i ON f.row = i.row
-    WHERE i.status = 'ok' AND f.flag = 'ok' AND f.p_single IS NOT NULL
+    SELECT 'binary_fit' AS technique, row, anomalous AS flagged FROM binary_fit_anomalies
 ),
 valued AS (
-    SELECT m.technique, m.flagged, t.binary, v.variable, v.width,
+    SELECT m.technique, m.flagged, t.binary AS is_binary, v.variable, v.width,
            CASE v.variable
                WHEN 'separation_px' THEN CASE WHEN t.binary THEN t.separation_px END
                WHEN 'contrast_mag' THEN CASE WHEN t.binary THEN t.contrast_mag END
@@ -48,10 +35,10 @@ valued AS (
 ),
 binned AS (
     SELECT variable, technique, floor(x / width) * width AS bin_lo, width,
-           sum(CASE WHEN binary THEN 1 ELSE 0 END) AS n_binary,
-           sum(CASE WHEN binary AND flagged THEN 1 ELSE 0 END) AS k_binary,
-           sum(CASE WHEN binary THEN 0 ELSE 1 END) AS n_single,
-           sum(CASE WHEN NOT binary AND flagged THEN 1 ELSE 0 END) AS k_single
+           sum(CASE WHEN is_binary THEN 1 ELSE 0 END) AS n_binary,
+           sum(CASE WHEN is_binary AND flagged THEN 1 ELSE 0 END) AS k_binary,
+           sum(CASE WHEN is_binary THEN 0 ELSE 1 END) AS n_single,
+           sum(CASE WHEN NOT is_binary AND flagged THEN 1 ELSE 0 END) AS k_single
     FROM valued
     WHERE x IS NOT NULL
     GROUP BY variable, technique, floor(x / width) * width, width

@@ -2,28 +2,18 @@
 --
 -- Inputs:  images (fwhm_px, vmag, trail_len_px, trail_angle_rad, pass_e_loose), major_axis
 --          (bin_count, mean_bin_count), crosstrack (chi2).
--- Anomalous: technique (i) — a 10 % bin-count hit, among images passing the 0.02 field-star
---          filter; technique (ii) — χ² in the 90–99 % band of all measured images.
+-- Anomalous: major_axis_anomalies and crosstrack_anomalies (sql/_definitions.sql): technique
+--          (i) a hit at the loose bin fraction among images passing the loose field-star
+--          filter; technique (ii) χ² in the wide band of all measured images.
 -- Output:  one row per (variable, technique, bin): variable ('seeing_px', 'vmag',
 --          'trail_px', 'trail_angle_deg'), technique ('major_axis' | 'crosstrack'), bin_lo,
 --          bin_hi (bins of 0.5 px, 0.25 mag, 0.25 px and 15°), n_all, n_anomalous,
 --          frac_all and frac_anomalous (each histogram normalised to 1 within its variable and
 --          technique), ratio = frac_anomalous / frac_all (> 1: anomalies over-represented).
-WITH q AS (
-    SELECT
-        quantile_cont(chi2, 0.90) AS q90,
-        quantile_cont(chi2, 0.99) AS q99
-    FROM crosstrack
-    WHERE chi2 IS NOT NULL AND flag = 'ok'
-),
-measured AS (
-    SELECT 'major_axis' AS technique, i.row, a.bin_count < 0.10 * a.mean_bin_count AS anomalous
-    FROM major_axis a JOIN images i ON a.row = i.row
-    WHERE i.status = 'ok' AND i.pass_e_loose AND a.bin_count IS NOT NULL
+WITH measured AS (
+    SELECT 'major_axis' AS technique, row, anomalous FROM major_axis_anomalies
     UNION ALL
-    SELECT 'crosstrack' AS technique, c.row, c.chi2 >= q.q90 AND c.chi2 < q.q99 AS anomalous
-    FROM crosstrack c CROSS JOIN q
-    WHERE c.chi2 IS NOT NULL AND c.flag = 'ok'
+    SELECT 'crosstrack' AS technique, row, anomalous FROM crosstrack_anomalies
 ),
 valued AS (
     SELECT m.technique, m.anomalous, v.variable, v.width,

@@ -1,26 +1,12 @@
 -- technique_agreement: how often the two techniques flag the same image, on images both measured (2×2 table with the agreement rate)
 --
--- Inputs:  as cross_technique.sql (10 % major-axis hits under the 0.02 filter; χ² in the
---          90–99 % band).
+-- Inputs:  major_axis_anomalies and crosstrack_anomalies (sql/_definitions.sql), as in
+--          cross_technique.sql.
 -- Output:  one row per (major_axis_anomalous, crosstrack_anomalous) combination that occurs:
 --          the two flags, n_images, fraction (0–1 of the images both techniques measured).
-WITH q AS (
-    SELECT
-        quantile_cont(chi2, 0.90) AS q90,
-        quantile_cont(chi2, 0.99) AS q99
-    FROM crosstrack
-    WHERE chi2 IS NOT NULL AND flag = 'ok'
-),
-paired AS (
-    SELECT
-        a.bin_count < 0.10 * a.mean_bin_count AS major_axis_anomalous,
-        c.chi2 >= q.q90 AND c.chi2 < q.q99 AS crosstrack_anomalous
-    FROM major_axis a
-    JOIN images i ON a.row = i.row
-    JOIN crosstrack c ON c.row = a.row
-    CROSS JOIN q
-    WHERE i.status = 'ok' AND i.pass_e_loose AND a.bin_count IS NOT NULL
-      AND c.chi2 IS NOT NULL AND c.flag = 'ok'
+WITH paired AS (
+    SELECT a.anomalous AS major_axis_anomalous, c.anomalous AS crosstrack_anomalous
+    FROM major_axis_anomalies a JOIN crosstrack_anomalies c ON c.row = a.row
 )
 -- The denominator is a window over the groups, so the three-way join runs once (a scalar
 -- subquery over `paired` would evaluate it again).

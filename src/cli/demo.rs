@@ -5,18 +5,15 @@
 //! The paper's headline numbers, recomputed from the kernels, come first.
 
 use std::path::PathBuf;
+use std::sync::Mutex;
 use std::time::Instant;
 
 use anyhow::Context;
-use binast::core::{Config, Survey};
-use binast::kernels::noise::PoissonMethod;
-use binast::pipeline::{Catalog, Manifest, RunOptions};
-use binast::query::{QueryCatalog, Session};
-use binast::report::table::{f64s, strs};
-use binast::sim::baseline::{BaselineSpec, run_all};
+use binast::demo::{self, DemoEvent, DemoOutcome, DemoSize, DemoSpec, Stage};
+use binast::report::summary::Candidate;
 use binast::sim::paper_checks;
-use binast::sim::survey::{SurveySpec, write_survey};
 use clap::{Args, ValueEnum};
+use indicatif::ProgressBar;
 
 use super::progress::bar;
 
@@ -86,230 +83,139 @@ pub fn run(a: DemoArgs) -> anyhow::Result<()> {
     if a.json {
         return Ok(());
     }
-    let (targets, epochs, size, iterations) = match a.size {
-        Size::Small => (100, 8, 640, 100_000),
-        Size::Full => (120, 8, 1400, 200_000),
-        Size::Tiny => (6, 3, 560, 2_000),
+    let size = match a.size {
+        Size::Small => DemoSize::Small,
+        Size::Full => DemoSize::Full,
+        Size::Tiny => DemoSize::Tiny,
     };
-    let survey_dir = a.out.join("survey");
-    let data = a.out.join("data");
-    let report_dir = a.out.join("report");
-    if data.join("_runs").exists() {
-        anyhow::bail!(
-            "{} holds an earlier demo; remove it or pass another --out",
-            a.out.display()
-        );
-    }
-    std::fs::create_dir_all(&data).with_context(|| format!("cannot create {}", data.display()))?;
-
-    println!(
-        "\n2. Synthetic PS1-like survey: {targets} targets × {epochs} epochs, {size}×{size} px, 30 % binaries"
-    );
-    let spec = SurveySpec {
-        targets,
-        images_per_target: epochs,
-        size,
-        stars_per_image: 300.0,
-        binary_fraction: 0.3,
-        survey: Survey::ps1(),
-        seed: a.seed,
+    let spec = DemoSpec::new(&a.out, size).seed(a.seed);
+    let (targets, epochs, side, iterations) = size.dimensions();
+    let bar_slot: Mutex<Option<ProgressBar>> = Mutex::new(None);
+    let on_event = |e: DemoEvent| match e {
+        DemoEvent::Start(stage, work) => {
+            let (head, label) = match stage {
+                Stage::Survey => (format!(
+                    "\n2. Synthetic PS1-like survey: {targets} targets × {epochs} epochs, {side}×{side} px, {:.0} % binaries",
+                    100.0 * spec.binary_fraction
+                ), "simulating survey"),
+                Stage::Baselines => (format!(
+                    "\n3. Baselines: the paper's 20 (amplitude, FWHM) configurations × {iterations} iterations \
+                     (the paper used 10⁶; `binast baseline` runs those), normal-approximation noise"
+                ), "baselines"),
+                Stage::Measure => ("\n4. Measuring every image (all three techniques, contamination against catalog.csv)".to_string(), "measuring"),
+                Stage::Catalog => ("\n5. SQL catalog and report".to_string(), ""),
+            };
+            println!("{head}");
+            if let Ok(mut b) = bar_slot.lock() {
+                *b = (work > 0).then(|| bar(work, label));
+            }
+        }
+        DemoEvent::Advance(k) => {
+            if let Ok(b) = bar_slot.lock() {
+                if let Some(b) = b.as_ref() {
+                    b.inc(k);
+                }
+            }
+        }
+        DemoEvent::Finish(stage, seconds) => {
+            if let Ok(mut b) = bar_slot.lock() {
+                if let Some(b) = b.take() {
+                    b.finish_and_clear();
+                }
+            }
+            if stage != Stage::Catalog {
+                println!("  done in {seconds:.1} s");
+            }
+        }
     };
-    let t = Instant::now();
-    let pb = bar((targets * epochs) as u64, "simulating survey");
-    let n_images = write_survey(&spec, &survey_dir, &|| pb.inc(1))?;
-    pb.finish_and_clear();
-    println!(
-        "  {n_images} images with masks and variances in {:.1} s → {}",
-        t.elapsed().as_secs_f64(),
-        survey_dir.display()
-    );
+    let o = demo::run(&spec, &on_event)?;
+    print_outcome(&o);
+    println!("done in {:.1} s", t0.elapsed().as_secs_f64());
+    Ok(())
+}
 
-    let mut bspec = BaselineSpec::paper(Survey::ps1());
-    bspec.iterations = iterations;
-    bspec.seed = a.seed;
-    bspec.poisson = PoissonMethod::Normal { min_lambda: 1000.0 };
+fn print_outcome(o: &DemoOutcome) {
+    let m = &o.measured;
+    let ok = m.status.get("ok").copied().unwrap_or(0);
     println!(
-        "\n3. Baselines: the paper's 20 (amplitude, FWHM) configurations × {iterations} iterations \
-         (the paper used 10⁶; `binast baseline` runs those), normal-approximation noise"
+        "\n{} images simulated → {}; {} baseline maps.\n{} images in, {ok} accepted, {} rejected:",
+        o.images,
+        o.survey_dir.display(),
+        o.baseline_maps,
+        m.rows,
+        m.rows - ok
     );
-    let t = Instant::now();
-    let pb = bar(20 * iterations, "baselines");
-    let maps = run_all(&bspec, &|k| pb.inc(k))?;
-    pb.finish_and_clear();
-    binast::table::baselines::write(&data.join("baselines.parquet"), &maps, &bspec.run_record())?;
-    println!(
-        "  {} maps in {:.1} s",
-        maps.len(),
-        t.elapsed().as_secs_f64()
-    );
-
-    println!("\n4. Measuring every image (both techniques, contamination against catalog.csv)");
-    let manifest = Manifest::read(&survey_dir.join("manifest.csv"))?;
-    let catalog = Catalog::read_csv(&survey_dir.join("catalog.csv"))?;
-    let cfg = Config::default();
-    let opts = RunOptions {
-        out: data.clone(),
-        shard: (0, 1),
-        resume: false,
-        chunk_rows: 256,
-        allow_outside_paths: false,
-    };
-    let t = Instant::now();
-    let pb = bar(manifest.rows.len() as u64, "measuring");
-    let summary = binast::pipeline::run(
-        &manifest,
-        &cfg,
-        Some(&catalog),
-        Some(&maps),
-        "demo",
-        &opts,
-        &|_| pb.inc(1),
-    )?;
-    pb.finish_and_clear();
-    let ok = summary.status.get("ok").copied().unwrap_or(0);
-    println!(
-        "  {} images in, {ok} accepted, {} rejected, in {:.1} s:",
-        summary.rows,
-        summary.rows - ok,
-        t.elapsed().as_secs_f64()
-    );
-    let mut st: Vec<_> = summary.status.iter().filter(|(s, _)| *s != "ok").collect();
+    let mut st: Vec<_> = m.status.iter().filter(|(s, _)| *s != "ok").collect();
     st.sort_by(|x, y| y.1.cmp(x.1).then(x.0.cmp(y.0)));
     for (s, k) in st {
         println!("    {s:24} {k}");
     }
-    for f in ["truth.parquet", "targets.csv"] {
-        std::fs::copy(survey_dir.join(f), data.join(f)).with_context(|| format!("copying {f}"))?;
-    }
-
-    println!("\n5. SQL catalog and report");
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()?;
-    let cat = QueryCatalog::builtin();
-    let out = rt.block_on(async {
-        let s = Session::open(&data, false).await?;
-        let q = |n: &str| cat.get(n).map(|q| q.sql.clone()).unwrap_or_default();
-        let ell = s.run(&q("star_ellipticity_fractions")).await?;
-        let ma = s.run(&q("major_axis_candidates")).await?;
-        let ct = s.run(&q("crosstrack_candidates")).await?;
-        let bf = s.run(&q("binary_fit_candidates")).await?;
-        let ir = s.run(&q("injection_recovery")).await?;
-        let rep = binast::report::build(&s, &cat, Some(&maps), &report_dir).await?;
-        anyhow::Ok((ell, ma, ct, bf, ir, rep))
-    })?;
-    let (ell, ma, ct, bf, ir, rep) = out;
-    let (filters, removed) = (strs(&ell, "filter"), f64s(&ell, "removed_fraction"));
-    for (f, r) in filters.iter().zip(&removed) {
+    let s = &o.summary;
+    for f in &s.filters {
+        let paper = if f.e_max == 0.01 {
+            "94"
+        } else if f.e_max == 0.02 {
+            "73"
+        } else {
+            "—"
+        };
         println!(
-            "  field-star ellipticity filter {f}: removes {:.0} % of accepted images (paper: {} %)",
-            100.0 * r.unwrap_or(0.0),
-            if f == "0.01" { 94 } else { 73 }
+            "  field-star ellipticity filter {}: removes {:.0} % of accepted images (paper: {paper} %)",
+            f.e_max,
+            100.0 * f.removed_fraction
         );
     }
-    let top = |b: &[datafusion::arrow::array::RecordBatch], group: &str, want: &str| -> String {
-        let (g, t, h, r) = (
-            strs(b, group),
-            strs(b, "target_id"),
-            strs(b, "hits"),
-            f64s(b, "hit_ratio"),
-        );
-        (0..g.len())
-            .filter(|&i| g[i] == want && h[i] != "0")
-            .take(3)
-            .map(|i| format!("{} ({} hits, {:.2})", t[i], h[i], r[i].unwrap_or(0.0)))
+    let list = |c: &[Candidate], score: &dyn Fn(f64) -> String| -> String {
+        if c.is_empty() {
+            return "none".into();
+        }
+        c.iter()
+            .map(|c| format!("{} ({} hits, {})", c.target_id, c.hits, score(c.score)))
             .collect::<Vec<_>>()
             .join(", ")
     };
-    let ma_top: Vec<String> = {
-        let (f, b, t, h, r) = (
-            strs(&ma, "star_filter"),
-            strs(&ma, "bin_fraction"),
-            strs(&ma, "target_id"),
-            strs(&ma, "hits"),
-            f64s(&ma, "hit_ratio"),
-        );
-        (0..f.len())
-            .filter(|&i| f[i] == "0.02" && b[i] == "0.1" && h[i] != "0")
-            .take(3)
-            .map(|i| format!("{} ({} hits, {:.2})", t[i], h[i], r[i].unwrap_or(0.0)))
-            .collect()
-    };
+    let st = &s.settings;
     println!(
-        "  top technique (i) candidates (0.02 filter, 10 % bins): {}",
-        if ma_top.is_empty() {
-            "none".into()
-        } else {
-            ma_top.join(", ")
-        }
+        "  top technique (i) candidates ({} filter, {} % bins): {}",
+        st.star_e_loose,
+        100.0 * st.bin_fraction_loose,
+        list(&s.major_axis, &|r| format!("{r:.2}"))
     );
-    let c = top(&ct, "band", "90-99");
     println!(
-        "  top technique (ii) candidates (90–99 % band):          {}",
-        if c.is_empty() { "none".into() } else { c }
+        "  top technique (ii) candidates ({}–{} % band):          {}",
+        100.0 * st.chi2_quantiles.0,
+        100.0 * st.chi2_quantiles.2,
+        list(&s.crosstrack, &|r| format!("{r:.2}"))
     );
-    let bf_top: Vec<String> = {
-        let (t, h, fap) = (
-            strs(&bf, "target_id"),
-            strs(&bf, "hits"),
-            f64s(&bf, "combined_fap"),
-        );
-        (0..t.len())
-            .filter(|&i| h[i] != "0")
-            .take(3)
-            .map(|i| {
-                format!(
-                    "{} ({} hits, FAP {:.1e})",
-                    t[i],
-                    h[i],
-                    fap[i].unwrap_or(f64::NAN)
-                )
-            })
-            .collect()
-    };
     println!(
         "  top technique (iii) candidates (combined FAP):         {}",
-        if bf_top.is_empty() {
-            "none".into()
-        } else {
-            bf_top.join(", ")
-        }
+        list(&s.binary_fit, &|p| format!("FAP {p:.1e}"))
     );
     println!("  injection–recovery (truth from the simulation; binomial errors):");
-    let (tech, sample, n, rate, err) = (
-        strs(&ir, "technique"),
-        strs(&ir, "sample"),
-        strs(&ir, "n_images"),
-        f64s(&ir, "rate"),
-        f64s(&ir, "rate_err"),
-    );
-    for i in 0..tech.len() {
-        let what = if sample[i] == "singles" {
+    for r in &s.recovery {
+        let what = if r.sample == "singles" {
             "false-positive rate"
         } else {
             "completeness"
         };
         println!(
             "    {:10} {what:19} {:32} {:5.1} % ± {:.1} %  (n = {})",
-            tech[i],
-            sample[i],
-            100.0 * rate[i].unwrap_or(f64::NAN),
-            100.0 * err[i].unwrap_or(f64::NAN),
-            n[i]
+            r.technique,
+            r.sample,
+            100.0 * r.rate,
+            100.0 * r.rate_err,
+            r.n_images
         );
     }
     println!(
         "\nreport: {} ({} tables, {} figures)",
-        rep.html.display(),
-        rep.tables.len(),
-        rep.figures
+        o.report.html.display(),
+        o.report.tables.len(),
+        o.report.figures
     );
     println!(
         "tables: {} (e.g. binast sql --data {} --name cross_technique)",
-        data.display(),
-        data.display()
+        o.data_dir.display(),
+        o.data_dir.display()
     );
-    println!("done in {:.1} s", t0.elapsed().as_secs_f64());
-    Ok(())
 }

@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use anyhow::Context;
 use binast::core::Config;
-use binast::pipeline::{Catalog, Manifest, RunOptions, run};
+use binast::pipeline::{Manifest, RunInputs, RunOptions, StaticSources, run};
 use binast::table::baselines;
 use clap::Args;
 
@@ -95,31 +95,25 @@ pub fn run_cmd(a: MeasureArgs) -> anyhow::Result<()> {
     let catalog = a
         .catalog
         .as_ref()
-        .map(|p| Catalog::read_csv(p))
+        .map(|p| StaticSources::read_csv(p))
         .transpose()?;
     let maps = a
         .baselines
         .as_ref()
         .map(|p| baselines::read(p).map(|(m, _)| m))
         .transpose()?;
-    let describe = |p: &Option<PathBuf>| {
-        p.as_ref().map_or("-".to_string(), |p| {
-            let len = std::fs::metadata(p).map(|m| m.len()).unwrap_or(0);
-            format!("{}:{len}", p.display())
-        })
+    let (catalog_source, baselines_source) = (source_of(&a.catalog), source_of(&a.baselines));
+    let inputs = RunInputs {
+        catalog: catalog.as_ref(),
+        baselines: maps.as_deref(),
+        catalog_source: catalog_source.as_deref(),
+        baselines_source: baselines_source.as_deref(),
     };
-    let extra = format!(
-        "catalog={} baselines={}",
-        describe(&a.catalog),
-        describe(&a.baselines)
-    );
-    let opts = RunOptions {
-        out: a.out.clone(),
-        shard: a.shard,
-        resume: a.resume,
-        chunk_rows: a.chunk_rows,
-        allow_outside_paths: a.allow_outside_paths,
-    };
+    let opts = RunOptions::new(&a.out)
+        .shard(a.shard.0, a.shard.1)
+        .resume(a.resume)
+        .chunk_rows(a.chunk_rows)
+        .allow_outside_paths(a.allow_outside_paths);
     let n_shard = (0..manifest.rows.len())
         .filter(|r| r % a.shard.1 == a.shard.0)
         .count();
@@ -127,24 +121,16 @@ pub fn run_cmd(a: MeasureArgs) -> anyhow::Result<()> {
     let rejected: Mutex<BTreeMap<&str, usize>> = Mutex::new(BTreeMap::new());
     let t0 = Instant::now();
     let summary = with_threads(a.threads, || {
-        run(
-            &manifest,
-            &cfg,
-            catalog.as_ref(),
-            maps.as_deref(),
-            &extra,
-            &opts,
-            &|row| {
-                pb.inc(1);
-                if !row.status.is_ok() {
-                    if let Ok(mut m) = rejected.lock() {
-                        *m.entry(row.status.code()).or_default() += 1;
-                        let total: usize = m.values().sum();
-                        pb.set_message(format!("measuring ({total} rejected)"));
-                    }
+        run(&manifest, &cfg, &inputs, &opts, &|row| {
+            pb.inc(1);
+            if !row.status.is_ok() {
+                if let Ok(mut m) = rejected.lock() {
+                    *m.entry(row.status.code()).or_default() += 1;
+                    let total: usize = m.values().sum();
+                    pb.set_message(format!("measuring ({total} rejected)"));
                 }
-            },
-        )
+            }
+        })
     })??;
     pb.finish_and_clear();
     let dt = t0.elapsed().as_secs_f64();
@@ -177,4 +163,12 @@ pub fn run_cmd(a: MeasureArgs) -> anyhow::Result<()> {
     }
     println!("tables in {}", a.out.display());
     Ok(())
+}
+
+/// How an input file is named in the run record: its path and size in bytes.
+fn source_of(p: &Option<PathBuf>) -> Option<String> {
+    p.as_ref().map(|p| {
+        let len = std::fs::metadata(p).map(|m| m.len()).unwrap_or(0);
+        format!("{}:{len}", p.display())
+    })
 }

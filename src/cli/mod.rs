@@ -65,3 +65,10 @@ pub fn run() -> anyhow::Result<()> {
         Command::Demo(a) => demo::run(a),
     }
 }
+
+/// Tells the user, on stderr, when the catalog applies default thresholds (no run record).
+pub fn session_notes(s: &binast::query::Session) {
+    if let Some(n) = &s.settings_note {
+        eprintln!("note: {n}");
+    }
+}

@@ -44,6 +44,7 @@ pub fn run(a: ReportArgs) -> anyhow::Result<()> {
         .build()?;
     let summary = rt.block_on(async {
         let s = Session::open(&a.data, false).await?;
+        super::session_notes(&s);
         anyhow::Ok(build(&s, &catalog, maps.as_deref(), &a.out).await?)
     })?;
     println!(

@@ -386,7 +386,7 @@ fn sensitivity(a: SensitivityArgs) -> anyhow::Result<()> {
 }
 
 fn warps(a: WarpsArgs) -> anyhow::Result<()> {
-    use binast::sim::warps::{WarpSetSpec, write_warp_set};
+    use binast::sim::warp_set::{WarpSetSpec, write_warp_set};
     anyhow::ensure!(a.images > 0, "--images must be at least 1");
     anyhow::ensure!(a.size >= 64, "--size must be at least 64 px");
     let spec = WarpSetSpec {
@@ -455,7 +455,7 @@ fn survey(a: SurveyArgs) -> anyhow::Result<()> {
 }
 
 fn tables(a: TablesArgs) -> anyhow::Result<()> {
-    use binast::sim::tables::{TablesSpec, write_tables};
+    use binast::sim::bench_tables::{TablesSpec, write_tables};
     anyhow::ensure!(
         a.images > 0 && a.targets > 0,
         "--images and --targets must be at least 1"

@@ -59,7 +59,7 @@ pub struct SqlArgs {
 /// The catalog in `dir`, or the built-in one.
 pub fn load_catalog(dir: Option<&PathBuf>) -> anyhow::Result<QueryCatalog> {
     match dir {
-        Some(d) => QueryCatalog::read(d).map_err(anyhow::Error::msg),
+        Some(d) => QueryCatalog::read(d).map_err(anyhow::Error::from),
         None => Ok(QueryCatalog::builtin()),
     }
 }
@@ -123,17 +123,31 @@ pub fn run(a: SqlArgs) -> anyhow::Result<()> {
     let repeat = a.repeat.max(1);
     let batches = rt.block_on(async {
         let s = Session::open(data, a.allow_write).await?;
+        super::session_notes(&s);
         let mut best = f64::INFINITY;
         let mut out = Vec::new();
         for _ in 0..repeat {
             let t0 = std::time::Instant::now();
-            out = s.run(&sql).await?;
+            out = s.run(&sql).await.map_err(|e| {
+                // A question over a view left out says why the view is missing.
+                let why: Vec<String> = s
+                    .skipped_views
+                    .iter()
+                    .filter(|(v, _)| e.to_string().contains(v.as_str()))
+                    .map(|(v, r)| format!("view {v} was left out: {r}"))
+                    .collect();
+                if why.is_empty() {
+                    anyhow::Error::from(e)
+                } else {
+                    anyhow::anyhow!("{e}\n{}", why.join("\n"))
+                }
+            })?;
             best = best.min(t0.elapsed().as_secs_f64());
         }
         if repeat > 1 {
             eprintln!("binast sql: best of {repeat}: {:.1} ms", best * 1e3);
         }
-        Ok::<_, binast::query::QueryError>(out)
+        Ok::<_, anyhow::Error>(out)
     })?;
     match (a.format, &a.output) {
         (Format::Parquet, Some(p)) => {

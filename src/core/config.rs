@@ -39,9 +39,11 @@ pub struct Config {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ViabilityConfig {
-    /// Highest aperture pixel value treated as linear, DN (paper: 20 000, "out of an abundance
-    /// of caution"; GPC1 is non-linear from 40 000).
-    pub linearity_dn: f64,
+    /// Highest aperture pixel value treated as linear, DN, when it must differ from the
+    /// survey profile's `survey.linearity_dn` (PS1: the paper's 20 000, "out of an abundance
+    /// of caution"; GPC1 is non-linear from 40 000). Unset: the survey's value, so an LSST
+    /// run applies LSST's limit. Read it through [`Config::linearity_dn`].
+    pub linearity_dn: Option<f64>,
     /// Minimum number of qualifying field stars per image (paper: 10).
     pub min_field_stars: usize,
 }
@@ -49,7 +51,7 @@ pub struct ViabilityConfig {
 impl Default for ViabilityConfig {
     fn default() -> Self {
         ViabilityConfig {
-            linearity_dn: 20_000.0,
+            linearity_dn: None,
             min_field_stars: 10,
         }
     }
@@ -164,8 +166,22 @@ impl Default for CrossTrackParams {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct MajorAxisHitConfig {
-    /// Fractions of the mean hex-bin count, loose then strict (paper: 0.10, 0.01).
+    /// Fractions of the mean hex-bin count, loose then strict (paper: 0.10, 0.01). Exactly
+    /// two: the paper's table 3 has these two columns, and the SQL catalog's `settings` view
+    /// carries them as `bin_fraction_loose` and `bin_fraction_strict`.
     pub bin_fractions: Vec<f64>,
+}
+
+impl MajorAxisHitConfig {
+    /// The loose fraction (the anomaly rule of technique (i) in every joined question).
+    pub fn loose(&self) -> f64 {
+        self.bin_fractions.first().copied().unwrap_or(0.10)
+    }
+
+    /// The strict fraction.
+    pub fn strict(&self) -> f64 {
+        self.bin_fractions.get(1).copied().unwrap_or(0.01)
+    }
 }
 
 impl Default for MajorAxisHitConfig {
@@ -181,8 +197,18 @@ impl Default for MajorAxisHitConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct CrossTrackHitConfig {
-    /// Quantiles of the χ² distribution over all images, ascending.
+    /// Quantiles of the χ² distribution over all images, ascending: exactly three, the low
+    /// edge of the wide band, the low edge of the narrow band and the shared upper edge
+    /// (paper: 0.90, 0.95, 0.99; the SQL's `chi2_quantile_lo`, `_mid`, `_hi`).
     pub chi2_quantiles: Vec<f64>,
+}
+
+impl CrossTrackHitConfig {
+    /// The quantile levels `(lo, mid, hi)`.
+    pub fn levels(&self) -> (f64, f64, f64) {
+        let q = |i: usize, d: f64| self.chi2_quantiles.get(i).copied().unwrap_or(d);
+        (q(0, 0.90), q(1, 0.95), q(2, 0.99))
+    }
 }
 
 impl Default for CrossTrackHitConfig {
@@ -273,6 +299,9 @@ pub struct BinaryFitConfig {
     /// (neither one nor two sources explain the pixels: a neighbour, a cosmic ray, a
     /// galaxy).
     pub max_reduced_chi2: f64,
+    /// An image is a technique (iii) hit when its calibrated `p_single` is below this (the
+    /// SQL's `binary_fit_p_max`).
+    pub hit_p_single: f64,
 }
 
 impl Default for BinaryFitConfig {
@@ -283,6 +312,7 @@ impl Default for BinaryFitConfig {
             calibration: CalibrationConfig::default(),
             max_psf_star_chi2: 1.5,
             max_reduced_chi2: 1.5,
+            hit_p_single: 0.01,
         }
     }
 }
@@ -398,22 +428,24 @@ impl Config {
         toml::to_string_pretty(self).unwrap_or_default()
     }
 
-    /// Checks every value against its domain.
+    /// The linearity limit in force, DN: `viability.linearity_dn` when set, else the
+    /// survey profile's `survey.linearity_dn`.
+    pub fn linearity_dn(&self) -> f64 {
+        self.viability
+            .linearity_dn
+            .unwrap_or(self.survey.linearity_dn)
+    }
+
+    /// Checks every value against its domain; the error names the key.
     pub fn validate(&self) -> Result<(), CoreError> {
-        fn bad(key: &'static str, value: impl ToString, reason: &'static str) -> CoreError {
-            CoreError::ConfigValue {
-                key,
-                value: value.to_string(),
-                reason,
-            }
-        }
-        let pos = |key: &'static str, v: f64| {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(bad(key, v, "must be > 0"))
-            }
-        };
+        self.validate_survey()?;
+        self.validate_measurement()?;
+        self.validate_hits()?;
+        self.validate_detection()?;
+        self.validate_binary_fit()
+    }
+
+    fn validate_survey(&self) -> Result<(), CoreError> {
         let s = &self.survey;
         pos("survey.pixel_scale_arcsec", s.pixel_scale_arcsec)?;
         pos("survey.exptime_s", s.exptime_s)?;
@@ -423,7 +455,9 @@ impl Config {
         if !(s.background_dn.is_finite() && s.background_dn >= 0.0) {
             return Err(bad("survey.background_dn", s.background_dn, "must be ≥ 0"));
         }
-        pos("viability.linearity_dn", self.viability.linearity_dn)?;
+        if let Some(l) = self.viability.linearity_dn {
+            pos("viability.linearity_dn", l)?;
+        }
         pos(
             "star_filter.ellipticity_strict",
             self.star_filter.ellipticity_strict,
@@ -440,6 +474,10 @@ impl Config {
             "contamination.max_delta_mag",
             self.contamination.max_delta_mag,
         )?;
+        Ok(())
+    }
+
+    fn validate_measurement(&self) -> Result<(), CoreError> {
         let m = &self.moments;
         if m.max_iterations == 0 {
             return Err(bad("moments.max_iterations", 0, "must be ≥ 1"));
@@ -457,18 +495,31 @@ impl Config {
         if c.smoothing_px == 0 {
             return Err(bad("crosstrack.smoothing_px", 0, "must be ≥ 1"));
         }
-        let unit = |key: &'static str, v: f64| {
-            if v > 0.0 && v <= 1.0 {
-                Ok(())
-            } else {
-                Err(bad(key, v, "must lie in (0, 1]"))
-            }
-        };
         unit("crosstrack.star_clip_quantile", c.star_clip_quantile)?;
-        for &f in &self.major_axis_hits.bin_fractions {
+        Ok(())
+    }
+
+    fn validate_hits(&self) -> Result<(), CoreError> {
+        let fr = &self.major_axis_hits.bin_fractions;
+        for &f in fr {
             unit("major_axis_hits.bin_fractions", f)?;
         }
+        if fr.len() != 2 || fr[0] <= fr[1] {
+            return Err(bad(
+                "major_axis_hits.bin_fractions",
+                format!("{fr:?}"),
+                "must be two fractions, loose then strict (loose > strict)",
+            ));
+        }
+        unit("binary_fit.hit_p_single", self.binary_fit.hit_p_single)?;
         let q = &self.crosstrack_hits.chi2_quantiles;
+        if q.len() != 3 {
+            return Err(bad(
+                "crosstrack_hits.chi2_quantiles",
+                format!("{q:?}"),
+                "must be three levels: lo, mid, hi",
+            ));
+        }
         for &v in q {
             if !(v > 0.0 && v < 1.0) {
                 return Err(bad(
@@ -478,6 +529,17 @@ impl Config {
                 ));
             }
         }
+        if q.windows(2).any(|w| w[0] >= w[1]) {
+            return Err(bad(
+                "crosstrack_hits.chi2_quantiles",
+                format!("{q:?}"),
+                "must be strictly ascending",
+            ));
+        }
+        Ok(())
+    }
+
+    fn validate_detection(&self) -> Result<(), CoreError> {
         let d = &self.detection;
         if d.back_size_px < 8 {
             return Err(bad("detection.back_size_px", d.back_size_px, "must be ≥ 8"));
@@ -512,6 +574,10 @@ impl Config {
         if d.max_pixels == 0 {
             return Err(bad("detection.max_pixels", 0, "must be ≥ 1"));
         }
+        Ok(())
+    }
+
+    fn validate_binary_fit(&self) -> Result<(), CoreError> {
         let e = &self.binary_fit.epsf;
         if !(1..=8).contains(&e.oversampling) {
             return Err(bad(
@@ -561,14 +627,34 @@ impl Config {
                 "starts and max_iterations must be ≥ 1",
             ));
         }
-        if q.windows(2).any(|w| w[0] >= w[1]) {
-            return Err(bad(
-                "crosstrack_hits.chi2_quantiles",
-                format!("{q:?}"),
-                "must be strictly ascending",
-            ));
-        }
         Ok(())
+    }
+}
+
+/// A value outside its domain, naming the key.
+fn bad(key: &'static str, value: impl ToString, reason: &'static str) -> CoreError {
+    CoreError::ConfigValue {
+        key,
+        value: value.to_string(),
+        reason,
+    }
+}
+
+/// `v` must be finite and > 0.
+fn pos(key: &'static str, v: f64) -> Result<(), CoreError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(bad(key, v, "must be > 0"))
+    }
+}
+
+/// `v` must lie in (0, 1].
+fn unit(key: &'static str, v: f64) -> Result<(), CoreError> {
+    if v > 0.0 && v <= 1.0 {
+        Ok(())
+    } else {
+        Err(bad(key, v, "must lie in (0, 1]"))
     }
 }
 
@@ -579,7 +665,7 @@ mod tests {
     #[test]
     fn defaults_are_the_papers() {
         let c = Config::default();
-        assert_eq!(c.viability.linearity_dn, 20_000.0);
+        assert_eq!(c.linearity_dn(), 20_000.0);
         assert_eq!(c.viability.min_field_stars, 10);
         assert_eq!(c.star_filter.ellipticity_strict, 0.01);
         assert_eq!(c.star_filter.ellipticity_loose, 0.02);
@@ -592,6 +678,43 @@ mod tests {
         assert_eq!(c.major_axis_hits.bin_fractions, vec![0.10, 0.01]);
         assert_eq!(c.crosstrack_hits.chi2_quantiles, vec![0.90, 0.95, 0.99]);
         c.validate().unwrap();
+    }
+
+    #[test]
+    fn the_linearity_limit_follows_the_survey_unless_overridden() {
+        let lsst = Config::for_survey("lsst").unwrap();
+        assert_eq!(lsst.linearity_dn(), 90_000.0);
+        let c = Config::from_toml_str("[viability]\nlinearity_dn = 30000\n").unwrap();
+        assert_eq!(c.linearity_dn(), 30_000.0);
+    }
+
+    #[test]
+    fn the_sql_settings_have_their_shapes() {
+        for (text, key) in [
+            (
+                "[major_axis_hits]\nbin_fractions = [0.1]\n",
+                "major_axis_hits.bin_fractions",
+            ),
+            (
+                "[major_axis_hits]\nbin_fractions = [0.01, 0.1]\n",
+                "major_axis_hits.bin_fractions",
+            ),
+            (
+                "[crosstrack_hits]\nchi2_quantiles = [0.9, 0.99]\n",
+                "crosstrack_hits.chi2_quantiles",
+            ),
+            (
+                "[crosstrack_hits]\nchi2_quantiles = [0.9, 0.99, 0.95]\n",
+                "crosstrack_hits.chi2_quantiles",
+            ),
+            (
+                "[binary_fit]\nhit_p_single = 0\n",
+                "binary_fit.hit_p_single",
+            ),
+        ] {
+            let e = Config::from_toml_str(text).unwrap_err();
+            assert!(e.to_string().contains(key), "{text}: {e}");
+        }
     }
 
     #[test]

@@ -85,6 +85,11 @@ pub struct Header {
     values: BTreeMap<String, String>,
 }
 
+/// A header value that should be a finite real number and is not (the text found).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("`{0}` is not a finite number")]
+pub struct NotANumber(pub String);
+
 impl Header {
     /// An empty header.
     pub fn new() -> Header {
@@ -130,12 +135,12 @@ impl Header {
 
     /// Like [`Header::real`] but distinguishes "missing" (`Ok(None)`) from "present but not a
     /// finite number" (`Err` with the text).
-    pub fn real_checked(&self, key: &str) -> Result<Option<f64>, String> {
+    pub fn real_checked(&self, key: &str) -> Result<Option<f64>, NotANumber> {
         match self.text(key) {
             None => Ok(None),
             Some(t) => parse_real(t)
                 .map(Some)
-                .ok_or_else(|| format!("`{t}` is not a finite number")),
+                .ok_or_else(|| NotANumber(t.to_string())),
         }
     }
 

@@ -91,13 +91,18 @@ fn need(h: &Header, key: &'static str) -> Result<f64, WcsError> {
     match h.real_checked(key) {
         Ok(Some(v)) => Ok(v),
         Ok(None) => Err(WcsError::Missing(key)),
-        Err(reason) => Err(WcsError::Invalid { key, reason }),
+        Err(e) => Err(WcsError::Invalid {
+            key,
+            reason: e.to_string(),
+        }),
     }
 }
 
 fn opt(h: &Header, key: &'static str) -> Result<Option<f64>, WcsError> {
-    h.real_checked(key)
-        .map_err(|reason| WcsError::Invalid { key, reason })
+    h.real_checked(key).map_err(|e| WcsError::Invalid {
+        key,
+        reason: e.to_string(),
+    })
 }
 
 impl Wcs {

@@ -233,6 +233,86 @@ pub fn shift_profile(v: &[f64], shift: f64) -> Vec<f64> {
         .collect()
 }
 
+/// Per-bin noise σ of the target's profile from the target's own photon and sky noise (the
+/// term the paper's χ² leaves out; issue 12 item 9). The profile is a row median of
+/// interpolated pixels followed by a moving average, which no closed form propagates noise
+/// through, so the noise is propagated by the kernel itself: `draws` copies of the target's
+/// cutout each get independent Gaussian noise of the per-pixel variance (`variance.at`, the
+/// map or sky + source photons), their profiles are made exactly as the target's, and σ is
+/// the per-bin standard deviation of profile(copy) − profile(target) over the copies. Since
+/// the added noise has the variance the data already carry, σ estimates the profile's own
+/// noise with relative precision ≈ 1/√(2·draws).
+///
+/// Errors: those of [`crosstrack_profile`] on the target; `draws` < 2.
+#[allow(clippy::too_many_arguments)]
+pub fn profile_noise<R: rand::Rng>(
+    image: ArrayView2<f64>,
+    variance: &super::noise::PixelVariance,
+    (x, y): (f64, f64),
+    motion_angle: f64,
+    fwhm_px: f64,
+    p: &CrossTrackParams,
+    draws: usize,
+    rng: &mut R,
+) -> Result<Vec<f64>, KernelError> {
+    use rand_distr::{Distribution, StandardNormal};
+    if draws < 2 {
+        return Err(KernelError::InvalidParameter {
+            name: "draws",
+            value: draws as f64,
+            reason: "must be ≥ 2",
+        });
+    }
+    let base = crosstrack_profile(image, x, y, motion_angle, fwhm_px, p)?;
+    let side = base.aperture_px;
+    let h = ((side as f64 * 0.5 * std::f64::consts::SQRT_2).ceil() as isize) + CUTOUT_MARGIN_PX;
+    let (cx, cy) = (x.round() as isize, y.round() as isize);
+    let (i0, j0) = ((cx - h) as usize, (cy - h) as usize);
+    let n = (2 * h + 1) as usize;
+    let cut = image.slice(s![j0..j0 + n, i0..i0 + n]).to_owned();
+    let sd = Array2::from_shape_fn((n, n), |(j, i)| {
+        variance.at(j0 + j, i0 + i, cut[[j, i]]).max(0.0).sqrt()
+    });
+    let (lx, ly) = (x - i0 as f64, y - j0 as f64);
+    let nb = base.values.len();
+    let (mut s1, mut s2) = (vec![0.0; nb], vec![0.0; nb]);
+    for _ in 0..draws {
+        let mut noisy = cut.clone();
+        for (v, &sg) in noisy.iter_mut().zip(sd.iter()) {
+            let z: f64 = StandardNormal.sample(rng);
+            *v += sg * z;
+        }
+        let q = crosstrack_profile(noisy.view(), lx, ly, motion_angle, fwhm_px, p)?;
+        for (k, (a, b)) in q.values.iter().zip(&base.values).enumerate() {
+            let d = a - b;
+            s1[k] += d;
+            s2[k] += d * d;
+        }
+    }
+    let m = draws as f64;
+    Ok(s1
+        .iter()
+        .zip(&s2)
+        .map(|(a, b)| ((b - a * a / m) / (m - 1.0)).max(0.0).sqrt())
+        .collect())
+}
+
+/// χ² of the target against the model with the target's own noise added to the model's
+/// star-to-star scatter: (1/n) Σ (x − m)² / (σ_m² + σ_x²). Returns (χ², n); NaN if n = 0.
+pub fn reduced_chi2_with_noise(
+    x: &[f64],
+    model: &[f64],
+    sigma: &[f64],
+    noise: &[f64],
+) -> (f64, usize) {
+    let total: Vec<f64> = sigma
+        .iter()
+        .zip(noise)
+        .map(|(s, e)| (s * s + e * e).sqrt())
+        .collect();
+    reduced_chi2(x, model, &total)
+}
+
 /// The field-star model of one image (paper §5).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct StarModel {

@@ -16,6 +16,7 @@ pub mod hexbin;
 pub mod moments;
 pub mod noise;
 pub mod psf;
+pub mod psf_moments;
 pub mod quadrature;
 pub mod spline;
 pub mod stats;

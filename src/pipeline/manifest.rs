@@ -256,21 +256,32 @@ impl Manifest {
 
     /// Resolves a path of the manifest against its folder. Absolute paths and paths that
     /// climb out of the folder (`..`) are refused unless `allow_outside`.
-    pub fn resolve(&self, p: &str, allow_outside: bool) -> Result<PathBuf, String> {
+    pub fn resolve(&self, p: &str, allow_outside: bool) -> Result<PathBuf, PathRefused> {
         resolve_under(&self.dir, p, allow_outside)
     }
 }
 
+/// A manifest path outside the manifest's folder, refused.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum PathRefused {
+    /// An absolute path.
+    #[error(
+        "`{0}` is absolute; paths must lie under the manifest's folder (--allow-outside-paths to permit)"
+    )]
+    Absolute(String),
+    /// A relative path that climbs out with `..`.
+    #[error("`{0}` leaves the manifest's folder (--allow-outside-paths to permit)")]
+    LeavesFolder(String),
+}
+
 /// See [`Manifest::resolve`].
-pub fn resolve_under(dir: &Path, p: &str, allow_outside: bool) -> Result<PathBuf, String> {
+pub fn resolve_under(dir: &Path, p: &str, allow_outside: bool) -> Result<PathBuf, PathRefused> {
     let path = Path::new(p);
     if path.is_absolute() {
         return if allow_outside {
             Ok(path.to_path_buf())
         } else {
-            Err(format!(
-                "`{p}` is absolute; paths must lie under the manifest's folder (--allow-outside-paths to permit)"
-            ))
+            Err(PathRefused::Absolute(p.to_string()))
         };
     }
     let mut depth: i64 = 0;
@@ -281,9 +292,7 @@ pub fn resolve_under(dir: &Path, p: &str, allow_outside: bool) -> Result<PathBuf
             _ => {}
         }
         if depth < 0 && !allow_outside {
-            return Err(format!(
-                "`{p}` leaves the manifest's folder (--allow-outside-paths to permit)"
-            ));
+            return Err(PathRefused::LeavesFolder(p.to_string()));
         }
     }
     Ok(dir.join(path))

@@ -9,7 +9,8 @@
 //! OUT/stars/shard=I/part-CCCCCC.parquet
 //! OUT/major_axis/shard=I/part-CCCCCC.parquet
 //! OUT/crosstrack/shard=I/part-CCCCCC.parquet
-//! OUT/_runs/shard=I-of-N.json                 what produced the shard (checked on --resume)
+//! OUT/runs/shard-I-of-N.parquet               what produced the shard and the thresholds the
+//!                                             SQL applies (the `runs` table; checked on --resume)
 //! ```
 //!
 //! Shard `I` of `N` holds the manifest rows with `row % N == I`. They are processed in chunks
@@ -26,28 +27,90 @@ use std::path::{Path, PathBuf};
 use datafusion::arrow::array::{Array, StringArray};
 use rayon::prelude::*;
 
-use super::catalog::Catalog;
 use super::manifest::Manifest;
 use super::measure::{Context, ImageResult, internal_error, measure_image, rejected_row};
+use super::static_sources::StaticSources;
 use crate::core::Config;
 use crate::kernels::baseline::BaselineMap;
 pub use crate::table::measurements::TABLES;
 use crate::table::measurements::{ImageRow, MeasurementParts};
+use crate::table::runs::{RUNS_DIR, RunRecord};
 use crate::table::{TableError, check_parquet, read_parquet};
 
-/// Options of one run.
-#[derive(Debug, Clone)]
+/// Options of one run. [`RunOptions::new`] gives the defaults for an output folder:
+///
+/// ```
+/// use binast::pipeline::RunOptions;
+/// let opts = RunOptions::new("out").shard(1, 4).resume(true);
+/// assert_eq!((opts.shard, opts.chunk_rows, opts.resume), ((1, 4), 256, true));
+/// ```
+#[derive(Debug, Clone, PartialEq)]
+#[non_exhaustive]
 pub struct RunOptions {
     /// Output folder.
     pub out: PathBuf,
-    /// This shard's index and the number of shards.
+    /// This shard's index and the number of shards (default `(0, 1)`: the whole manifest).
     pub shard: (usize, usize),
     /// Continue an interrupted run (skip complete chunks).
     pub resume: bool,
-    /// Manifest rows per chunk (per part file).
+    /// Manifest rows per chunk (per part file; default 256).
     pub chunk_rows: usize,
     /// Permit absolute manifest paths and `..`.
     pub allow_outside_paths: bool,
+}
+
+impl RunOptions {
+    /// Rows per part unless told otherwise: small enough to bound memory, large enough that
+    /// a 510 000-image survey writes ≈ 2 000 parts per table.
+    pub const DEFAULT_CHUNK_ROWS: usize = 256;
+
+    /// The defaults, writing into `out`.
+    pub fn new(out: impl Into<PathBuf>) -> Self {
+        RunOptions {
+            out: out.into(),
+            shard: (0, 1),
+            resume: false,
+            chunk_rows: Self::DEFAULT_CHUNK_ROWS,
+            allow_outside_paths: false,
+        }
+    }
+
+    /// Shard `index` of `count`.
+    pub fn shard(mut self, index: usize, count: usize) -> Self {
+        self.shard = (index, count);
+        self
+    }
+
+    /// Resume an interrupted run.
+    pub fn resume(mut self, resume: bool) -> Self {
+        self.resume = resume;
+        self
+    }
+
+    /// Manifest rows per part.
+    pub fn chunk_rows(mut self, rows: usize) -> Self {
+        self.chunk_rows = rows;
+        self
+    }
+
+    /// Permit absolute manifest paths and `..`.
+    pub fn allow_outside_paths(mut self, allow: bool) -> Self {
+        self.allow_outside_paths = allow;
+        self
+    }
+}
+
+/// What a run measures with besides the manifest and the configuration.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct RunInputs<'a> {
+    /// Static sources for the contamination check (paper §6).
+    pub catalog: Option<&'a StaticSources>,
+    /// Baseline maps of technique (i).
+    pub baselines: Option<&'a [BaselineMap]>,
+    /// How the catalogue is named in the run record (e.g. its path and size in bytes).
+    pub catalog_source: Option<&'a str>,
+    /// How the baselines are named in the run record.
+    pub baselines_source: Option<&'a str>,
 }
 
 /// What a run did.
@@ -87,8 +150,8 @@ pub enum RunError {
     Options(String),
 }
 
-/// Fingerprint of everything that determines a shard's output, stored in `_runs/`.
-fn fingerprint(manifest: &Manifest, cfg: &Config, extra: &str, opts: &RunOptions) -> String {
+/// The record of everything that determines a shard's output (the `runs` table).
+fn record(manifest: &Manifest, cfg: &Config, inputs: &RunInputs, opts: &RunOptions) -> RunRecord {
     let bytes = std::fs::read(&manifest.path).unwrap_or_default();
     // FNV-1a: a content hash to notice a changed manifest, not a security measure.
     let mut h: u64 = 0xcbf29ce484222325;
@@ -96,17 +159,17 @@ fn fingerprint(manifest: &Manifest, cfg: &Config, extra: &str, opts: &RunOptions
         h ^= b as u64;
         h = h.wrapping_mul(0x100000001b3);
     }
-    serde_json::json!({
-        "binast": env!("CARGO_PKG_VERSION"),
-        "manifest_fnv1a": format!("{h:016x}"),
-        "manifest_rows": manifest.rows.len(),
-        "shard": opts.shard.0,
-        "shards": opts.shard.1,
-        "chunk_rows": opts.chunk_rows,
-        "inputs": extra,
-        "config": cfg.to_toml_string(),
-    })
-    .to_string()
+    RunRecord {
+        binast_version: env!("CARGO_PKG_VERSION").to_string(),
+        manifest_fnv1a: format!("{h:016x}"),
+        manifest_rows: manifest.rows.len(),
+        shard: opts.shard.0,
+        shards: opts.shard.1,
+        chunk_rows: opts.chunk_rows,
+        catalog: inputs.catalog_source.map(str::to_string),
+        baselines: inputs.baselines_source.map(str::to_string),
+        config: cfg.clone(),
+    }
 }
 
 fn part_path(out: &Path, table: &str, shard: usize, chunk: usize) -> PathBuf {
@@ -132,15 +195,12 @@ fn statuses(path: &Path) -> Result<Vec<String>, TableError> {
     Ok(out)
 }
 
-/// Measures the shard's rows of `manifest` into `opts.out`. `extra_inputs` describes the
-/// catalogue and baselines (paths, sizes) for the run record; `on_image` is called after each
+/// Measures the shard's rows of `manifest` into `opts.out`; `on_image` is called after each
 /// image (from worker threads).
 pub fn run(
     manifest: &Manifest,
     cfg: &Config,
-    catalog: Option<&Catalog>,
-    baselines: Option<&[BaselineMap]>,
-    extra_inputs: &str,
+    inputs: &RunInputs,
     opts: &RunOptions,
     on_image: &(dyn Fn(&ImageRow) + Sync),
 ) -> Result<RunSummary, RunError> {
@@ -153,61 +213,8 @@ pub fn run(
     if opts.chunk_rows == 0 {
         return Err(RunError::Options("chunk rows must be ≥ 1".into()));
     }
-    let io = |path: &Path, e: std::io::Error| RunError::Output {
-        path: path.to_path_buf(),
-        reason: e.to_string(),
-    };
-    let runs = opts.out.join("_runs");
-    std::fs::create_dir_all(&runs).map_err(|e| io(&runs, e))?;
-    for t in TABLES {
-        let d = opts.out.join(t).join(format!("shard={shard}"));
-        std::fs::create_dir_all(&d).map_err(|e| io(&d, e))?;
-        // Temporary files of a killed run are never complete parts; remove them.
-        if let Ok(rd) = std::fs::read_dir(&d) {
-            for e in rd.flatten() {
-                if e.file_name().to_string_lossy().starts_with('.') {
-                    let _ = std::fs::remove_file(e.path());
-                }
-            }
-        }
-    }
-    let record = runs.join(format!("shard={shard}-of-{n}.json"));
-    // A run killed while writing its record leaves the record's temporary file.
-    let stale = format!(".shard={shard}-of-{n}.json.tmp-");
-    for e in std::fs::read_dir(&runs).into_iter().flatten().flatten() {
-        if e.file_name().to_string_lossy().starts_with(&stale) {
-            let _ = std::fs::remove_file(e.path());
-        }
-    }
-    let fp = fingerprint(manifest, cfg, extra_inputs, opts);
-    let existing_parts = std::fs::read_dir(opts.out.join("images").join(format!("shard={shard}")))
-        .map(|rd| rd.flatten().count())
-        .unwrap_or(0);
-    match std::fs::read_to_string(&record) {
-        Ok(old) if opts.resume => {
-            if old != fp {
-                return Err(RunError::Output {
-                    path: record,
-                    reason: "the manifest, configuration, inputs or chunking differ from the run being resumed; use a new --out".into(),
-                });
-            }
-        }
-        Ok(_) => {
-            return Err(RunError::Output {
-                path: record,
-                reason: "a run already wrote this shard; pass --resume to continue it or choose another --out".into(),
-            });
-        }
-        Err(_) if existing_parts > 0 => {
-            return Err(RunError::Output {
-                path: opts.out.clone(),
-                reason: "holds measurement parts of an unknown run; choose another --out".into(),
-            });
-        }
-        Err(_) => {
-            crate::table::write_file_atomic(&record, fp.as_bytes())?;
-        }
-    }
+    prepare_output(&opts.out, shard, n)?;
+    claim_shard(&record(manifest, cfg, inputs, opts), opts)?;
 
     let mine: Vec<usize> = (0..manifest.rows.len())
         .filter(|r| r % n == shard)
@@ -215,8 +222,8 @@ pub fn run(
     let ctx = Context {
         config: cfg,
         manifest,
-        catalog,
-        baselines,
+        catalog: inputs.catalog,
+        baselines: inputs.baselines,
         allow_outside_paths: opts.allow_outside_paths,
     };
     let mut summary = RunSummary {
@@ -226,28 +233,15 @@ pub fn run(
     for (chunk, rows) in mine.chunks(opts.chunk_rows).enumerate() {
         let images_part = part_path(&opts.out, "images", shard, chunk);
         if images_part.exists() {
-            // A chunk is kept only when all its parts are complete Parquet files and its
-            // statuses read back; a part damaged after it was written (a failing disk, a
-            // truncated copy) makes the chunk be measured again, not the run fail.
-            let kept = TABLES
-                .iter()
-                .try_for_each(|t| check_parquet(&part_path(&opts.out, t, shard, chunk)))
-                .and_then(|()| statuses(&images_part));
-            match kept {
-                Ok(st) if st.len() == rows.len() => {
+            match complete_chunk(&opts.out, shard, chunk, rows.len()) {
+                Ok(st) => {
                     for s in st {
                         *summary.status.entry(s).or_default() += 1;
                     }
                     summary.resumed += rows.len();
                     continue;
                 }
-                Ok(st) => summary.remeasured.push((
-                    images_part.clone(),
-                    format!("holds {} rows, the chunk has {}", st.len(), rows.len()),
-                )),
-                Err(e) => summary
-                    .remeasured
-                    .push((images_part.clone(), e.to_string())),
+                Err(why) => summary.remeasured.push((images_part.clone(), why)),
             }
         }
         let results: Vec<ImageResult> = rows
@@ -283,6 +277,112 @@ pub fn run(
         summary.measured += parts.images.len();
     }
     Ok(summary)
+}
+
+/// Creates the shard's folders and removes the temporary files a killed run left (they are
+/// never complete parts or records).
+fn prepare_output(out: &Path, shard: usize, n: usize) -> Result<(), RunError> {
+    let io = |path: &Path, e: std::io::Error| RunError::Output {
+        path: path.to_path_buf(),
+        reason: e.to_string(),
+    };
+    let runs = out.join(RUNS_DIR);
+    std::fs::create_dir_all(&runs).map_err(|e| io(&runs, e))?;
+    let stale_record = format!(".shard-{shard}-of-{n}.parquet.");
+    for e in std::fs::read_dir(&runs).into_iter().flatten().flatten() {
+        if e.file_name().to_string_lossy().starts_with(&stale_record) {
+            let _ = std::fs::remove_file(e.path());
+        }
+    }
+    for t in TABLES {
+        let d = out.join(t).join(format!("shard={shard}"));
+        std::fs::create_dir_all(&d).map_err(|e| io(&d, e))?;
+        for e in std::fs::read_dir(&d).into_iter().flatten().flatten() {
+            if e.file_name().to_string_lossy().starts_with('.') {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Writes the shard's run record, or checks it against the one an interrupted run wrote.
+fn claim_shard(mine: &RunRecord, opts: &RunOptions) -> Result<(), RunError> {
+    let path = RunRecord::path(&opts.out, mine.shard, mine.shards);
+    let refuse = |path: &Path, reason: String| RunError::Output {
+        path: path.to_path_buf(),
+        reason,
+    };
+    if path.exists() {
+        if !opts.resume {
+            return Err(refuse(&path, "a run already wrote this shard; pass --resume to continue it or choose another --out".into()));
+        }
+        let old = RunRecord::read(&path).map_err(|e| {
+            refuse(
+                &path,
+                format!("the run record cannot be read ({e}); use a new --out"),
+            )
+        })?;
+        if let Some(what) = record_difference(&old, mine) {
+            return Err(refuse(
+                &path,
+                format!("the {what} differ from the run being resumed; use a new --out"),
+            ));
+        }
+        return Ok(());
+    }
+    let parts = opts
+        .out
+        .join("images")
+        .join(format!("shard={}", mine.shard));
+    if std::fs::read_dir(&parts).is_ok_and(|mut rd| rd.next().is_some()) {
+        return Err(refuse(
+            &opts.out,
+            "holds measurement parts of an unknown run; choose another --out".into(),
+        ));
+    }
+    Ok(mine.write_atomic(&opts.out)?)
+}
+
+/// What differs between two run records, in words, or `None`.
+fn record_difference(old: &RunRecord, new: &RunRecord) -> Option<&'static str> {
+    if old.manifest_fnv1a != new.manifest_fnv1a || old.manifest_rows != new.manifest_rows {
+        Some("manifest contents")
+    } else if old.config != new.config {
+        Some("configuration settings")
+    } else if (old.catalog.as_ref(), old.baselines.as_ref())
+        != (new.catalog.as_ref(), new.baselines.as_ref())
+    {
+        Some("catalogue or baseline inputs")
+    } else if (old.shards, old.chunk_rows) != (new.shards, new.chunk_rows) {
+        Some("sharding or chunking options")
+    } else if old.binast_version != new.binast_version {
+        Some("binast versions")
+    } else {
+        None
+    }
+}
+
+/// The statuses of a chunk an earlier run completed, or why it must be measured again: it is
+/// kept only when all its parts are complete Parquet files and its statuses read back (a part
+/// damaged after it was written, by a failing disk or a truncated copy, makes the chunk be
+/// measured again, not the run fail).
+fn complete_chunk(
+    out: &Path,
+    shard: usize,
+    chunk: usize,
+    rows: usize,
+) -> Result<Vec<String>, String> {
+    let st = TABLES
+        .iter()
+        .try_for_each(|t| check_parquet(&part_path(out, t, shard, chunk)))
+        .and_then(|()| statuses(&part_path(out, "images", shard, chunk)))
+        .map_err(|e| e.to_string())?;
+    if st.len() == rows {
+        Ok(st)
+    } else {
+        Err(format!("holds {} rows, the chunk has {rows}", st.len()))
+    }
 }
 
 /// The message of a panic payload.

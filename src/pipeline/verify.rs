@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 use datafusion::arrow::array::{Array, Int64Array, StringArray};
 
 use super::run::TABLES;
+use crate::table::runs::{RUNS_DIR, RunRecord};
 use crate::table::{TableError, check_parquet, read_parquet};
 
 /// What [`verify`] found.
@@ -80,45 +81,49 @@ pub fn verify(out: &Path, manifest_rows: Option<usize>) -> Result<Verification, 
     };
     std::fs::read_dir(out).map_err(io)?;
     let mut v = Verification::default();
+    let declared = check_records(out, &mut v);
+    v.manifest_rows = manifest_rows.or(declared);
+    let image_parts = check_parts(out, &mut v);
+    count_rows(image_parts, &mut v);
+    Ok(v)
+}
 
-    // Run records: shard=I-of-N.json, each declaring the manifest's length.
+/// Run records (`runs/shard-I-of-N.parquet`): every shard of one run, with one manifest
+/// length and one configuration. Returns the manifest length they declare.
+fn check_records(out: &Path, v: &mut Verification) -> Option<usize> {
     let mut declared = BTreeSet::new();
-    for e in std::fs::read_dir(out.join("_runs"))
+    let mut configs = Vec::new();
+    for e in std::fs::read_dir(out.join(RUNS_DIR))
         .into_iter()
         .flatten()
         .flatten()
     {
         let name = e.file_name().to_string_lossy().into_owned();
-        let Some(spec) = name
-            .strip_prefix("shard=")
-            .and_then(|s| s.strip_suffix(".json"))
-        else {
+        if name.starts_with('.') {
+            continue;
+        }
+        let Some(s) = RunRecord::parse_name(&name) else {
+            v.records.push(format!("unexpected run record {name}"));
             continue;
         };
-        let parsed = spec
-            .split_once("-of-")
-            .and_then(|(i, n)| Some((i.parse::<usize>().ok()?, n.parse::<usize>().ok()?)));
-        match parsed {
-            Some(s) => {
-                v.shards.insert(s);
+        v.shards.insert(s);
+        match RunRecord::read(&e.path()) {
+            Ok(r) => {
+                declared.insert(r.manifest_rows);
+                if !configs.contains(&r.config) {
+                    configs.push(r.config);
+                }
             }
-            None => v.records.push(format!("unexpected run record {name}")),
-        }
-        let text = std::fs::read_to_string(e.path()).unwrap_or_default();
-        match serde_json::from_str::<serde_json::Value>(&text)
-            .ok()
-            .and_then(|j| j.get("manifest_rows")?.as_u64())
-        {
-            Some(m) => {
-                declared.insert(m as usize);
-            }
-            None => v.records.push(format!("run record {name} is unreadable")),
+            Err(err) => v
+                .records
+                .push(format!("run record {name} is unreadable: {err}")),
         }
     }
     let ns: BTreeSet<usize> = v.shards.iter().map(|s| s.1).collect();
     if v.shards.is_empty() {
-        v.records
-            .push("no run record in _runs/: not a binast measurement folder".into());
+        v.records.push(format!(
+            "no run record in {RUNS_DIR}/: not a binast measurement folder"
+        ));
     } else if ns.len() > 1 {
         v.records
             .push(format!("records of runs sharded differently: N = {ns:?}"));
@@ -134,9 +139,17 @@ pub fn verify(out: &Path, manifest_rows: Option<usize>) -> Result<Verification, 
             "run records declare different manifest lengths {declared:?}"
         ));
     }
-    v.manifest_rows = manifest_rows.or_else(|| declared.first().copied());
+    if configs.len() > 1 {
+        v.records.push(format!(
+            "shards were measured with {} different configurations: the SQL thresholds are ambiguous",
+            configs.len()
+        ));
+    }
+    declared.first().copied()
+}
 
-    // Parts: complete files, and chunks with their images part.
+/// Parts: complete files, and chunks with their images part. Returns the `images` parts.
+fn check_parts(out: &Path, v: &mut Verification) -> Vec<(PathBuf, String)> {
     let image_parts = parts(&out.join("images"));
     let images: BTreeSet<String> = image_parts.iter().map(|p| p.1.clone()).collect();
     for t in TABLES {
@@ -156,8 +169,11 @@ pub fn verify(out: &Path, manifest_rows: Option<usize>) -> Result<Verification, 
             }
         }
     }
+    image_parts
+}
 
-    // Rows of the images table.
+/// Rows of the `images` table: each manifest row exactly once.
+fn count_rows(image_parts: Vec<(PathBuf, String)>, v: &mut Verification) {
     let mut seen: BTreeMap<i64, usize> = BTreeMap::new();
     for (path, _) in image_parts {
         if v.damaged.iter().any(|(p, _)| *p == path) {
@@ -207,5 +223,4 @@ pub fn verify(out: &Path, manifest_rows: Option<usize>) -> Result<Verification, 
             ));
         }
     }
-    Ok(v)
 }

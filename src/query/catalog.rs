@@ -3,6 +3,27 @@
 
 use std::path::{Path, PathBuf};
 
+/// Why a catalog folder cannot be read.
+#[derive(Debug, thiserror::Error)]
+pub enum CatalogError {
+    /// The folder or a file in it cannot be read.
+    #[error("{path}: {source}")]
+    Io {
+        /// The folder or file.
+        path: PathBuf,
+        /// The failure.
+        source: std::io::Error,
+    },
+    /// A query file lacks its header line.
+    #[error("{path}: first line must be `-- {name}: <purpose>`")]
+    Header {
+        /// The file.
+        path: PathBuf,
+        /// The name its header must give.
+        name: String,
+    },
+}
+
 /// One named query.
 #[derive(Debug, Clone, PartialEq)]
 pub struct NamedQuery {
@@ -84,23 +105,30 @@ impl QueryCatalog {
         QueryCatalog { queries }
     }
 
-    /// Reads every `*.sql` file of `dir`. A file without the header line is an error naming it.
-    pub fn read(dir: &Path) -> Result<QueryCatalog, String> {
-        let rd = std::fs::read_dir(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    /// Reads every `*.sql` file of `dir` except those starting with `_` (the shared
+    /// definitions, which the session creates itself). A file without the header line is an
+    /// error naming it.
+    pub fn read(dir: &Path) -> Result<QueryCatalog, CatalogError> {
+        let io = |path: &Path| {
+            let path = path.to_path_buf();
+            move |source| CatalogError::Io { path, source }
+        };
+        let rd = std::fs::read_dir(dir).map_err(io(dir))?;
         let mut queries = Vec::new();
         for e in rd.flatten() {
             let p = e.path();
-            if p.extension().is_none_or(|x| x != "sql") {
+            let hidden = e.file_name().to_string_lossy().starts_with('_');
+            if hidden || p.extension().is_none_or(|x| x != "sql") {
                 continue;
             }
-            let sql = std::fs::read_to_string(&p).map_err(|e| format!("{}: {e}", p.display()))?;
+            let sql = std::fs::read_to_string(&p).map_err(io(&p))?;
             let name = p
                 .file_stem()
                 .map(|s| s.to_string_lossy().into_owned())
                 .unwrap_or_default();
-            let purpose = header_purpose(&sql, &name).ok_or_else(|| {
-                format!("{}: first line must be `-- {name}: <purpose>`", p.display())
-            })?;
+            let Some(purpose) = header_purpose(&sql, &name) else {
+                return Err(CatalogError::Header { path: p, name });
+            };
             queries.push(NamedQuery {
                 name,
                 purpose,

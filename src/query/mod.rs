@@ -9,5 +9,5 @@ pub mod catalog;
 pub mod session;
 pub mod udf;
 
-pub use catalog::{NamedQuery, QueryCatalog};
+pub use catalog::{CatalogError, NamedQuery, QueryCatalog};
 pub use session::{QueryError, Session};

@@ -5,11 +5,15 @@ use std::sync::Arc;
 
 use datafusion::arrow::array::RecordBatch;
 use datafusion::arrow::datatypes::DataType;
+use datafusion::datasource::MemTable;
 use datafusion::datasource::file_format::parquet::ParquetFormat;
 use datafusion::datasource::listing::ListingOptions;
 use datafusion::execution::context::SQLOptions;
 use datafusion::prelude::{CsvReadOptions, ParquetReadOptions, SessionConfig, SessionContext};
 use datafusion::sql::parser::DFParser;
+
+use crate::core::Config;
+use crate::table::runs::{RUNS_DIR, RunRecord, Settings, runs};
 
 /// Why a query could not run.
 #[derive(Debug, thiserror::Error)]
@@ -30,21 +34,36 @@ pub enum QueryError {
         message: String,
         /// The offending line and a caret, or empty.
         context: String,
+        /// DataFusion's error.
+        #[source]
+        source: Box<datafusion::error::DataFusionError>,
     },
     /// A statement that would change something, without permission to write.
     #[error("{0} (read-only session: pass --allow-write to run DDL or DML)")]
     ReadOnly(String),
 }
 
-/// A session with every table of a data folder registered.
+/// A session with every table of a data folder registered, and the catalog's shared
+/// definitions (`sql/_definitions.sql`) as views over them.
 pub struct Session {
     /// The DataFusion context.
     pub ctx: SessionContext,
     /// Registered table names, sorted.
     pub tables: Vec<String>,
+    /// The views of the shared definitions that were created (those whose tables exist).
+    pub views: Vec<String>,
+    /// The views left out, with DataFusion's reason (`binast sql` names them when a question
+    /// fails for want of one).
+    pub skipped_views: Vec<(String, String)>,
+    /// Set when the folder has no run record (`runs`): the catalog then applies the default
+    /// configuration's thresholds, and this says so.
+    pub settings_note: Option<String>,
     allow_write: bool,
     data: PathBuf,
 }
+
+/// The rules every catalog question shares, compiled in (see `sql/_definitions.sql`).
+pub const DEFINITIONS: &str = include_str!("../../sql/_definitions.sql");
 
 /// Partition column written by `binast measure`.
 pub const PARTITION_COLUMN: &str = "shard";
@@ -167,10 +186,24 @@ impl Session {
             }
             tables.push(name);
         }
+        let settings_note = if tables.iter().any(|t| t == RUNS_DIR) {
+            None
+        } else {
+            register_default_runs(&ctx).map_err(|e| fail(data, e.to_string()))?;
+            Some(format!(
+                "{}: no run record ({RUNS_DIR}/); the catalog applies the default configuration's thresholds",
+                data.display()
+            ))
+        };
+        let defs = create_definitions(&ctx).await?;
+        check_settings(&ctx, data).await?;
         let data = std::fs::canonicalize(data).unwrap_or_else(|_| data.to_path_buf());
         Ok(Session {
             ctx,
             tables,
+            views: defs.views,
+            skipped_views: defs.skipped,
+            settings_note,
             allow_write,
             data,
         })
@@ -178,12 +211,12 @@ impl Session {
 
     /// Runs every statement of `sql` in order and returns the last one's result batches.
     pub async fn run(&self, sql: &str) -> Result<Vec<RecordBatch>, QueryError> {
-        let statements = DFParser::parse_sql(sql).map_err(|e| sql_error(sql, &e.to_string()))?;
+        let statements = DFParser::parse_sql(sql).map_err(|e| sql_error(sql, e))?;
         if statements.is_empty() {
-            return Err(QueryError::Sql {
-                message: "no SQL statement".into(),
-                context: String::new(),
-            });
+            return Err(sql_error(
+                sql,
+                datafusion::error::DataFusionError::Plan("no SQL statement".into()),
+            ));
         }
         let options = SQLOptions::new()
             .with_allow_ddl(self.allow_write)
@@ -195,7 +228,7 @@ impl Session {
             let plan = state
                 .statement_to_plan(st)
                 .await
-                .map_err(|e| sql_error(sql, &e.to_string()))?;
+                .map_err(|e| sql_error(sql, e))?;
             options
                 .verify_plan(&plan)
                 .map_err(|e| QueryError::ReadOnly(e.to_string()))?;
@@ -204,13 +237,158 @@ impl Session {
                 .ctx
                 .execute_logical_plan(plan)
                 .await
-                .map_err(|e| sql_error(sql, &e.to_string()))?;
-            last = df
-                .collect()
-                .await
-                .map_err(|e| sql_error(sql, &e.to_string()))?;
+                .map_err(|e| sql_error(sql, e))?;
+            last = df.collect().await.map_err(|e| sql_error(sql, e))?;
         }
         Ok(last)
+    }
+}
+
+/// A `runs` table of one record with the default configuration, for folders without one.
+fn register_default_runs(ctx: &SessionContext) -> datafusion::error::Result<()> {
+    let record = RunRecord {
+        binast_version: env!("CARGO_PKG_VERSION").to_string(),
+        manifest_fnv1a: String::new(),
+        manifest_rows: 0,
+        shard: 0,
+        shards: 1,
+        chunk_rows: 0,
+        catalog: None,
+        baselines: None,
+        config: Config::default(),
+    };
+    let def = runs();
+    let batch = def.batch(std::slice::from_ref(&record))?;
+    let table = MemTable::try_new(def.schema(), vec![vec![batch]])?;
+    ctx.register_table(RUNS_DIR, Arc::new(table))?;
+    Ok(())
+}
+
+/// Creates the views of [`DEFINITIONS`] in order; a view that does not plan over this
+/// folder (a table it lacks, an older folder without `binary_fit`) is left out with the
+/// reason, so only the questions that need it fail. Returns the views created and left out.
+async fn create_definitions(ctx: &SessionContext) -> Result<Definitions, QueryError> {
+    let statements = DFParser::parse_sql(DEFINITIONS).map_err(|e| sql_error(DEFINITIONS, e))?;
+    let state = ctx.state();
+    let (mut views, mut skipped) = (Vec::new(), Vec::new());
+    for st in statements {
+        // The view's name, for the list of views created.
+        let text = st.to_string();
+        let name = text
+            .split_whitespace()
+            .skip_while(|w| !w.eq_ignore_ascii_case("VIEW"))
+            .nth(1)
+            .unwrap_or_default()
+            .to_string();
+        // A view over a table the folder lacks, or one whose columns an older binast did
+        // not write, is left out with its reason: the questions that need it fail, the
+        // others still run.
+        let plan = match state.statement_to_plan(st).await {
+            Ok(p) => p,
+            Err(e) => {
+                skipped.push((name, e.to_string()));
+                continue;
+            }
+        };
+        ctx.execute_logical_plan(plan)
+            .await
+            .map_err(|e| sql_error(DEFINITIONS, e))?;
+        views.push(name);
+    }
+    Ok(Definitions { views, skipped })
+}
+
+/// What [`create_definitions`] made.
+struct Definitions {
+    views: Vec<String>,
+    skipped: Vec<(String, String)>,
+}
+
+/// The thresholds must be one set: shards measured with different configurations leave the
+/// catalog no rule to apply.
+async fn check_settings(ctx: &SessionContext, data: &Path) -> Result<(), QueryError> {
+    let n = ctx
+        .sql("SELECT count(*) AS n FROM settings")
+        .await
+        .map_err(|e| sql_error("", e))?
+        .collect()
+        .await
+        .map_err(|e| sql_error("", e))?;
+    let n = n
+        .first()
+        .and_then(|b| {
+            b.column(0)
+                .as_any()
+                .downcast_ref::<datafusion::arrow::array::Int64Array>()
+                .map(|a| a.value(0))
+        })
+        .unwrap_or(0);
+    if n > 1 {
+        return Err(QueryError::Data {
+            path: data.join(RUNS_DIR),
+            reason: format!(
+                "the run records hold {n} different sets of thresholds (shards measured with different configurations); measure again with one configuration"
+            ),
+        });
+    }
+    Ok(())
+}
+
+impl Session {
+    /// Creates the shared definitions again, over the tables registered now (after a user
+    /// registered or replaced tables: the sqllogictest fixtures do this).
+    pub async fn define(&mut self) -> Result<(), QueryError> {
+        let defs = create_definitions(&self.ctx).await?;
+        self.views = defs.views;
+        self.skipped_views = defs.skipped;
+        check_settings(&self.ctx, &self.data).await
+    }
+
+    /// The thresholds the catalog applies (the `settings` view: the run record's, or the
+    /// defaults when the folder has none).
+    pub async fn settings(&self) -> Result<Settings, QueryError> {
+        let b = self
+            .run(
+                "SELECT star_e_strict, star_e_loose, bin_fraction_loose, bin_fraction_strict, \
+                 chi2_quantile_lo, chi2_quantile_mid, chi2_quantile_hi, binary_fit_p_max FROM settings",
+            )
+            .await?;
+        let v: Vec<f64> = match b.first() {
+            Some(b) if b.num_rows() == 1 => b
+                .columns()
+                .iter()
+                .filter_map(|c| {
+                    c.as_any()
+                        .downcast_ref::<datafusion::arrow::array::Float64Array>()
+                        .filter(|a| !datafusion::arrow::array::Array::is_null(*a, 0))
+                        .map(|a| a.value(0))
+                })
+                .collect(),
+            _ => Vec::new(),
+        };
+        match v.as_slice() {
+            &[
+                star_e_strict,
+                star_e_loose,
+                bin_fraction_loose,
+                bin_fraction_strict,
+                lo,
+                mid,
+                hi,
+                binary_fit_p_max,
+            ] => Ok(Settings {
+                star_e_strict,
+                star_e_loose,
+                bin_fraction_loose,
+                bin_fraction_strict,
+                chi2_quantiles: (lo, mid, hi),
+                binary_fit_p_max,
+            }),
+            _ => Err(QueryError::Data {
+                path: self.data.join(RUNS_DIR),
+                reason: "the settings view does not hold one row of eight numbers".into(),
+            }),
+        }
     }
 }
 
@@ -298,14 +476,26 @@ impl Session {
 
 /// Wraps a DataFusion message, adding the SQL line and a caret when it names a position
 /// (`Line: L, Column: C`, sqlparser's form).
-fn sql_error(sql: &str, message: &str) -> QueryError {
+fn sql_error(sql: &str, e: impl Into<datafusion::error::DataFusionError>) -> QueryError {
+    let source: datafusion::error::DataFusionError = e.into();
+    let message = source.to_string();
+    let context = caret_context(sql, &message);
+    QueryError::Sql {
+        message,
+        context,
+        source: Box::new(source),
+    }
+}
+
+/// The SQL line a message points at (`Line: L, Column: C`) with a caret, or empty.
+fn caret_context(sql: &str, message: &str) -> String {
     let pos = message.find("Line: ").and_then(|i| {
         let rest = &message[i + 6..];
         let (l, rest) = rest.split_once(", Column: ")?;
         let c: String = rest.chars().take_while(|c| c.is_ascii_digit()).collect();
         Some((l.trim().parse::<usize>().ok()?, c.parse::<usize>().ok()?))
     });
-    let context = match pos {
+    match pos {
         Some((l, c)) if l >= 1 => sql
             .lines()
             .nth(l - 1)
@@ -317,10 +507,6 @@ fn sql_error(sql: &str, message: &str) -> QueryError {
             })
             .unwrap_or_default(),
         _ => String::new(),
-    };
-    QueryError::Sql {
-        message: message.to_string(),
-        context,
     }
 }
 
@@ -332,8 +518,11 @@ mod tests {
     fn positions_get_a_caret() {
         let e = sql_error(
             "select 1\nfrom x wher y",
-            "sql parser error: Expected end, found: y at Line: 2, Column: 13",
+            datafusion::error::DataFusionError::Plan(
+                "sql parser error: Expected end, found: y at Line: 2, Column: 13".into(),
+            ),
         );
+        assert!(std::error::Error::source(&e).is_some());
         let s = e.to_string();
         assert!(s.contains("   2 | from x wher y"), "{s}");
         assert!(s.contains("|             ^"), "{s}");

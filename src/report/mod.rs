@@ -9,6 +9,7 @@
 //! injection–recovery with completeness curves.
 
 pub mod plots;
+pub mod summary;
 pub mod table;
 
 use std::collections::BTreeMap;
@@ -18,7 +19,8 @@ use datafusion::arrow::array::RecordBatch;
 
 use crate::kernels::baseline::BaselineMap;
 use crate::query::{QueryCatalog, QueryError, Session};
-use table::{esc, f64s, html, lists, markdown, rows, strs};
+use crate::table::runs::Settings;
+use table::{bools, esc, f64s, html, i64s, lists, markdown, rows, strs};
 
 /// Why a report could not be written.
 #[derive(Debug, thiserror::Error)]
@@ -38,8 +40,8 @@ pub enum ReportError {
     #[error("{0}: {1}")]
     Io(PathBuf, std::io::Error),
     /// Drawing a figure failed.
-    #[error("{0}")]
-    Plot(String),
+    #[error(transparent)]
+    Plot(#[from] plots::PlotError),
 }
 
 /// What was written.
@@ -61,6 +63,7 @@ struct Writer<'a> {
     out: PathBuf,
     summary: ReportSummary,
     body: String,
+    settings: Settings,
 }
 
 impl Writer<'_> {
@@ -122,7 +125,7 @@ fn write(path: &Path, text: &str) -> Result<(), ReportError> {
     }
     crate::table::write_file_atomic(path, text.as_bytes()).map_err(|e| match e {
         crate::table::TableError::Io { path, source } => ReportError::Io(path, source),
-        other => ReportError::Plot(other.to_string()),
+        other => ReportError::Plot(plots::PlotError(other.to_string())),
     })
 }
 
@@ -142,19 +145,14 @@ fn paper_layout(b: &[RecordBatch], group_cols: &[&str], n: usize) -> String {
         })
         .collect();
     let targets = strs(b, "target_id");
-    let hits = strs(b, "hits");
+    let hits = i64s(b, "hits");
     let ratio = f64s(b, "hit_ratio");
     let mut cols: Vec<(String, Vec<String>)> = Vec::new();
     for i in 0..groups.len() {
-        if hits[i] == "0" {
+        let Some(h) = hits[i].filter(|&h| h > 0) else {
             continue;
-        }
-        let entry = format!(
-            "{} ({}, {:.2})",
-            targets[i],
-            hits[i],
-            ratio[i].unwrap_or(0.0)
-        );
+        };
+        let entry = format!("{} ({h}, {:.2})", targets[i], ratio[i].unwrap_or(0.0));
         match cols.iter_mut().find(|c| c.0 == groups[i]) {
             Some(c) if c.1.len() < n => c.1.push(entry),
             Some(_) => {}
@@ -178,6 +176,17 @@ fn paper_layout(b: &[RecordBatch], group_cols: &[&str], n: usize) -> String {
     html(&header, &body)
 }
 
+/// The thresholds of the folder, as a report error when they cannot be read.
+pub(crate) async fn settings_of(session: &Session) -> Result<Settings, ReportError> {
+    session
+        .settings()
+        .await
+        .map_err(|source| ReportError::Query {
+            name: "settings".into(),
+            source,
+        })
+}
+
 /// Writes the report for the tables of `session` into `out`.
 pub async fn build(
     session: &Session,
@@ -185,90 +194,151 @@ pub async fn build(
     baselines: Option<&[BaselineMap]>,
     out: &Path,
 ) -> Result<ReportSummary, ReportError> {
+    let settings = settings_of(session).await?;
     let mut w = Writer {
         session,
         catalog,
         out: out.to_path_buf(),
         summary: ReportSummary::default(),
         body: String::new(),
+        settings,
     };
     let has = |t: &str| session.tables.iter().any(|x| x == t);
+    images_section(&mut w).await?;
+    major_axis_section(&mut w, baselines).await?;
+    crosstrack_section(&mut w).await?;
+    if has("binary_fit") {
+        binary_fit_section(&mut w).await?;
+    }
+    selection_section(&mut w).await?;
+    w.section("Both techniques");
+    let cross = w.query("cross_technique").await?;
+    w.body.push_str("<p>Combined rank: Stouffer's (z_i + z_ii)/√2 of each technique's binomial z-score against its overall hit rate.</p>");
+    w.table(&cross, 15);
+    let agree = w.query("technique_agreement").await?;
+    w.table(&agree, 4);
+    if has("truth") {
+        injection_section(&mut w).await?;
+    }
 
+    let html_text = TEMPLATE
+        .replace("{{title}}", "binast report")
+        .replace(
+            "{{generated}}",
+            &esc(&format!(
+                "binast {} · tables: {}",
+                env!("CARGO_PKG_VERSION"),
+                session.tables.join(", ")
+            )),
+        )
+        .replace("{{body}}", &w.body);
+    let path = out.join("report.html");
+    write(&path, &html_text)?;
+    w.summary.html = path;
+    Ok(w.summary)
+}
+
+/// Image statuses and the field-star filters.
+async fn images_section(w: &mut Writer<'_>) -> Result<(), ReportError> {
     w.section("Images");
     let status = w.query("image_status").await?;
     w.table(&status, 40);
     let ell = w.query("star_ellipticity_fractions").await?;
-    w.body.push_str("<h3>Field-star ellipticity filters</h3><p>The paper removed 73 % (0.02) and 94 % (0.01) of PS1 images.</p>");
+    w.body.push_str(&format!(
+        "<h3>Field-star ellipticity filters</h3><p>This run's limits: e &lt; {} and e &lt; {}. \
+         The paper removed 73 % (0.02) and 94 % (0.01) of PS1 images.</p>",
+        w.settings.star_e_loose, w.settings.star_e_strict
+    ));
     w.table(&ell, 10);
+    Ok(())
+}
 
+/// Technique (i): the paper's table 3 and the top candidate on its baseline map (fig. 11).
+async fn major_axis_section(
+    w: &mut Writer<'_>,
+    baselines: Option<&[BaselineMap]>,
+) -> Result<(), ReportError> {
     w.section("Technique (i): PSF major-axis orientation");
     let ma = w.query("major_axis_candidates").await?;
     w.body
         .push_str("<h3>Candidates (paper table 3 layout: target (hits, hit ratio))</h3>");
     w.body
         .push_str(&paper_layout(&ma, &["star_filter", "bin_fraction"], 5));
-    if let Some(maps) = baselines.filter(|m| !m.is_empty()) {
-        let top = strs(&ma, "target_id").into_iter().next();
-        if let Some(t) = top {
-            let pts = session
-                .run(&format!(
-                    "SELECT a.trail_len_px, a.residual_rad, a.baseline_amplitude_dn, a.baseline_fwhm_px, \
-                     a.bin_count < 0.10 * a.mean_bin_count AS hit \
-                     FROM major_axis a WHERE a.target_id = '{}' AND a.bin_count IS NOT NULL",
-                    t.replace('\'', "''")
-                ))
-                .await
-                .map_err(|source| ReportError::Query { name: "top candidate".into(), source })?;
-            let (amp, fw) = (
-                f64s(&pts, "baseline_amplitude_dn"),
-                f64s(&pts, "baseline_fwhm_px"),
-            );
-            let map = maps
-                .iter()
-                .find(|m| {
-                    Some(m.amplitude_dn) == amp.first().copied().flatten()
-                        && Some(m.fwhm_px) == fw.first().copied().flatten()
-                })
-                .unwrap_or(&maps[0]);
-            let hits = strs(&pts, "hit");
-            let p: Vec<(f64, f64, bool)> = f64s(&pts, "trail_len_px")
-                .into_iter()
-                .zip(f64s(&pts, "residual_rad"))
-                .zip(hits)
-                .filter_map(|((x, y), h)| Some((x?, y?, h == "true")))
-                .collect();
-            let svg = plots::hexmap(
-                &format!(
-                    "{t} on the A = {:.0} DN, FWHM = {:.1} px baseline",
-                    map.amplitude_dn, map.fwhm_px
-                ),
-                map,
-                &p,
-            )
-            .map_err(ReportError::Plot)?;
-            let fig = w.figure("hexmap_top_candidate", svg, &format!(
-                "Baseline hex-bin map of solitary asteroids (darker: more) with the measurements of {t} (red: hits at 10 % of the mean cell count), as the paper's fig. 11."
-            ))?;
-            w.body.push_str(&format!("<div class=\"figs\">{fig}</div>"));
-        }
-    }
+    let Some(maps) = baselines.filter(|m| !m.is_empty()) else {
+        return Ok(());
+    };
+    let Some(t) = strs(&ma, "target_id").into_iter().next() else {
+        return Ok(());
+    };
+    let pts = w
+        .session
+        .run(&format!(
+            "SELECT a.trail_len_px, a.residual_rad, a.baseline_amplitude_dn, a.baseline_fwhm_px, \
+             a.bin_count < s.bin_fraction_loose * a.mean_bin_count AS hit \
+             FROM major_axis a CROSS JOIN settings s WHERE a.target_id = '{}' AND a.bin_count IS NOT NULL",
+            t.replace('\'', "''")
+        ))
+        .await
+        .map_err(|source| ReportError::Query {
+            name: "top candidate".into(),
+            source,
+        })?;
+    let (amp, fw) = (
+        f64s(&pts, "baseline_amplitude_dn"),
+        f64s(&pts, "baseline_fwhm_px"),
+    );
+    let map = maps
+        .iter()
+        .find(|m| {
+            Some(m.amplitude_dn) == amp.first().copied().flatten()
+                && Some(m.fwhm_px) == fw.first().copied().flatten()
+        })
+        .unwrap_or(&maps[0]);
+    let p: Vec<(f64, f64, bool)> = f64s(&pts, "trail_len_px")
+        .into_iter()
+        .zip(f64s(&pts, "residual_rad"))
+        .zip(bools(&pts, "hit"))
+        .filter_map(|((x, y), h)| Some((x?, y?, h.unwrap_or(false))))
+        .collect();
+    let svg = plots::hexmap(
+        &format!(
+            "{t} on the A = {:.0} DN, FWHM = {:.1} px baseline",
+            map.amplitude_dn, map.fwhm_px
+        ),
+        map,
+        &p,
+    )?;
+    let caption = format!(
+        "Baseline hex-bin map of solitary asteroids (darker: more) with the measurements of {t} (red: hits below {} of the mean cell count), as the paper's fig. 11.",
+        w.settings.bin_fraction_loose
+    );
+    let fig = w.figure("hexmap_top_candidate", svg, &caption)?;
+    w.body.push_str(&format!("<div class=\"figs\">{fig}</div>"));
+    Ok(())
+}
 
+/// Technique (ii): thresholds, the paper's table 4 and the most anomalous profiles (fig. 12).
+async fn crosstrack_section(w: &mut Writer<'_>) -> Result<(), ReportError> {
     w.section("Technique (ii): cross-track profiles");
     let th = w.query("crosstrack_thresholds").await?;
     w.table(&th, 5);
     let ct = w.query("crosstrack_candidates").await?;
     w.body
         .push_str("<h3>Candidates (paper table 4 layout: target (hits, hit ratio))</h3>");
-    w.body.push_str(&paper_layout(&ct, &["band"], 5));
-    let prof = session
+    w.body
+        .push_str(&paper_layout(&ct, &["level_lo", "level_hi"], 5));
+    let prof = w
+        .session
         .run(
-            "WITH q AS (SELECT quantile_cont(chi2, 0.90) AS q90, \
-             quantile_cont(chi2, 0.99) AS q99 FROM crosstrack WHERE chi2 IS NOT NULL AND flag = 'ok') \
-             SELECT c.image_id, c.target_id, c.chi2, c.bin_px, c.profile, c.model, c.model_sigma \
-             FROM crosstrack c CROSS JOIN q WHERE c.chi2 >= q.q90 AND c.chi2 < q.q99 ORDER BY c.chi2 DESC, c.image_id LIMIT 3",
+            "SELECT c.image_id, c.target_id, c.chi2, c.bin_px, c.profile, c.model, c.model_sigma \
+             FROM crosstrack c JOIN crosstrack_anomalies x ON c.row = x.row \
+             WHERE x.anomalous ORDER BY c.chi2 DESC, c.image_id LIMIT 3",
         )
         .await
-        .map_err(|source| ReportError::Query { name: "top profiles".into(), source })?;
+        .map_err(|source| ReportError::Query {
+            name: "top profiles".into(),
+            source,
+        })?;
     let (ids, tg, chi, bin) = (
         strs(&prof, "image_id"),
         strs(&prof, "target_id"),
@@ -288,8 +358,7 @@ pub async fn build(
             &pv[k],
             &mv[k],
             &sv[k],
-        )
-        .map_err(ReportError::Plot)?;
+        )?;
         figs.push_str(&w.figure(
             &format!("profile_{k}"),
             svg,
@@ -300,24 +369,34 @@ pub async fn build(
         )?);
     }
     if !figs.is_empty() {
+        let (lo, _, hi) = w.settings.chi2_quantiles;
         w.body.push_str(&format!(
-            "<h3>Most anomalous profiles in the 90–99 % band</h3><div class=\"figs\">{figs}</div>"
+            "<h3>Most anomalous profiles in the {}–{} % band</h3><div class=\"figs\">{figs}</div>",
+            100.0 * lo,
+            100.0 * hi
         ));
     }
+    Ok(())
+}
 
-    if has("binary_fit") {
-        w.section("Technique (iii): empirical-PSF single-versus-binary fit");
-        w.body.push_str(
-            "<p>Each accepted image's target fitted as one and as two trailed sources with a PSF built \
-             from its own field stars (no ellipticity filter). p_single is the false-alarm probability of \
-             Δχ² = χ²_single − χ²_binary against singles simulated with the image's own PSF and noise; \
-             a target's combined FAP is Fisher's combination of its images' p_single. \
-             Separation and Δm are medians over the images with p_single &lt; 0.01.</p>",
-        );
-        let bf = w.query("binary_fit_candidates").await?;
-        w.table(&bf, 15);
-    }
+/// Technique (iii): the per-target table.
+async fn binary_fit_section(w: &mut Writer<'_>) -> Result<(), ReportError> {
+    w.section("Technique (iii): empirical-PSF single-versus-binary fit");
+    w.body.push_str(&format!(
+        "<p>Each accepted image's target fitted as one and as two trailed sources with a PSF built \
+         from its own field stars (no ellipticity filter). p_single is the false-alarm probability of \
+         Δχ² = χ²_single − χ²_binary against singles simulated with the image's own PSF and noise; \
+         a target's combined FAP is Fisher's combination of its images' p_single. \
+         Separation and Δm are medians over the images with p_single &lt; {}.</p>",
+        w.settings.binary_fit_p_max
+    ));
+    let bf = w.query("binary_fit_candidates").await?;
+    w.table(&bf, 15);
+    Ok(())
+}
 
+/// Selection effects of both techniques (paper figs. 13–16).
+async fn selection_section(w: &mut Writer<'_>) -> Result<(), ReportError> {
     w.section("Selection effects (paper figs. 13–16)");
     let se = w.query("selection_effects").await?;
     let (var, tech) = (strs(&se, "variable"), strs(&se, "technique"));
@@ -342,8 +421,7 @@ pub async fn build(
             if bins.is_empty() {
                 continue;
             }
-            let svg = plots::histogram_pair(&format!("{t}: {label}"), label, &bins)
-                .map_err(ReportError::Plot)?;
+            let svg = plots::histogram_pair(&format!("{t}: {label}"), label, &bins)?;
             figs.push_str(&w.figure(
                 &format!("selection_{v}_{t}"),
                 svg,
@@ -354,14 +432,12 @@ pub async fn build(
     w.body
         .push_str(&format!("<div class=\"figs\">{figs}</div>"));
 
-    w.section("Both techniques");
-    let cross = w.query("cross_technique").await?;
-    w.body.push_str("<p>Combined rank: Stouffer's (z_i + z_ii)/√2 of each technique's binomial z-score against its overall hit rate.</p>");
-    w.table(&cross, 15);
-    let agree = w.query("technique_agreement").await?;
-    w.table(&agree, 4);
+    Ok(())
+}
 
-    if has("truth") {
+/// Completeness and false-positive rates against the synthetic truth.
+async fn injection_section(w: &mut Writer<'_>) -> Result<(), ReportError> {
+    {
         w.section("Injection–recovery (synthetic truth)");
         let ir = w.query("injection_recovery").await?;
         w.table(&ir, 10);
@@ -386,27 +462,11 @@ pub async fn build(
                     (t.to_string(), pts)
                 })
                 .collect();
-            let svg = plots::rates(&format!("completeness by {label}"), label, &series)
-                .map_err(ReportError::Plot)?;
+            let svg = plots::rates(&format!("completeness by {label}"), label, &series)?;
             figs.push_str(&w.figure(&format!("completeness_{v}"), svg, &format!("Completeness of each technique on injected binaries by {label}, binomial errors."))?);
         }
         w.body
             .push_str(&format!("<div class=\"figs\">{figs}</div>"));
     }
-
-    let html_text = TEMPLATE
-        .replace("{{title}}", "binast report")
-        .replace(
-            "{{generated}}",
-            &esc(&format!(
-                "binast {} · tables: {}",
-                env!("CARGO_PKG_VERSION"),
-                session.tables.join(", ")
-            )),
-        )
-        .replace("{{body}}", &w.body);
-    let path = out.join("report.html");
-    write(&path, &html_text)?;
-    w.summary.html = path;
-    Ok(w.summary)
+    Ok(())
 }

@@ -6,10 +6,15 @@ use plotters::prelude::*;
 
 use crate::kernels::baseline::BaselineMap;
 
-type Result<T> = std::result::Result<T, String>;
+/// Drawing a figure failed (plotters' error, whose type depends on the backend, as text).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("plot: {0}")]
+pub struct PlotError(pub String);
 
-fn err<E: std::fmt::Debug>(e: E) -> String {
-    format!("plot: {e:?}")
+type Result<T> = std::result::Result<T, PlotError>;
+
+fn err<E: std::fmt::Debug>(e: E) -> PlotError {
+    PlotError(format!("{e:?}"))
 }
 
 const ALL: RGBColor = RGBColor(150, 150, 150);

@@ -124,6 +124,39 @@ pub fn f64s(batches: &[RecordBatch], name: &str) -> Vec<Option<f64>> {
     out
 }
 
+/// An integer column by name (None where null or absent; other integer types are cast).
+pub fn i64s(batches: &[RecordBatch], name: &str) -> Vec<Option<i64>> {
+    let mut out = Vec::new();
+    for b in batches {
+        match b
+            .column_by_name(name)
+            .and_then(|c| datafusion::arrow::compute::cast(c, &DataType::Int64).ok())
+        {
+            Some(c) => {
+                let a = c.as_primitive::<datafusion::arrow::datatypes::Int64Type>();
+                out.extend((0..a.len()).map(|i| (!a.is_null(i)).then(|| a.value(i))));
+            }
+            None => out.extend(std::iter::repeat_n(None, b.num_rows())),
+        }
+    }
+    out
+}
+
+/// A Boolean column by name (None where null or absent).
+pub fn bools(batches: &[RecordBatch], name: &str) -> Vec<Option<bool>> {
+    let mut out = Vec::new();
+    for b in batches {
+        match b
+            .column_by_name(name)
+            .and_then(|c| c.as_boolean_opt().cloned())
+        {
+            Some(a) => out.extend((0..a.len()).map(|i| (!a.is_null(i)).then(|| a.value(i)))),
+            None => out.extend(std::iter::repeat_n(None, b.num_rows())),
+        }
+    }
+    out
+}
+
 /// A column as text by name.
 pub fn strs(batches: &[RecordBatch], name: &str) -> Vec<String> {
     let mut out = Vec::new();

@@ -2,12 +2,12 @@
 //! Monte Carlo baselines and the synthetic survey build on this layer.
 
 pub mod baseline;
+pub mod bench_tables;
 pub mod paper_checks;
 pub mod sensitivity;
 pub mod stamp;
 pub mod survey;
-pub mod tables;
-pub mod warp;
-pub mod warps;
+pub mod synthetic_warp;
+pub mod warp_set;
 
 pub use stamp::{StampSpec, noisy_stamp, render_stamp};

@@ -47,7 +47,7 @@ use crate::orbit::hill::SpectralType;
 use crate::orbit::motion::opposition_rate_arcsec_per_hr;
 use crate::table::{TableError, field, schema_metadata, write_file_atomic, write_parquet_atomic};
 
-use super::warp::WarpSpec;
+use super::synthetic_warp::WarpSpec;
 
 /// Exposure zero point (mag giving 1 DN in 45 s).
 pub const ZP_45S: f64 = 26.9;
@@ -201,7 +201,93 @@ pub struct Epoch {
     pub ephemeris: (f64, f64, f64, f64),
 }
 
-/// Simulates epoch `e` of target `t` (image index `idx`, stream (seed, idx)).
+/// The survey's epoch model: each number as documented at the top of the module, named once.
+mod model {
+    /// MJD of the survey's first night.
+    pub const MJD0: f64 = 56_000.0;
+    /// Days between consecutive targets' first epochs.
+    pub const TARGET_STAGGER_D: f64 = 0.37;
+    /// Fixed days between epochs, plus a uniform jitter of `EPOCH_JITTER_D`.
+    pub const EPOCH_GAP_D: f64 = 2.0;
+    /// Jitter of the gap between epochs, days.
+    pub const EPOCH_JITTER_D: std::ops::Range<f64> = 0.8..3.5;
+    /// Exposure times (s) with their cumulative probabilities (paper §3.2: mostly 45 s).
+    pub const EXPOSURES: [(f64, f64); 3] = [(0.80, 45.0), (0.92, 30.0), (1.0, 60.0)];
+    /// Log-normal spread of the seeing about the survey's median, and its clip, arcsec.
+    pub const SEEING_SIGMA_LN: f64 = 0.25;
+    /// Seeing clip, arcsec.
+    pub const SEEING_CLIP_ARCSEC: (f64, f64) = (0.8, 2.2);
+    /// PSF anisotropy η: log-normal median and spread, and its cap.
+    pub const ETA_MEDIAN: f64 = 0.06;
+    /// Spread of ln η.
+    pub const ETA_SIGMA_LN: f64 = 0.75;
+    /// Largest η drawn.
+    pub const ETA_MAX: f64 = 0.5;
+    /// Range of the anisotropy's axis angle, rad.
+    pub const ETA_ANGLE: std::ops::Range<f64> = -1.5..1.5;
+    /// Sky level relative to the survey's, per image.
+    pub const SKY_SPREAD: std::ops::Range<f64> = 0.8..1.2;
+    /// The rate relative to the opposition rate (slower away from opposition).
+    pub const RATE_FACTOR: std::ops::Range<f64> = 0.5..1.1;
+    /// Rate used when the orbit gives none, ″/h.
+    pub const RATE_FALLBACK: f64 = 30.0;
+    /// Spread of the motion direction about due west, rad.
+    pub const MOTION_SIGMA_RAD: f64 = 0.3;
+    /// Pointing offset of the warp centre from the target, arcsec (each axis).
+    pub const POINTING_ARCSEC: std::ops::Range<f64> = -5.0..5.0;
+    /// Epoch-to-epoch spread of the target's V, mag.
+    pub const VMAG_SIGMA: f64 = 0.2;
+    /// Saturation written in the headers, DN.
+    pub const SATURATE_DN: f64 = 60_000.0;
+    /// PS1 filters drawn from.
+    pub const FILTERS: [&str; 6] = ["g", "r", "i", "z", "y", "w"];
+    /// Side of the warp the star density is quoted for, px (PS1: ≈ 1400).
+    pub const REFERENCE_SIDE_PX: f64 = 1400.0;
+    /// Field-star peak amplitudes: power law from ≈ 3σ of the sky noise past saturation, DN.
+    pub const STAR_AMPLITUDE: (f64, f64) = (300.0, 3.0e5);
+    /// Power-law slope of the star amplitudes.
+    pub const STAR_SLOPE: f64 = 0.6;
+    /// Fraction of stars with a blended neighbour.
+    pub const BLEND_FRACTION: f64 = 0.05;
+    /// The neighbour's distance, FWHM.
+    pub const BLEND_DISTANCE_FWHM: std::ops::Range<f64> = 0.5..1.5;
+    /// The neighbour's flux relative to the star's.
+    pub const BLEND_FLUX: std::ops::Range<f64> = 0.1..1.0;
+    /// Images with a harmful contaminant (0–4 mag fainter), and with any contaminant.
+    pub const CONTAMINANT_HARMFUL: f64 = 0.08;
+    /// Images with any contaminant (harmful, or a harmless one 6–8 mag fainter).
+    pub const CONTAMINANT_ANY: f64 = 0.13;
+    /// Contaminant distance from the target, arcsec.
+    pub const CONTAMINANT_DISTANCE_ARCSEC: std::ops::Range<f64> = 0.5..2.5;
+    /// Harmful contaminants: magnitudes fainter than the target.
+    pub const CONTAMINANT_HARMFUL_DMAG: std::ops::Range<f64> = 0.0..4.0;
+    /// Harmless contaminants: magnitudes fainter than the target.
+    pub const CONTAMINANT_HARMLESS_DMAG: std::ops::Range<f64> = 6.0..8.0;
+    /// Images with masked bad columns, how many (1 or 2) and their excess, DN.
+    pub const BAD_COLUMN_FRACTION: f64 = 0.3;
+    /// Bad columns per affected image (upper bound exclusive).
+    pub const BAD_COLUMNS: std::ops::Range<usize> = 1..3;
+    /// A bad column's excess, DN.
+    pub const BAD_COLUMN_DN: f64 = 800.0;
+    /// Cosmic rays per 1400² px (Poisson mean; at least 5 % of that on small images).
+    pub const COSMIC_RAYS: f64 = 5.0;
+    /// Smallest area factor for the cosmic-ray rate.
+    pub const COSMIC_RAY_MIN_AREA: f64 = 0.05;
+    /// Cosmic-ray track length, px (upper bound exclusive).
+    pub const COSMIC_RAY_LENGTH: std::ops::Range<usize> = 1..7;
+    /// Cosmic-ray deposit per pixel, DN.
+    pub const COSMIC_RAY_DN: std::ops::Range<f64> = 1000.0..8000.0;
+    /// Images with a NaN warp edge, its depth (fraction of the side) and tilt.
+    pub const NAN_EDGE_FRACTION: f64 = 0.2;
+    /// Depth of a NaN edge, fraction of the side.
+    pub const NAN_EDGE_DEPTH: std::ops::Range<f64> = 0.03..0.15;
+    /// Tilt of a NaN edge's boundary.
+    pub const NAN_EDGE_TILT: std::ops::Range<f64> = -0.2..0.2;
+}
+
+/// Simulates epoch `e` of target `t` (image index `idx`, stream (seed, idx)). The draws are
+/// made in a fixed order (conditions, field stars, target, contaminant, noise, defects), so a
+/// survey is reproducible image by image.
 pub fn simulate_epoch(
     s: &SurveySpec,
     t: &Target,
@@ -209,253 +295,39 @@ pub fn simulate_epoch(
     idx: usize,
 ) -> Result<Epoch, FitsError> {
     let mut rng = item_rng(s.seed, idx as u64);
-    let sv = &s.survey;
-    let scale = sv.pixel_scale_arcsec;
+    let c = draw_conditions(&mut rng, s, t, e, idx);
+    let wcs = c.spec.wcs()?;
     let n = s.size;
-    let mjd = 56000.0
-        + (idx / s.images_per_target.max(1)) as f64 * 0.37
-        + e as f64 * rng.random_range(0.8..3.5)
-        + e as f64 * 2.0;
-    let exptime = match rng.random_range(0.0..1.0) {
-        u if u < 0.80 => 45.0,
-        u if u < 0.92 => 30.0,
-        _ => 60.0,
-    };
-    let fwhm_arcsec = lognormal(&mut rng, sv.seeing_fwhm_arcsec, 0.25).clamp(0.8, 2.2);
-    let fwhm_px = fwhm_arcsec / scale;
-    let sigma = fwhm_to_sigma(fwhm_px);
-    let aniso = Anisotropy {
-        eta: lognormal(&mut rng, 0.06, 0.75).min(0.5),
-        angle: rng.random_range(-1.5..1.5),
-    };
-    let sky = sv.background_dn * rng.random_range(0.8..1.2) * exptime / 45.0;
-    let zp = ZP_45S + 2.5 * (exptime / 45.0f64).log10();
-    let flux_of = |mag: f64| 10f64.powf(-0.4 * (mag - zp));
-    // Ephemeris: the opposition rate of a, slower away from opposition, westward.
-    let rate = opposition_rate_arcsec_per_hr(t.a_au).unwrap_or(30.0) * rng.random_range(0.5..1.1);
-    let psi: f64 = Normal::new(0.0, 0.3)
-        .map(|d| d.sample(&mut rng))
-        .unwrap_or(0.0);
-    let (dra, ddec) = (-rate * psi.cos(), rate * psi.sin());
-    let hours = (mjd - 56000.0) * 24.0;
-    let dec = (t.radec.1 + ddec * hours / 3600.0).clamp(-80.0, 80.0);
-    let ra = wrap_degrees(t.radec.0 + dra * hours / 3600.0 / dec.to_radians().cos());
-    let centre = (
-        ra + rng.random_range(-5.0..5.0) / 3600.0 / dec.to_radians().cos(),
-        dec + rng.random_range(-5.0..5.0) / 3600.0,
-    );
-    let vmag = t.v_opposition
-        + Normal::new(0.0, 0.2)
-            .map(|d| d.sample(&mut rng))
-            .unwrap_or(0.0);
-    let mut spec = WarpSpec {
-        nx: n,
-        ny: n,
-        pixel_scale_arcsec: scale,
-        rotation_rad: rng.random_range(-std::f64::consts::PI..std::f64::consts::PI),
-        flip: rng.random_bool(0.5),
-        centre_deg: centre,
-        fwhm_px,
-        sky_dn: sky,
-        gain: sv.gain_e_per_dn,
-        saturate_dn: 60_000.0,
-        exptime_s: exptime,
-        mjd: mjd - exptime / 2.0 / 86400.0,
-        filter: ["g", "r", "i", "z", "y", "w"][rng.random_range(0..6)].into(),
-        stars: Vec::new(),
-        target: None,
-    };
-    let wcs = spec.wcs()?;
-    let p = RenderParams::default();
     let mut img = Array2::zeros((n, n));
     let mut catalog = Vec::new();
-    let star = |img: &mut Array2<f64>, x: f64, y: f64, flux: f64| {
-        let src = TrailedSource {
-            x,
-            y,
-            flux,
-            sigma,
-            length: 0.0,
-            angle: 0.0,
-        };
-        render_anisotropic(&mut img.view_mut(), &src, &aniso, &p);
-    };
-    // Field stars: amplitudes power law from 3σ of the sky noise to well past saturation.
-    let area = (n * n) as f64 / (1400.0 * 1400.0);
-    let n_stars = Poisson::new((s.stars_per_image * area).max(1e-9))
-        .map(|d| d.sample(&mut rng) as usize)
-        .unwrap_or(0);
-    let (lo, hi, slope) = (300.0f64, 3.0e5f64, 0.6);
-    for _ in 0..n_stars {
-        let (x, y) = (
-            rng.random_range(0.0..n as f64 - 1.0),
-            rng.random_range(0.0..n as f64 - 1.0),
-        );
-        let u: f64 = rng.random_range(0.0..1.0);
-        let amp = (lo.powf(-slope) + u * (hi.powf(-slope) - lo.powf(-slope))).powf(-1.0 / slope);
-        let flux = amp * 2.0 * std::f64::consts::PI * sigma * sigma;
-        star(&mut img, x, y, flux);
-        let (sra, sdec) = wcs.pixel_to_world(x, y);
-        catalog.push((sra, sdec, zp - 2.5 * flux.log10(), ""));
-        // 5 % of stars are blends: a second star within 0.5–1.5 FWHM.
-        if rng.random_bool(0.05) {
-            let (r, a) = (
-                rng.random_range(0.5..1.5) * fwhm_px,
-                rng.random_range(0.0..std::f64::consts::TAU),
-            );
-            let (bx, by) = (x + r * a.cos(), y + r * a.sin());
-            let bflux = flux * rng.random_range(0.1..1.0);
-            star(&mut img, bx, by, bflux);
-            let (bra, bdec) = wcs.pixel_to_world(bx, by);
-            catalog.push((bra, bdec, zp - 2.5 * bflux.log10(), ""));
-        }
-    }
-    // The target, trailed by its ephemeris through the WCS.
-    let (tx, ty) = wcs
-        .world_to_pixel(ra, dec)
-        .unwrap_or((n as f64 / 2.0, n as f64 / 2.0));
-    let (vx, vy) = wcs
-        .motion_px_per_hr(ra, dec, dra, ddec)
-        .unwrap_or((0.0, 0.0));
-    let trail = vx.hypot(vy) * exptime / 3600.0;
-    let motion = vy.atan2(vx);
-    let tsrc = TrailedSource {
-        x: tx,
-        y: ty,
-        flux: flux_of(vmag),
-        sigma,
-        length: trail,
-        angle: motion,
-    };
-    let mut truth = ImageTruth {
-        image_path: String::new(),
-        target_id: t.id.clone(),
-        epoch: e,
-        mjd: spec.mjd,
-        binary: t.companion.is_some(),
-        separation_px: 0.0,
-        contrast_mag: f64::NAN,
-        position_angle_rad: f64::NAN,
-        vmag,
-        fwhm_px,
-        psf_eta: aniso.eta,
-        trail_px: trail,
-        contaminant: false,
-        nan_edge: false,
-    };
-    match t.companion {
-        Some((a_sep, dm, period, cosi, phase)) => {
-            // Circular orbit seen at inclination i: sky offset (cos φ, cos i · sin φ)·a.
-            let phi = phase + std::f64::consts::TAU * (mjd - 56000.0) / period;
-            let (east, north) = (a_sep * phi.cos(), a_sep * cosi * phi.sin());
-            let [je, jn] = wcs.jacobian(ra, dec).unwrap_or([[0.0; 2]; 2]);
-            let (cx, cy) = (je[0] * east + jn[0] * north, je[1] * east + jn[1] * north);
-            let sep = cx.hypot(cy);
-            let pa = cy.atan2(cx) - motion;
-            let c = Companion {
-                separation: sep,
-                position_angle: pa,
-                contrast_mag: dm,
-            };
-            for part in tsrc.binary(&c) {
-                render_anisotropic(&mut img.view_mut(), &part, &aniso, &p);
-            }
-            truth.separation_px = sep;
-            truth.contrast_mag = dm;
-            truth.position_angle_rad = crate::core::angle::wrap_pi(pa);
-        }
-        None => render_anisotropic(&mut img.view_mut(), &tsrc, &aniso, &p),
-    }
-    catalog.push((ra, dec, vmag, "sso"));
-    // Static contaminants near the target.
-    let roll: f64 = rng.random_range(0.0..1.0);
-    if roll < 0.13 {
-        let harmful = roll < 0.08;
-        let r = rng.random_range(0.5..2.5) / scale;
-        let a = rng.random_range(0.0..std::f64::consts::TAU);
-        let (cx, cy) = (tx + r * a.cos(), ty + r * a.sin());
-        let mag = vmag
-            + if harmful {
-                rng.random_range(0.0..4.0)
-            } else {
-                rng.random_range(6.0..8.0)
-            };
-        star(&mut img, cx, cy, flux_of(mag));
-        let (cra, cdec) = wcs.pixel_to_world(cx, cy);
-        catalog.push((cra, cdec, mag, ""));
-        truth.contaminant = harmful;
-    }
-    // Noise, then saturation and defects.
-    let model = img.mapv(|v| v + sky);
+    add_field_stars(&mut rng, s, &c, &wcs, &mut img, &mut catalog);
+    let (truth, target_px) = add_target(t, e, &c, &wcs, &mut img);
+    let mut truth = truth;
+    catalog.push((c.ra, c.dec, c.vmag, "sso"));
+    truth.contaminant = add_contaminant(&mut rng, s, &c, target_px, &wcs, &mut img, &mut catalog);
+    let model = img.mapv(|v| v + c.sky);
     let noise = NoiseModel {
-        gain_e_per_dn: sv.gain_e_per_dn,
-        background_dn: sky,
+        gain_e_per_dn: s.survey.gain_e_per_dn,
+        background_dn: c.sky,
     };
     add_poisson_noise(&mut img.view_mut(), &noise, Sky::Keep, &mut rng);
     let mut mask = Array2::<f64>::zeros((n, n));
-    let bit = |name: &str| MASK_BITS.iter().find(|b| b.0 == name).map_or(0, |b| b.1) as f64;
-    for (v, m) in img.iter_mut().zip(mask.iter_mut()) {
-        if *v >= spec.saturate_dn {
-            *v = spec.saturate_dn;
-            *m = bit("SAT");
-        }
-    }
-    if rng.random_bool(0.3) {
-        for _ in 0..rng.random_range(1..3) {
-            let col = rng.random_range(0..n);
-            for y in 0..n {
-                img[[y, col]] += 800.0;
-                mask[[y, col]] = bit("DETECTOR");
-            }
-        }
-    }
-    let n_cr = Poisson::new(5.0 * area.max(0.05))
-        .map(|d| d.sample(&mut rng) as usize)
-        .unwrap_or(0);
-    for _ in 0..n_cr {
-        let (mut x, mut y) = (
-            rng.random_range(0.0..n as f64),
-            rng.random_range(0.0..n as f64),
-        );
-        let a = rng.random_range(0.0..std::f64::consts::TAU);
-        let len = rng.random_range(1..7);
-        let amp = rng.random_range(1000.0..8000.0);
-        for _ in 0..len {
-            let (i, j) = (y as usize, x as usize);
-            if i < n && j < n {
-                img[[i, j]] += amp;
-                mask[[i, j]] = bit("CR");
-            }
-            x += a.cos();
-            y += a.sin();
-        }
-    }
-    if rng.random_bool(0.2) {
-        // A warp edge: NaN beyond a line near one side.
-        truth.nan_edge = true;
-        let side = rng.random_range(0..4);
-        let depth = rng.random_range(0.03..0.15) * n as f64;
-        let tilt = rng.random_range(-0.2..0.2);
-        for ((i, j), v) in img.indexed_iter_mut() {
-            let (u, w) = match side {
-                0 => (i as f64, j as f64),
-                1 => ((n - 1 - i) as f64, j as f64),
-                2 => (j as f64, i as f64),
-                _ => ((n - 1 - j) as f64, i as f64),
-            };
-            if u < depth + tilt * (w - n as f64 / 2.0) {
-                *v = f64::NAN;
-                mask[[i, j]] = bit("BLANK");
-            }
-        }
-    }
+    truth.nan_edge = add_defects(&mut rng, c.spec.saturate_dn, &mut img, &mut mask);
     let variance = Array2::from_shape_fn((n, n), |(i, j)| {
         if img[[i, j]].is_nan() {
             f64::NAN
         } else {
-            model[[i, j]].max(0.0) / sv.gain_e_per_dn
+            model[[i, j]].max(0.0) / s.survey.gain_e_per_dn
         }
     });
+    let Conditions {
+        mut spec,
+        ra,
+        dec,
+        dra,
+        ddec,
+        ..
+    } = c;
     spec.target = None;
     Ok(Epoch {
         spec,
@@ -466,6 +338,339 @@ pub fn simulate_epoch(
         truth,
         ephemeris: (ra, dec, dra, ddec),
     })
+}
+
+/// The observing conditions of one epoch and the target's ephemeris.
+struct Conditions {
+    spec: WarpSpec,
+    mjd: f64,
+    exptime: f64,
+    fwhm_px: f64,
+    sigma: f64,
+    aniso: Anisotropy,
+    sky: f64,
+    zp: f64,
+    ra: f64,
+    dec: f64,
+    dra: f64,
+    ddec: f64,
+    vmag: f64,
+}
+
+impl Conditions {
+    /// Flux of a source of magnitude `mag` in this exposure, DN.
+    fn flux_of(&self, mag: f64) -> f64 {
+        10f64.powf(-0.4 * (mag - self.zp))
+    }
+
+    /// Renders a static star (the epoch's anisotropic PSF).
+    fn star(&self, img: &mut Array2<f64>, x: f64, y: f64, flux: f64) {
+        let src = TrailedSource {
+            x,
+            y,
+            flux,
+            sigma: self.sigma,
+            length: 0.0,
+            angle: 0.0,
+        };
+        render_anisotropic(
+            &mut img.view_mut(),
+            &src,
+            &self.aniso,
+            &RenderParams::default(),
+        );
+    }
+}
+
+fn draw_conditions<R: Rng>(
+    rng: &mut R,
+    s: &SurveySpec,
+    t: &Target,
+    e: usize,
+    idx: usize,
+) -> Conditions {
+    use model::*;
+    let sv = &s.survey;
+    let scale = sv.pixel_scale_arcsec;
+    let mjd = MJD0
+        + (idx / s.images_per_target.max(1)) as f64 * TARGET_STAGGER_D
+        + e as f64 * rng.random_range(EPOCH_JITTER_D)
+        + e as f64 * EPOCH_GAP_D;
+    let u: f64 = rng.random_range(0.0..1.0);
+    let exptime = EXPOSURES
+        .iter()
+        .find(|(p, _)| u < *p)
+        .map_or(EXPOSURES[EXPOSURES.len() - 1].1, |x| x.1);
+    let fwhm_arcsec = lognormal(rng, sv.seeing_fwhm_arcsec, SEEING_SIGMA_LN)
+        .clamp(SEEING_CLIP_ARCSEC.0, SEEING_CLIP_ARCSEC.1);
+    let fwhm_px = fwhm_arcsec / scale;
+    let aniso = Anisotropy {
+        eta: lognormal(rng, ETA_MEDIAN, ETA_SIGMA_LN).min(ETA_MAX),
+        angle: rng.random_range(ETA_ANGLE),
+    };
+    let sky = sv.background_dn * rng.random_range(SKY_SPREAD) * exptime / 45.0;
+    let zp = ZP_45S + 2.5 * (exptime / 45.0f64).log10();
+    // Ephemeris: the opposition rate of a, slower away from opposition, westward.
+    let rate = opposition_rate_arcsec_per_hr(t.a_au).unwrap_or(RATE_FALLBACK)
+        * rng.random_range(RATE_FACTOR);
+    let psi: f64 = Normal::new(0.0, MOTION_SIGMA_RAD)
+        .map(|d| d.sample(rng))
+        .unwrap_or(0.0);
+    let (dra, ddec) = (-rate * psi.cos(), rate * psi.sin());
+    let hours = (mjd - MJD0) * 24.0;
+    let dec = (t.radec.1 + ddec * hours / 3600.0).clamp(-80.0, 80.0);
+    let ra = wrap_degrees(t.radec.0 + dra * hours / 3600.0 / dec.to_radians().cos());
+    let centre = (
+        ra + rng.random_range(POINTING_ARCSEC) / 3600.0 / dec.to_radians().cos(),
+        dec + rng.random_range(POINTING_ARCSEC) / 3600.0,
+    );
+    let vmag = t.v_opposition
+        + Normal::new(0.0, VMAG_SIGMA)
+            .map(|d| d.sample(rng))
+            .unwrap_or(0.0);
+    let spec = WarpSpec {
+        nx: s.size,
+        ny: s.size,
+        pixel_scale_arcsec: scale,
+        rotation_rad: rng.random_range(-std::f64::consts::PI..std::f64::consts::PI),
+        flip: rng.random_bool(0.5),
+        centre_deg: centre,
+        fwhm_px,
+        sky_dn: sky,
+        gain: sv.gain_e_per_dn,
+        saturate_dn: SATURATE_DN,
+        exptime_s: exptime,
+        mjd: mjd - exptime / 2.0 / 86400.0,
+        filter: FILTERS[rng.random_range(0..FILTERS.len())].into(),
+        stars: Vec::new(),
+        target: None,
+    };
+    Conditions {
+        spec,
+        mjd,
+        exptime,
+        fwhm_px,
+        sigma: fwhm_to_sigma(fwhm_px),
+        aniso,
+        sky,
+        zp,
+        ra,
+        dec,
+        dra,
+        ddec,
+        vmag,
+    }
+}
+
+/// Field stars: a power law of amplitudes, some blended; each goes into the catalogue.
+fn add_field_stars<R: Rng>(
+    rng: &mut R,
+    s: &SurveySpec,
+    c: &Conditions,
+    wcs: &crate::fits::Wcs,
+    img: &mut Array2<f64>,
+    catalog: &mut Vec<CatalogLine>,
+) {
+    use model::*;
+    let n = s.size;
+    let area = (n * n) as f64 / (REFERENCE_SIDE_PX * REFERENCE_SIDE_PX);
+    let n_stars = Poisson::new((s.stars_per_image * area).max(1e-9))
+        .map(|d| d.sample(rng) as usize)
+        .unwrap_or(0);
+    let ((lo, hi), slope) = (STAR_AMPLITUDE, STAR_SLOPE);
+    for _ in 0..n_stars {
+        let (x, y) = (
+            rng.random_range(0.0..n as f64 - 1.0),
+            rng.random_range(0.0..n as f64 - 1.0),
+        );
+        let u: f64 = rng.random_range(0.0..1.0);
+        let amp = (lo.powf(-slope) + u * (hi.powf(-slope) - lo.powf(-slope))).powf(-1.0 / slope);
+        let flux = amp * 2.0 * std::f64::consts::PI * c.sigma * c.sigma;
+        c.star(img, x, y, flux);
+        let (sra, sdec) = wcs.pixel_to_world(x, y);
+        catalog.push((sra, sdec, c.zp - 2.5 * flux.log10(), ""));
+        if rng.random_bool(BLEND_FRACTION) {
+            let (r, a) = (
+                rng.random_range(BLEND_DISTANCE_FWHM) * c.fwhm_px,
+                rng.random_range(0.0..std::f64::consts::TAU),
+            );
+            let (bx, by) = (x + r * a.cos(), y + r * a.sin());
+            let bflux = flux * rng.random_range(BLEND_FLUX);
+            c.star(img, bx, by, bflux);
+            let (bra, bdec) = wcs.pixel_to_world(bx, by);
+            catalog.push((bra, bdec, c.zp - 2.5 * bflux.log10(), ""));
+        }
+    }
+}
+
+/// The target, trailed by its ephemeris through the WCS, solitary or with its companion at
+/// this epoch's orbital phase. Returns the truth and the target's pixel position.
+fn add_target(
+    t: &Target,
+    e: usize,
+    c: &Conditions,
+    wcs: &crate::fits::Wcs,
+    img: &mut Array2<f64>,
+) -> (ImageTruth, (f64, f64)) {
+    let n = img.nrows() as f64;
+    let (tx, ty) = wcs
+        .world_to_pixel(c.ra, c.dec)
+        .unwrap_or((n / 2.0, n / 2.0));
+    let (vx, vy) = wcs
+        .motion_px_per_hr(c.ra, c.dec, c.dra, c.ddec)
+        .unwrap_or((0.0, 0.0));
+    let trail = vx.hypot(vy) * c.exptime / 3600.0;
+    let motion = vy.atan2(vx);
+    let tsrc = TrailedSource {
+        x: tx,
+        y: ty,
+        flux: c.flux_of(c.vmag),
+        sigma: c.sigma,
+        length: trail,
+        angle: motion,
+    };
+    let mut truth = ImageTruth {
+        image_path: String::new(),
+        target_id: t.id.clone(),
+        epoch: e,
+        mjd: c.spec.mjd,
+        binary: t.companion.is_some(),
+        separation_px: 0.0,
+        contrast_mag: f64::NAN,
+        position_angle_rad: f64::NAN,
+        vmag: c.vmag,
+        fwhm_px: c.fwhm_px,
+        psf_eta: c.aniso.eta,
+        trail_px: trail,
+        contaminant: false,
+        nan_edge: false,
+    };
+    let p = RenderParams::default();
+    match t.companion {
+        Some((a_sep, dm, period, cosi, phase)) => {
+            // Circular orbit seen at inclination i: sky offset (cos φ, cos i · sin φ)·a.
+            let phi = phase + std::f64::consts::TAU * (c.mjd - model::MJD0) / period;
+            let (east, north) = (a_sep * phi.cos(), a_sep * cosi * phi.sin());
+            let [je, jn] = wcs.jacobian(c.ra, c.dec).unwrap_or([[0.0; 2]; 2]);
+            let (cx, cy) = (je[0] * east + jn[0] * north, je[1] * east + jn[1] * north);
+            let sep = cx.hypot(cy);
+            let pa = cy.atan2(cx) - motion;
+            let comp = Companion {
+                separation: sep,
+                position_angle: pa,
+                contrast_mag: dm,
+            };
+            for part in tsrc.binary(&comp) {
+                render_anisotropic(&mut img.view_mut(), &part, &c.aniso, &p);
+            }
+            truth.separation_px = sep;
+            truth.contrast_mag = dm;
+            truth.position_angle_rad = crate::core::angle::wrap_pi(pa);
+        }
+        None => render_anisotropic(&mut img.view_mut(), &tsrc, &c.aniso, &p),
+    }
+    (truth, (tx, ty))
+}
+
+/// A static source near the target in some images; returns whether it is harmful (bright
+/// enough to reject the image).
+fn add_contaminant<R: Rng>(
+    rng: &mut R,
+    s: &SurveySpec,
+    c: &Conditions,
+    (tx, ty): (f64, f64),
+    wcs: &crate::fits::Wcs,
+    img: &mut Array2<f64>,
+    catalog: &mut Vec<CatalogLine>,
+) -> bool {
+    use model::*;
+    let roll: f64 = rng.random_range(0.0..1.0);
+    if roll >= CONTAMINANT_ANY {
+        return false;
+    }
+    let harmful = roll < CONTAMINANT_HARMFUL;
+    let r = rng.random_range(CONTAMINANT_DISTANCE_ARCSEC) / s.survey.pixel_scale_arcsec;
+    let a = rng.random_range(0.0..std::f64::consts::TAU);
+    let (cx, cy) = (tx + r * a.cos(), ty + r * a.sin());
+    let mag = c.vmag
+        + if harmful {
+            rng.random_range(CONTAMINANT_HARMFUL_DMAG)
+        } else {
+            rng.random_range(CONTAMINANT_HARMLESS_DMAG)
+        };
+    c.star(img, cx, cy, c.flux_of(mag));
+    let (cra, cdec) = wcs.pixel_to_world(cx, cy);
+    catalog.push((cra, cdec, mag, ""));
+    harmful
+}
+
+/// Saturation, bad columns, cosmic rays and a NaN warp edge, each with its mask bit. Returns
+/// whether a NaN edge was drawn.
+fn add_defects<R: Rng>(
+    rng: &mut R,
+    saturate_dn: f64,
+    img: &mut Array2<f64>,
+    mask: &mut Array2<f64>,
+) -> bool {
+    use model::*;
+    let n = img.nrows();
+    let area = (n * n) as f64 / (REFERENCE_SIDE_PX * REFERENCE_SIDE_PX);
+    let bit = |name: &str| MASK_BITS.iter().find(|b| b.0 == name).map_or(0, |b| b.1) as f64;
+    for (v, m) in img.iter_mut().zip(mask.iter_mut()) {
+        if *v >= saturate_dn {
+            *v = saturate_dn;
+            *m = bit("SAT");
+        }
+    }
+    if rng.random_bool(BAD_COLUMN_FRACTION) {
+        for _ in 0..rng.random_range(BAD_COLUMNS) {
+            let col = rng.random_range(0..n);
+            for y in 0..n {
+                img[[y, col]] += BAD_COLUMN_DN;
+                mask[[y, col]] = bit("DETECTOR");
+            }
+        }
+    }
+    let n_cr = Poisson::new(COSMIC_RAYS * area.max(COSMIC_RAY_MIN_AREA))
+        .map(|d| d.sample(rng) as usize)
+        .unwrap_or(0);
+    for _ in 0..n_cr {
+        let (mut x, mut y) = (
+            rng.random_range(0.0..n as f64),
+            rng.random_range(0.0..n as f64),
+        );
+        let a = rng.random_range(0.0..std::f64::consts::TAU);
+        let len = rng.random_range(COSMIC_RAY_LENGTH);
+        let amp = rng.random_range(COSMIC_RAY_DN);
+        for _ in 0..len {
+            let (i, j) = (y as usize, x as usize);
+            if i < n && j < n {
+                img[[i, j]] += amp;
+                mask[[i, j]] = bit("CR");
+            }
+            x += a.cos();
+            y += a.sin();
+        }
+    }
+    if !rng.random_bool(NAN_EDGE_FRACTION) {
+        return false;
+    }
+    let side = rng.random_range(0..4);
+    let depth = rng.random_range(NAN_EDGE_DEPTH) * n as f64;
+    let tilt = rng.random_range(NAN_EDGE_TILT);
+    for ((i, j), v) in img.indexed_iter_mut() {
+        let (u, w) = match side {
+            0 => (i as f64, j as f64),
+            1 => ((n - 1 - i) as f64, j as f64),
+            2 => (j as f64, i as f64),
+            _ => ((n - 1 - j) as f64, i as f64),
+        };
+        if u < depth + tilt * (w - n as f64 / 2.0) {
+            *v = f64::NAN;
+            mask[[i, j]] = bit("BLANK");
+        }
+    }
+    true
 }
 
 /// Writes an epoch's three FITS files under `dir` as `<stem>.fits`, `.mask.fits`, `.var.fits`.

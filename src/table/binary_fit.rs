@@ -52,6 +52,11 @@ pub struct BinaryFitRow {
     pub delta_mag: Option<f64>,
     /// Its 1σ error, mag.
     pub delta_mag_err: Option<f64>,
+    /// PSF-corrected second moments: λ₊ − λ₋ of the target's windowed moments minus its
+    /// single model's, px² (estimates q·d²/(1+q)², attenuated by the window).
+    pub moment_excess_px2: Option<f64>,
+    /// Axis of that excess from the trail, rad in (−π/2, π/2].
+    pub moment_axis_rad: Option<f64>,
     /// Null draws used for the calibration.
     pub null_draws: Option<i32>,
     /// Mean Δχ² of the null draws.
@@ -277,6 +282,22 @@ pub fn binary_fit() -> TableDef<BinaryFitRow> {
                 "",
                 "rank-based p from the draws, (1 + #draws ≥ Δχ²)/(n + 1)",
                 |r| r.p_empirical
+            ),
+            col!(
+                "moment_excess_px2",
+                f64,
+                true,
+                "px2",
+                "PSF-corrected moments (Henry 1998): λ₊ − λ₋ of the target's windowed second moments minus its single model's; estimates q·d²/(1+q)², attenuated by the seeing window",
+                |r| r.moment_excess_px2
+            ),
+            col!(
+                "moment_axis_rad",
+                f64,
+                true,
+                "rad",
+                "axis of the moment excess from the trail direction, in (−π/2, π/2]",
+                |r| r.moment_axis_rad
             ),
             col!(
                 "flag",

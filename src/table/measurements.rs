@@ -181,7 +181,13 @@ pub struct StarRow {
     pub clipped: Option<bool>,
 }
 
-/// One row of `major_axis`.
+/// A measured value, or NULL when the measurement gave none (NaN or infinite): every table
+/// says "not measured" with NULL, never with NaN.
+fn finite(v: f64) -> Option<f64> {
+    v.is_finite().then_some(v)
+}
+
+/// One row of `major_axis`. Measured values that came out non-finite are written as NULL.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct MajorAxisRow {
     /// Manifest row.
@@ -674,23 +680,23 @@ pub fn major_axis() -> TableDef<MajorAxisRow> {
             col!("target_id", str, false, "", "target identifier", |r| Some(
                 r.target_id.as_str()
             )),
-            col!("x", f64, false, "px", "windowed centroid column", |r| Some(
-                r.x
-            )),
-            col!("y", f64, false, "px", "windowed centroid row", |r| Some(
+            col!(
+                "x",
+                f64,
+                true,
+                "px",
+                "windowed centroid column",
+                |r| finite(r.x)
+            ),
+            col!("y", f64, true, "px", "windowed centroid row", |r| finite(
                 r.y
             )),
-            col!("e1", f64, false, "", "windowed e1", |r| Some(r.e1)),
-            col!("e2", f64, false, "", "windowed e2", |r| Some(r.e2)),
-            col!("e", f64, false, "", "windowed ellipticity", |r| Some(r.e)),
-            col!(
-                "theta_rad",
-                f64,
-                false,
-                "rad",
-                "major-axis angle",
-                |r| Some(r.theta_rad)
-            ),
+            col!("e1", f64, true, "", "windowed e1", |r| finite(r.e1)),
+            col!("e2", f64, true, "", "windowed e2", |r| finite(r.e2)),
+            col!("e", f64, true, "", "windowed ellipticity", |r| finite(r.e)),
+            col!("theta_rad", f64, true, "rad", "major-axis angle", |r| {
+                finite(r.theta_rad)
+            }),
             col!(
                 "motion_angle_rad",
                 f64,
@@ -702,10 +708,10 @@ pub fn major_axis() -> TableDef<MajorAxisRow> {
             col!(
                 "residual_rad",
                 f64,
-                false,
+                true,
                 "rad",
                 "θ − motion wrapped to (−π/2, π/2]",
-                |r| Some(r.residual_rad)
+                |r| finite(r.residual_rad)
             ),
             col!("trail_len_px", f64, false, "px", "trail length", |r| Some(
                 r.trail_len_px
@@ -713,18 +719,18 @@ pub fn major_axis() -> TableDef<MajorAxisRow> {
             col!(
                 "fwhm_px",
                 f64,
-                false,
+                true,
                 "px",
                 "seeing FWHM (moment window)",
-                |r| Some(r.fwhm_px)
+                |r| finite(r.fwhm_px)
             ),
             col!(
                 "peak_dn",
                 f64,
-                false,
+                true,
                 "DN",
                 "target peak above the background",
-                |r| Some(r.peak_dn)
+                |r| finite(r.peak_dn)
             ),
             col!(
                 "moment_flags",

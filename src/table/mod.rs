@@ -9,6 +9,7 @@ pub mod binary_fit;
 pub mod columns;
 pub mod io;
 pub mod measurements;
+pub mod runs;
 pub mod status;
 
 pub use io::{TableError, check_parquet, read_parquet, write_file_atomic, write_parquet_atomic};

@@ -92,7 +92,14 @@ def main():
         problems += p
         print(f"  {name:12} {n:7} rows: pyarrow, pandas {pd.__version__}, polars {pl.__version__} agree")
     con = duck(data)
-    for q in QUERIES:
+    # The catalog's shared views, created from the same file binast's session runs.
+    definitions = open(os.path.join(catalog, "_definitions.sql")).read()
+    for statement in definitions.split(";\n"):
+        if statement.strip() and not all(l.strip().startswith("--") or not l.strip() for l in statement.splitlines()):
+            con.execute(statement)
+    names = {n for n, _, _ in tables(data)}
+    extra = ["injection_recovery", "injection_recovery_binned"] if {"truth", "binary_fit"} <= names else []
+    for q in QUERIES + extra:
         sql = open(os.path.join(catalog, f"{q}.sql")).read()
         rows = con.execute(sql).fetchall()
         out = subprocess.run([binast, "sql", "--data", data, "--catalog", catalog, "--name", q, "--format", "csv"],

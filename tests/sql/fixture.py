@@ -25,6 +25,14 @@ SEP = [2.0, 3.1, 1.0, 0.8, 2.4, 1.5, 4.2, 0.9, 3.8, None, 2.2, 1.1]
 DMAG = [1.5, 0.6, 2.0, 2.5, 0.9, 1.2, 0.4, 3.0, 0.7, None, 1.0, 1.8]
 PA_MOTION = [0.3, -1.2, 0.5, 2.0, 1.4, -0.2, -2.8, 0.1, 1.0, None, 0.6, -0.4]
 SCALE = 0.26
+# The run record's thresholds (the `runs` table; sql/_definitions.sql reads them): the
+# configuration's defaults, the paper's values.
+SETTINGS = {
+    "star_e_strict": 0.01, "star_e_loose": 0.02,
+    "bin_fraction_loose": 0.10, "bin_fraction_strict": 0.01,
+    "chi2_quantile_lo": 0.90, "chi2_quantile_mid": 0.95, "chi2_quantile_hi": 0.99,
+    "binary_fit_p_max": 0.01,
+}
 EXTRA = [(12, "B", "too_few_stars"), (13, "C", "file_missing"), (14, "A", "too_few_stars")]
 
 
@@ -45,6 +53,9 @@ def sql_fixture():
     out += ["", "statement ok", "CREATE TABLE truth (image_id VARCHAR, binary BOOLEAN, separation_px DOUBLE, contrast_mag DOUBLE) AS VALUES"]
     out.append(",\n".join(
         f"('i{r}', {'true' if TARGET[r] in BINARY else 'false'}, {BINARY.get(TARGET[r], (0.0, None))[0]!r}, {v(BINARY.get(TARGET[r], (0.0, None))[1])})" for r in ROWS))
+    out += ["", "statement ok", "CREATE OR REPLACE TABLE runs (" + ", ".join(f"{k} DOUBLE" for k in SETTINGS) + ") AS VALUES"]
+    out.append("(" + ", ".join(repr(float(x)) for x in SETTINGS.values()) + ")")
+    out += ["", "define"]
     return "\n".join(out) + "\n"
 
 
@@ -81,7 +92,7 @@ def binary_fit_candidates():
     med = lambda xs: float(np.median(xs)) if xs else None
     out = []
     for t, rs in per.items():
-        hits = [r for r in rs if P_SINGLE[r] < 0.01]
+        hits = [r for r in rs if P_SINGLE[r] < SETTINGS["binary_fit_p_max"]]
         out.append([t, len(rs), len(hits), fisher([P_SINGLE[r] for r in rs]), min(P_SINGLE[r] for r in rs),
                     med([SEP[r] for r in hits]), med([SEP[r] * SCALE for r in hits]),
                     med([DMAG[r] for r in hits]), med([abs(PA_MOTION[r]) for r in hits])])
@@ -105,18 +116,20 @@ def main():
         print(sql_fixture(), end="")
         return
     chi = np.array([c for c, f in zip(CHI2, CFLAG) if c is not None and f == "ok"])
-    q90, q95, q99 = (float(np.quantile(chi, q)) for q in (0.90, 0.95, 0.99))
-    show("crosstrack_thresholds", [(len(chi), q90, q95, q99)])
+    S = SETTINGS
+    levels = (S["chi2_quantile_lo"], S["chi2_quantile_mid"], S["chi2_quantile_hi"])
+    q90, q95, q99 = (float(np.quantile(chi, q)) for q in levels)
+    show("crosstrack_thresholds", [(len(chi), levels[0], q90, levels[1], q95, levels[2], q99)])
     status = {"ok": 12}
     for _, _, s in EXTRA:
         status[s] = status.get(s, 0) + 1
     total = sum(status.values())
     show("image_status", sorted(((s, n, n / total) for s, n in status.items()), key=lambda t: (-t[1], t[0])))
-    show("star_ellipticity_fractions", [("0.02", 12, sum(LOOSE), 12 - sum(LOOSE), 1 - sum(LOOSE) / 12),
-                                        ("0.01", 12, sum(STRICT), 12 - sum(STRICT), 1 - sum(STRICT) / 12)])
+    show("star_ellipticity_fractions", [(S["star_e_loose"], 12, sum(LOOSE), 12 - sum(LOOSE), 1 - sum(LOOSE) / 12),
+                                        (S["star_e_strict"], 12, sum(STRICT), 12 - sum(STRICT), 1 - sum(STRICT) / 12)])
     rows = []
-    for filt, sel in (("0.01", STRICT), ("0.02", LOOSE)):
-        for f in (0.01, 0.10):
+    for filt, sel in ((S["star_e_strict"], STRICT), (S["star_e_loose"], LOOSE)):
+        for f in (S["bin_fraction_strict"], S["bin_fraction_loose"]):
             per = {}
             for r in ROWS:
                 if sel[r]:
@@ -126,7 +139,7 @@ def main():
             rows += [(filt, f, t, n, h, h / n, k + 1) for k, (t, (n, h)) in enumerate(ranked)]
     show("major_axis_candidates", rows)
     rows = []
-    for band, lo in (("90-99", q90), ("95-99", q95)):
+    for band, lo in (((levels[0], levels[2]), q90), ((levels[1], levels[2]), q95)):
         per = {}
         for r in ROWS:
             c = CHI2[r]
@@ -135,12 +148,12 @@ def main():
             n, h, a = per.get(TARGET[r], (0, 0, 0))
             per[TARGET[r]] = (n + 1, h + (lo <= c < q99), a + (c >= q99))
         ranked = sorted(per.items(), key=lambda kv: (-kv[1][1], -kv[1][1] / kv[1][0], kv[0]))
-        rows += [(band, t, n, h, a, h / n, k + 1) for k, (t, (n, h, a)) in enumerate(ranked)]
+        rows += [band + (t, n, h, a, h / n, k + 1) for k, (t, (n, h, a)) in enumerate(ranked)]
     show("crosstrack_candidates", rows)
     show("binary_fit_candidates", binary_fit_candidates())
 
     def ma_anom(r):
-        return BIN[r] < 10
+        return BIN[r] < S["bin_fraction_loose"] * 100
     ma_rows = [r for r in ROWS if LOOSE[r] and BIN[r] is not None]
     ct_rows = [r for r in ROWS if CHI2[r] is not None and CFLAG[r] == "ok"]
     ct_anom = lambda r: q90 <= CHI2[r] < q99
@@ -192,7 +205,7 @@ def main():
     show("selection_effects", rows)
     truth_bin = lambda r: TARGET[r] in BINARY
     bf_rows = [r for r in ROWS if P_SINGLE[r] is not None and BFLAG[r] == "ok"]
-    measured_iii = measured + [("binary_fit", r, P_SINGLE[r] < 0.01) for r in bf_rows]
+    measured_iii = measured + [("binary_fit", r, P_SINGLE[r] < S["binary_fit_p_max"]) for r in bf_rows]
     rows = []
     for tech in sorted({"major_axis", "crosstrack", "binary_fit"}):
         samples = {"all binaries": [], "sep >= 2 px, contrast <= 1 mag": [], "singles": []}
@@ -235,6 +248,17 @@ def main():
                 rows.append((var, tech, b, b + w, nb, c, None if c is None else math.sqrt(c * (1 - c) / nb),
                              ns, f, None if f is None else math.sqrt(f * (1 - f) / ns)))
     show("injection_recovery_binned", rows)
+    # the shared views of sql/_definitions.sql
+    show("_definitions: settings", [tuple(S.values())])
+    show("_definitions: crosstrack_bands", [(len(chi), levels[0], levels[1], levels[2], q90, q95, q99)])
+    show("_definitions: anomalies (ordered by technique)", sorted([
+        ("major_axis", len(ma_rows), sum(ma_anom(r) for r in ma_rows)),
+        ("crosstrack", len(ct_rows), sum(ct_anom(r) for r in ct_rows)),
+        ("binary_fit", len(bf_rows), sum(P_SINGLE[r] < S["binary_fit_p_max"] for r in bf_rows)),
+    ]))
+    med = float(np.quantile(chi, 0.5))
+    show("_definitions: crosstrack_bands at levels 0.5, 0.73, 0.83", [
+        (len(chi), 0.5, 0.73, 0.83, med, float(np.quantile(chi, 0.73)), float(np.quantile(chi, 0.83)))])
 
 
 if __name__ == "__main__":

@@ -338,3 +338,65 @@ fn p_single_is_uniform_for_singles() {
     );
     assert!(pb < 1e-3, "binary p_single {pb}");
 }
+
+/// PSF-corrected moments (Henry 1998) against the closed form. For a Gaussian PSF of
+/// variance σ², a Gaussian window of σ_w² and a binary of equal components ±a from the
+/// centre, each component times the window is a Gaussian whose mean moves to a·f with
+/// f = σ_w²/(σ² + σ_w²), so the windowed second moments exceed the single's by (a·f)² along
+/// the companion's axis and by nothing across it. The target is point-sampled here, the model
+/// is an ePSF made from the same Gaussian's nodes, so only the kernel is under test.
+#[test]
+fn psf_corrected_moments_give_the_binary_excess_along_its_axis() {
+    use binast::core::config::MomentParams;
+    use binast::kernels::psf_moments::moment_excess;
+    let (fwhm, phi, flux) = (4.6, 0.4, 2e5);
+    let s2 = (fwhm / (8.0f64 * std::f64::consts::LN_2).sqrt()).powi(2);
+    let (os, r) = (2usize, 14usize);
+    let n = 2 * r * os + 1;
+    let nodes = Array2::from_shape_fn((n, n), |(j, i)| {
+        let (dx, dy) = (
+            (i as f64 - (r * os) as f64) / os as f64,
+            (j as f64 - (r * os) as f64) / os as f64,
+        );
+        (-(dx * dx + dy * dy) / (2.0 * s2)).exp()
+    });
+    let epsf = Epsf::from_nodes(nodes, Array2::zeros((n, n)), os);
+    let model = TrailedPsf::new(&epsf, 0.0, phi);
+    let gauss = |img: &mut Array2<f64>, (x, y): (f64, f64), f: f64| {
+        for ((j, i), v) in img.indexed_iter_mut() {
+            let (dx, dy) = (i as f64 - x, j as f64 - y);
+            *v += f / (2.0 * std::f64::consts::PI * s2) * (-(dx * dx + dy * dy) / (2.0 * s2)).exp();
+        }
+    };
+    let window = 3.0 * fwhm;
+    let sw2 = (window / (8.0f64 * std::f64::consts::LN_2).sqrt()).powi(2);
+    let f = sw2 / (s2 + sw2);
+    let c = (60.3, 59.6);
+    for (d, psi) in [(0.0, 0.0), (2.0, 1.0), (2.0, -0.3), (3.0, 0.2)] {
+        let u = (phi + psi).sin_cos();
+        let a = 0.5 * d;
+        let mut img = Array2::zeros((121, 121));
+        gauss(&mut img, (c.0 - a * u.1, c.1 - a * u.0), 0.5 * flux);
+        gauss(&mut img, (c.0 + a * u.1, c.1 + a * u.0), 0.5 * flux);
+        let e = moment_excess(
+            img.view(),
+            None,
+            &model,
+            (c.0, c.1, flux),
+            window,
+            &MomentParams::default(),
+        )
+        .unwrap();
+        let want = (a * f).powi(2);
+        assert!(
+            (e.excess_px2 - want).abs() < 0.01 + 0.02 * want,
+            "d {d} ψ {psi}: {e:?} vs {want}"
+        );
+        if d > 0.0 {
+            assert!(
+                binast::core::angle::wrap_half_pi(e.axis_rad - psi).abs() < 0.02,
+                "d {d} ψ {psi}: {e:?}"
+            );
+        }
+    }
+}

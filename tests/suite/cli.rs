@@ -327,7 +327,7 @@ fn manifest_then_measure_from_the_command_line() {
     let mut w = crate::pipeline::warp(0.4, true, 21);
     w.centre_deg = (at.ra_deg + 4.0 / 3600.0, at.dec_deg);
     w.mjd = mid_jd - 2_400_000.5 - w.exptime_s / 2.0 / 86400.0;
-    w.target = Some(binast::sim::warp::TargetSpec {
+    w.target = Some(binast::sim::synthetic_warp::TargetSpec {
         ra_deg: at.ra_deg,
         dec_deg: at.dec_deg,
         dra_cosdec_arcsec_per_hr: at.dra_cosdec_arcsec_per_hr,

@@ -215,3 +215,40 @@ fn one_mag_binary_at_one_fwhm_is_far_outside_the_single_distribution() {
     );
     assert!(b_min > 3.0 * q99, "binary min {b_min} vs single q99 {q99}");
 }
+
+/// The target's own noise through the profile (issue 12 item 9): the per-bin σ that
+/// `profile_noise` propagates from one image's variance matches the spread of the profile
+/// over 300 independent noise realisations of the same target.
+#[test]
+fn profile_noise_matches_the_spread_over_noise_realisations() {
+    use binast::kernels::crosstrack::profile_noise;
+    use binast::kernels::noise::{PixelVariance, item_rng};
+    let spec = target(3, 1.5, None);
+    let c = 0.5 * (spec.size as f64 - 1.0);
+    let (x, y) = (c + spec.offset.0, c + spec.offset.1);
+    let p = CrossTrackParams::default();
+    let runs: Vec<Vec<f64>> = (0..300u64)
+        .map(|k| profile_of(&spec, 7, k).values)
+        .collect();
+    let nb = runs[0].len();
+    let spread: Vec<f64> = (0..nb)
+        .map(|b| {
+            let m = runs.iter().map(|r| r[b]).sum::<f64>() / runs.len() as f64;
+            (runs.iter().map(|r| (r[b] - m).powi(2)).sum::<f64>() / (runs.len() - 1) as f64).sqrt()
+        })
+        .collect();
+    let img = noisy_stamp(&spec, &PS1, 7, 999);
+    let var = PixelVariance::Model {
+        sky_var: 2000.0 / 1.3,
+        gain: 1.3,
+    };
+    let mut rng = item_rng(11, 0);
+    let sigma = profile_noise(img.view(), &var, (x, y), MOTION, FWHM, &p, 64, &mut rng).unwrap();
+    let mut ratios: Vec<f64> = sigma.iter().zip(&spread).map(|(a, b)| a / b).collect();
+    let med = quantile_finite(&ratios, 0.5);
+    ratios.retain(|r| !(0.6..1.6).contains(r));
+    assert!(
+        (0.8..1.25).contains(&med) && ratios.len() <= nb / 10,
+        "median σ ratio {med:.3}; bins far off: {ratios:?}"
+    );
+}

@@ -140,8 +140,11 @@ fn baseline_survey_and_measure_are_byte_identical_across_threads_and_runs() {
     let m1 = measure("m1", "1");
     assert_same(&m1, &measure("m3", "3"), "measure, 1 vs 3 threads");
     assert_same(&m1, &measure("m1again", "1"), "measure, two runs");
-    assert!(
-        m1.iter().filter(|(n, _)| n.ends_with(".parquet")).count() == TABLES.len() * 2,
-        "every table × two chunks"
-    );
+    // The run record (`runs/`) is one file beside the measurement parts.
+    let (records, parts): (Vec<_>, Vec<_>) = m1
+        .iter()
+        .filter(|(n, _)| n.ends_with(".parquet"))
+        .partition(|(n, _)| n.starts_with("runs"));
+    assert_eq!(parts.len(), TABLES.len() * 2, "every table × two chunks");
+    assert_eq!(records.len(), 1, "one run record for the one shard");
 }

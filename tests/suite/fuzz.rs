@@ -24,7 +24,7 @@ use binast::core::config::ContaminationConfig;
 use binast::fits::mask::{MaskConfig, mask_kind};
 use binast::fits::{HduSelector, Header, ImageMeta, Wcs, read_image};
 use binast::orbit::horizons;
-use binast::pipeline::{Catalog, Manifest};
+use binast::pipeline::{Manifest, StaticSources};
 use proptest::prelude::*;
 use proptest::sample::Index;
 use proptest::test_runner::{Config as RunnerConfig, RngAlgorithm, TestError, TestRng, TestRunner};
@@ -423,7 +423,7 @@ fn check_config(bytes: &[u8]) -> Result<(), String> {
 
 fn check_catalog(bytes: &[u8]) -> Result<(), String> {
     let path = Path::new("fuzzdir/catalog.csv");
-    let c = match Catalog::from_csv(path, bytes) {
+    let c = match StaticSources::from_csv(path, bytes) {
         Err(e) => {
             let msg = e.to_string();
             return msg

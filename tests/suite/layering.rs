@@ -295,3 +295,14 @@ fn query_uses_only_table_kernels_and_core() {
 fn report_uses_query_and_lower_layers_only() {
     assert_only("report", &["core", "kernels", "table", "query", "report"]);
 }
+
+#[test]
+fn demo_uses_the_library_but_not_the_cli() {
+    assert_only(
+        "demo",
+        &[
+            "core", "fits", "kernels", "orbit", "table", "sim", "pipeline", "query", "report",
+            "demo",
+        ],
+    );
+}

@@ -9,8 +9,8 @@ use std::path::{Path, PathBuf};
 use binast::core::Config;
 use binast::fits::write::{KeyValue, PixelType, write_image};
 use binast::kernels::noise::item_rng;
-use binast::pipeline::{Manifest, RunOptions, run};
-use binast::sim::warp::{TargetSpec, WarpSpec, random_stars};
+use binast::pipeline::{Manifest, RunInputs, RunOptions, run};
+use binast::sim::synthetic_warp::{TargetSpec, WarpSpec, random_stars};
 use binast::table::read_parquet;
 use datafusion::arrow::array::{Array, PrimitiveArray, RecordBatch, StringArray};
 use datafusion::arrow::datatypes::{ArrowPrimitiveType, Float64Type, Int64Type};
@@ -143,13 +143,7 @@ pub fn ints(b: &[RecordBatch], col: &str) -> Vec<Option<i64>> {
 }
 
 fn opts(out: &Path) -> RunOptions {
-    RunOptions {
-        out: out.to_path_buf(),
-        shard: (0, 1),
-        resume: false,
-        chunk_rows: 3,
-        allow_outside_paths: false,
-    }
+    RunOptions::new(out).chunk_rows(3)
 }
 
 #[test]
@@ -169,9 +163,7 @@ fn rotated_and_flipped_wcs_give_zero_residual_and_the_right_trail() {
     let s = run(
         &m,
         &Config::default(),
-        None,
-        None,
-        "",
+        &RunInputs::default(),
         &opts(&dir.join("out")),
         &|_| {},
     )
@@ -285,9 +277,7 @@ fn bad_inputs_become_named_rejections_and_no_row_is_lost() {
     let s = run(
         &m,
         &Config::default(),
-        None,
-        None,
-        "",
+        &RunInputs::default(),
         &opts(&dir.join("out")),
         &|_| {},
     )
@@ -345,22 +335,17 @@ fn resume_keeps_complete_chunks_and_refuses_a_changed_manifest() {
     let m = Manifest::read(&dir.join("manifest.csv")).unwrap();
     let out = dir.join("out");
     let cfg = Config::default();
-    let first = run(&m, &cfg, None, None, "", &opts(&out), &|_| {}).unwrap();
+    let first = run(&m, &cfg, &RunInputs::default(), &opts(&out), &|_| {}).unwrap();
     assert_eq!(first.measured, 7);
     // Remove the last chunk's images part: as if killed before it was written.
     std::fs::remove_file(out.join("images/shard=0/part-000002.parquet")).unwrap();
-    let again = run(&m, &cfg, None, None, "", &opts(&out), &|_| {});
+    let again = run(&m, &cfg, &RunInputs::default(), &opts(&out), &|_| {});
     assert!(again.unwrap_err().to_string().contains("--resume"));
     let resumed = run(
         &m,
         &cfg,
-        None,
-        None,
-        "",
-        &RunOptions {
-            resume: true,
-            ..opts(&out)
-        },
+        &RunInputs::default(),
+        &opts(&out).resume(true),
         &|_| {},
     )
     .unwrap();
@@ -375,17 +360,89 @@ fn resume_keeps_complete_chunks_and_refuses_a_changed_manifest() {
     let e = run(
         &m2,
         &cfg,
-        None,
-        None,
-        "",
-        &RunOptions {
-            resume: true,
-            ..opts(&out)
-        },
+        &RunInputs::default(),
+        &opts(&out).resume(true),
         &|_| {},
     )
     .unwrap_err();
-    assert!(e.to_string().contains("differ"), "{e}");
+    assert!(e.to_string().contains("manifest contents differ"), "{e}");
+    // The original manifest with another threshold: the configuration is named.
+    std::fs::write(dir.join("manifest.csv"), &text).unwrap();
+    let m = Manifest::read(&dir.join("manifest.csv")).unwrap();
+    let mut other = cfg.clone();
+    other.binary_fit.hit_p_single = 0.05;
+    let e = run(
+        &m,
+        &other,
+        &RunInputs::default(),
+        &opts(&out).resume(true),
+        &|_| {},
+    )
+    .unwrap_err();
+    assert!(
+        e.to_string().contains("configuration settings differ"),
+        "{e}"
+    );
+}
+
+#[test]
+fn the_configuration_reaches_the_sql_settings_and_shards_must_agree() {
+    use binast::query::Session;
+    use binast::table::runs::Settings;
+    let dir = scratch("settings");
+    let w = warp(0.3, false, 77);
+    w.write(&dir.join("w0.fits"), 2, 0).unwrap();
+    let line = manifest_line("w0.fits", w.target.as_ref().unwrap());
+    std::fs::write(
+        dir.join("manifest.csv"),
+        format!("{HEADER}\n{line}\n{line}\n"),
+    )
+    .unwrap();
+    let m = Manifest::read(&dir.join("manifest.csv")).unwrap();
+    let cfg = Config::from_toml_str(
+        "[crosstrack_hits]\nchi2_quantiles = [0.5, 0.6, 0.7]\n[binary_fit]\nhit_p_single = 0.05\n\
+         [binary_fit.calibration]\nnull_draws = 0\n",
+    )
+    .unwrap();
+    let out = dir.join("out");
+    run(
+        &m,
+        &cfg,
+        &RunInputs::default(),
+        &opts(&out).shard(0, 2),
+        &|_| {},
+    )
+    .unwrap();
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    let s = rt.block_on(Session::open(&out, false)).unwrap();
+    assert!(s.settings_note.is_none());
+    let got = rt.block_on(s.settings()).unwrap();
+    assert_eq!(got, Settings::from_config(&cfg));
+    assert_eq!(got.chi2_quantiles, (0.5, 0.6, 0.7));
+    // Shard 1 measured with the defaults: the folder's thresholds are ambiguous.
+    run(
+        &m,
+        &Config::default(),
+        &RunInputs::default(),
+        &opts(&out).shard(1, 2),
+        &|_| {},
+    )
+    .unwrap();
+    let e = rt.block_on(Session::open(&out, false)).err().unwrap();
+    assert!(
+        e.to_string().contains("different sets of thresholds"),
+        "{e}"
+    );
+    let v = binast::pipeline::verify::verify(&out, None).unwrap();
+    assert!(
+        v.records
+            .iter()
+            .any(|r| r.contains("different configurations")),
+        "{v:?}"
+    );
 }
 
 #[test]
@@ -407,7 +464,16 @@ fn tables_do_not_depend_on_the_thread_count() {
             .num_threads(threads)
             .build()
             .unwrap();
-        pool.install(|| run(&m, &Config::default(), None, None, "", &opts(&out), &|_| {}).unwrap());
+        pool.install(|| {
+            run(
+                &m,
+                &Config::default(),
+                &RunInputs::default(),
+                &opts(&out),
+                &|_| {},
+            )
+            .unwrap()
+        });
         parquet_files(&out)
             .iter()
             .map(|f| {
@@ -419,7 +485,9 @@ fn tables_do_not_depend_on_the_thread_count() {
             .collect::<Vec<_>>()
     };
     let (one, two) = (bytes(1), bytes(2));
-    assert_eq!(one.len(), TABLES.len() * 2, "every table × 2 chunks");
+    let parts = one.iter().filter(|(f, _)| !f.starts_with("runs")).count();
+    assert_eq!(parts, TABLES.len() * 2, "every table × 2 chunks");
+    assert_eq!(one.len() - parts, 1, "one run record beside the parts");
     assert!(one == two, "1 and 2 threads wrote different tables");
 }
 

@@ -10,7 +10,7 @@ use binast::fits::mask::{MaskKind, apply_mask, mask_kind, named_bits};
 use binast::fits::{HduSelector, ImageMeta, Wcs, read_image};
 use binast::kernels::detect::{isolated, local_maxima};
 use binast::kernels::moments::weighted_moments;
-use binast::pipeline::{Manifest, RunOptions, run};
+use binast::pipeline::{Manifest, RunInputs, RunOptions, run};
 use ndarray::Array2;
 
 use crate::pipeline::{floats, read_table, scratch, strings};
@@ -206,14 +206,8 @@ fn decam_ccd_through_the_pipeline_gives_the_header_fwhm() {
     // A 245×251 sub-image: fewer than the paper's 10 stars are expected, so ask for 4.
     let mut cfg = Config::default();
     cfg.viability.min_field_stars = 4;
-    let opts = RunOptions {
-        out: dir.join("out"),
-        shard: (0, 1),
-        resume: false,
-        chunk_rows: 16,
-        allow_outside_paths: false,
-    };
-    run(&m, &cfg, None, None, "", &opts, &|_| {}).unwrap();
+    let opts = RunOptions::new(dir.join("out")).chunk_rows(16);
+    run(&m, &cfg, &RunInputs::default(), &opts, &|_| {}).unwrap();
     let images = read_table(&dir.join("out/images"));
     let fwhm = floats(&images, "fwhm_px")[0].unwrap();
     let head = floats(&images, "header_fwhm_px")[0].unwrap();

@@ -5,7 +5,7 @@
 use binast::core::{Config, Survey};
 use binast::kernels::noise::PoissonMethod;
 use binast::kernels::psf::Companion;
-use binast::pipeline::{Manifest, RunOptions, run};
+use binast::pipeline::{Manifest, RunInputs, RunOptions, run};
 use binast::sim::baseline::{BaselineSpec, run_configuration};
 
 use crate::pipeline::{floats, read_table, scratch, strings, warp};
@@ -44,19 +44,14 @@ fn a_resolvable_binary_is_recovered_and_a_bright_single_is_not_flagged() {
     spec.poisson = PoissonMethod::Normal { min_lambda: 1000.0 };
     let maps = vec![run_configuration(&spec, 0, 5000.0, 4.5, &|_| {}).unwrap()];
     let m = Manifest::read(&dir.join("m.csv")).unwrap();
-    let opts = RunOptions {
-        out: dir.join("out"),
-        shard: (0, 1),
-        resume: false,
-        chunk_rows: 64,
-        allow_outside_paths: false,
-    };
+    let opts = RunOptions::new(dir.join("out")).chunk_rows(64);
     let s = run(
         &m,
         &Config::default(),
-        None,
-        Some(&maps),
-        "",
+        &RunInputs {
+            baselines: Some(&maps),
+            ..RunInputs::default()
+        },
         &opts,
         &|_| {},
     )

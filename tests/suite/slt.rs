@@ -6,6 +6,8 @@
 //! statement ok            SQL that must succeed (fixtures: CREATE TABLE … AS VALUES …)
 //! statement error TEXT    SQL that must fail with TEXT in the message
 //! include FILE            the records of another file of tests/sql (shared fixtures)
+//! define                  create the catalog's shared views (sql/_definitions.sql) over
+//!                         the tables made so far
 //! query [rowsort]         SQL (or `@include NAME` for sql/NAME.sql), then `----`, then the
 //!                         expected rows: values separated by single spaces, floats to 6
 //!                         decimals, NULL, true/false, (empty) for ""
@@ -56,23 +58,29 @@ fn rows(batches: &[RecordBatch]) -> Vec<String> {
     out
 }
 
-/// Runs one .slt file in a fresh session; returns the failures (file:line and what differed).
-pub fn run_file(path: &Path) -> Vec<String> {
-    let dir = std::env::temp_dir().join(format!("binast-slt-{}", std::process::id()));
+/// A writable session on an empty folder of its own, and its runtime.
+fn fresh_session(tag: &str) -> (tokio::runtime::Runtime, Session) {
+    let dir = std::env::temp_dir().join(format!("binast-slt-{tag}-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
         .unwrap();
     let session = rt.block_on(Session::open(&dir, true)).unwrap();
+    (rt, session)
+}
+
+/// Runs one .slt file in a fresh session; returns the failures (file:line and what differed).
+pub fn run_file(path: &Path) -> Vec<String> {
+    let (rt, mut session) = fresh_session("file");
     let mut failures = Vec::new();
-    run_records(&rt, &session, path, &mut failures);
+    run_records(&rt, &mut session, path, &mut failures);
     failures
 }
 
 fn run_records(
     rt: &tokio::runtime::Runtime,
-    session: &Session,
+    session: &mut Session,
     path: &Path,
     failures: &mut Vec<String>,
 ) {
@@ -82,6 +90,13 @@ fn run_records(
     while k < lines.len() {
         let line = lines[k].trim_end();
         if line.is_empty() || line.starts_with('#') {
+            k += 1;
+            continue;
+        }
+        if line == "define" {
+            if let Err(e) = rt.block_on(session.define()) {
+                failures.push(format!("{}:{}: define failed: {e}", path.display(), k + 1));
+            }
             k += 1;
             continue;
         }
@@ -188,4 +203,121 @@ fn the_runner_catches_a_wrong_expectation() {
     )
     .unwrap();
     assert_eq!(run_file(&p).len(), 2);
+}
+
+/// Every catalog answer on the fixture, by query name.
+fn answers(
+    rt: &tokio::runtime::Runtime,
+    session: &Session,
+) -> std::collections::BTreeMap<String, Vec<String>> {
+    binast::query::QueryCatalog::builtin()
+        .queries
+        .iter()
+        .map(|q| {
+            let b = rt
+                .block_on(session.run(&q.sql))
+                .unwrap_or_else(|e| panic!("{}: {e}", q.name));
+            (q.name.clone(), rows(&b))
+        })
+        .collect()
+}
+
+#[test]
+fn every_threshold_moves_exactly_the_questions_that_use_it() {
+    let (rt, mut session) = fresh_session("moves");
+    let mut failures = Vec::new();
+    run_records(
+        &rt,
+        &mut session,
+        &root().join("tests/sql/fixtures.slt"),
+        &mut failures,
+    );
+    assert!(failures.is_empty(), "{failures:?}");
+    // χ² levels whose quantiles fall where the fixture's eleven values make every edge count.
+    const COLUMNS: [&str; 8] = [
+        "star_e_strict",
+        "star_e_loose",
+        "bin_fraction_loose",
+        "bin_fraction_strict",
+        "chi2_quantile_lo",
+        "chi2_quantile_mid",
+        "chi2_quantile_hi",
+        "binary_fit_p_max",
+    ];
+    let base = [0.01, 0.02, 0.10, 0.01, 0.5, 0.6, 0.8, 0.01];
+    let mut set_runs = |values: &[f64; 8]| {
+        let cols: Vec<String> = COLUMNS
+            .iter()
+            .zip(values)
+            .map(|(c, v)| format!("CAST({v} AS DOUBLE) AS {c}"))
+            .collect();
+        rt.block_on(session.run(&format!(
+            "CREATE OR REPLACE TABLE runs AS SELECT {}",
+            cols.join(", ")
+        )))
+        .unwrap();
+        rt.block_on(session.define()).unwrap();
+        answers(&rt, &session)
+    };
+    let before = set_runs(&base);
+    let band = [
+        "crosstrack_thresholds",
+        "crosstrack_candidates",
+        "cross_technique",
+        "technique_agreement",
+        "selection_effects",
+        "injection_recovery",
+        "injection_recovery_binned",
+    ];
+    let loose_bins = [
+        "major_axis_candidates",
+        "cross_technique",
+        "technique_agreement",
+        "selection_effects",
+        "injection_recovery",
+        "injection_recovery_binned",
+    ];
+    let labels = ["major_axis_candidates", "star_ellipticity_fractions"];
+    let cases: [(usize, f64, &[&str]); 8] = [
+        (0, 0.015, &labels[..]),
+        (1, 0.03, &labels[..]),
+        (2, 0.04, &loose_bins[..]),
+        (3, 0.04, &["major_axis_candidates"][..]),
+        (4, 0.3, &band[..]),
+        (
+            5,
+            0.7,
+            &["crosstrack_thresholds", "crosstrack_candidates"][..],
+        ),
+        (6, 0.7, &band[..]),
+        (
+            7,
+            0.1,
+            &[
+                "binary_fit_candidates",
+                "injection_recovery",
+                "injection_recovery_binned",
+            ][..],
+        ),
+    ];
+    let mut wrong = Vec::new();
+    for (k, value, expected) in cases {
+        let mut v = base;
+        v[k] = value;
+        let after = set_runs(&v);
+        let moved: Vec<&str> = before
+            .iter()
+            .filter(|(name, rows)| after.get(*name) != Some(*rows))
+            .map(|(name, _)| name.as_str())
+            .collect();
+        let mut want: Vec<&str> = expected.to_vec();
+        want.sort();
+        if moved != want {
+            wrong.push(format!(
+                "{} = {value}: moved {moved:?}, expected {want:?}",
+                COLUMNS[k]
+            ));
+        }
+    }
+    assert!(wrong.is_empty(), "{}", wrong.join("\n"));
 }

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use binast::core::{Config, Survey};
 use binast::fits::mask::{MaskKind, mask_kind};
 use binast::fits::{HduSelector, ImageMeta, read_image};
-use binast::pipeline::{Catalog, Manifest, RunOptions, run};
+use binast::pipeline::{Manifest, RunInputs, RunOptions, StaticSources, run};
 use binast::sim::survey::{SurveySpec, write_survey};
 use binast::table::read_parquet;
 
@@ -84,16 +84,14 @@ fn survey_is_deterministic_and_measurable() {
 
     let m = Manifest::read(&a.join("manifest.csv")).unwrap();
     assert_eq!(m.rows.len(), 8);
-    let cat = Catalog::read_csv(&a.join("catalog.csv")).unwrap();
+    let cat = StaticSources::read_csv(&a.join("catalog.csv")).unwrap();
     assert!(cat.len() > 8);
-    let opts = RunOptions {
-        out: a.join("out"),
-        shard: (0, 1),
-        resume: false,
-        chunk_rows: 64,
-        allow_outside_paths: false,
+    let opts = RunOptions::new(a.join("out")).chunk_rows(64);
+    let inputs = RunInputs {
+        catalog: Some(&cat),
+        ..RunInputs::default()
     };
-    let s = run(&m, &Config::default(), Some(&cat), None, "", &opts, &|_| {}).unwrap();
+    let s = run(&m, &Config::default(), &inputs, &opts, &|_| {}).unwrap();
     assert_eq!(s.status.values().sum::<usize>(), 8, "{s:?}");
     assert!(s.status.get("ok").copied().unwrap_or(0) >= 4, "{s:?}");
 }

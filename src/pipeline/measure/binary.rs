@@ -8,6 +8,7 @@ use crate::kernels::binary_fit::{
 };
 use crate::kernels::epsf::{Epsf, build_epsf};
 use crate::kernels::noise::{PixelVariance, item_rng};
+use crate::kernels::psf_moments::{MomentExcess, moment_excess};
 use crate::kernels::stats::median_finite;
 use crate::kernels::tail::{NullFit, scaled_chi2_fit};
 
@@ -33,6 +34,8 @@ pub struct BinaryStage {
     pub fit: Option<BinaryFit>,
     /// The null distribution of Δχ² and the target's false-alarm probability.
     pub null: Option<NullFit>,
+    /// The target's second moments in excess of its single model's (Henry 1998).
+    pub excess: Option<MomentExcess>,
     /// `ok`, a kernel error code, `poor_psf` (the model does not fit its own stars) or
     /// `poor_fit` (neither model explains the target's pixels).
     pub flag: &'static str,
@@ -97,6 +100,7 @@ pub fn binary_fit(
             return out;
         }
     };
+    out.excess = psf_corrected_moments(&frame, &model, &fit, stars.fwhm, cfg);
     if bc.calibration.null_draws > 0 {
         let mut rng = item_rng(CALIBRATION_SEED, row);
         let draws = null_delta_chi2(
@@ -118,6 +122,27 @@ pub fn binary_fit(
     }
     out.fit = Some(fit);
     out
+}
+
+/// The target's moments in excess of its single model's (Henry 1998), with the paper's
+/// seeing window; `None` when they cannot be measured.
+fn psf_corrected_moments(
+    frame: &Frame,
+    model: &TrailedPsf,
+    fit: &BinaryFit,
+    fwhm: f64,
+    cfg: &Config,
+) -> Option<MomentExcess> {
+    let s = &fit.single;
+    moment_excess(
+        frame.image,
+        Some(frame.bad),
+        model,
+        (s.x, s.y, s.flux),
+        fwhm,
+        &cfg.moments,
+    )
+    .ok()
 }
 
 /// Detections outside the companion search region whose light reaches the fit box, each as

@@ -153,8 +153,7 @@ fn candidates(
 ) -> (Vec<Candidate>, f64) {
     let det = &cfg.detection;
     let linear_limit = cfg
-        .viability
-        .linearity_dn
+        .linearity_dn()
         .min(l.meta.saturate_dn.unwrap_or(f64::INFINITY));
     // Each peak's width is measured once: (index into `peaks`, FWHM).
     let bright: Vec<(usize, f64)> = peaks

@@ -22,8 +22,8 @@ mod techniques;
 
 use std::path::Path;
 
-use super::catalog::Catalog;
 use super::manifest::{Manifest, ManifestRow, RowError};
+use super::static_sources::StaticSources;
 use crate::core::Config;
 use crate::kernels::baseline::BaselineMap;
 use crate::table::Status;
@@ -68,7 +68,7 @@ pub struct Context<'a> {
     /// The manifest (paths are resolved against its folder).
     pub manifest: &'a Manifest,
     /// Static-source catalogue, if given.
-    pub catalog: Option<&'a Catalog>,
+    pub catalog: Option<&'a StaticSources>,
     /// Baseline maps for technique (i) hits, if given.
     pub baselines: Option<&'a [BaselineMap]>,
     /// Permit absolute paths and `..` in the manifest.

@@ -11,8 +11,8 @@ use crate::fits::Wcs;
 use crate::kernels::background::Background;
 use crate::kernels::moments::MomentFlags;
 use crate::kernels::stats::median_finite;
-use crate::pipeline::catalog::position_angle_deg;
 use crate::pipeline::manifest::{ManifestRow, RowError};
+use crate::pipeline::static_sources::position_angle_deg;
 use crate::table::Status;
 use crate::table::binary_fit::BinaryFitRow;
 use crate::table::measurements::{CrossTrackRow, ImageRow, MajorAxisRow, StarRow};
@@ -250,6 +250,10 @@ pub fn binary_fit_row(
             row.delta_mag = finite(f.delta_mag.0);
             row.delta_mag_err = finite(f.delta_mag.1);
         }
+    }
+    if let Some(e) = &b.excess {
+        row.moment_excess_px2 = e.excess_px2.is_finite().then_some(e.excess_px2);
+        row.moment_axis_rad = e.axis_rad.is_finite().then_some(e.axis_rad);
     }
     if let Some(n) = &b.null {
         row.null_draws = Some(n.n_draws as i32);

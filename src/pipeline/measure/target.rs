@@ -10,8 +10,8 @@ use crate::core::Config;
 use crate::core::angle::wrap_half_pi;
 use crate::fits::Wcs;
 use crate::kernels::crosstrack::aperture_side;
-use crate::pipeline::catalog::Source;
 use crate::pipeline::manifest::ManifestRow;
+use crate::pipeline::static_sources::Source;
 use crate::table::Status;
 
 /// The target's predicted position, px (0-based, x = column).
@@ -152,7 +152,7 @@ pub fn check_viability(
             ),
         ));
     }
-    let limit = cfg.viability.linearity_dn;
+    let limit = cfg.linearity_dn();
     if a.raw_max >= limit {
         return Err(Rejection::new(
             Status::TargetNonlinear,

@@ -153,6 +153,19 @@ pub fn write_tables(
 ) -> Result<(), TableError> {
     use rayon::prelude::*;
     let per = s.rows_per_part.max(1);
+    // The run record: these tables answer the catalog under the default thresholds.
+    crate::table::runs::RunRecord {
+        binast_version: env!("CARGO_PKG_VERSION").to_string(),
+        manifest_fnv1a: format!("synthetic tables, seed {}", s.seed),
+        manifest_rows: s.images,
+        shard: 0,
+        shards: 1,
+        chunk_rows: per,
+        catalog: None,
+        baselines: None,
+        config: crate::core::Config::default(),
+    }
+    .write_atomic(dir)?;
     for (part, start) in (0..s.images).step_by(per).enumerate() {
         let rows: Vec<_> = (start..(start + per).min(s.images))
             .into_par_iter()

@@ -25,25 +25,25 @@ pub struct Source {
 
 /// A catalogue sorted by declination.
 #[derive(Debug, Clone, Default)]
-pub struct Catalog {
+pub struct StaticSources {
     sources: Vec<Source>,
 }
 
 /// Why a catalogue cannot be read.
 #[derive(Debug, thiserror::Error)]
 #[error("{path}: {reason}")]
-pub struct CatalogError {
+pub struct StaticSourcesError {
     /// The file.
     pub path: std::path::PathBuf,
     /// What is wrong (with the line).
     pub reason: String,
 }
 
-impl Catalog {
+impl StaticSources {
     /// Builds a catalogue from sources.
-    pub fn new(mut sources: Vec<Source>) -> Catalog {
+    pub fn new(mut sources: Vec<Source>) -> StaticSources {
         sources.sort_by(|a, b| a.dec_deg.total_cmp(&b.dec_deg));
-        Catalog { sources }
+        StaticSources { sources }
     }
 
     /// Number of sources.
@@ -63,19 +63,22 @@ impl Catalog {
 
     /// Reads a CSV catalogue; a malformed row is an error naming its line (a catalogue that
     /// is partly wrong must not silently pass contaminated images).
-    pub fn read_csv(path: &Path) -> Result<Catalog, CatalogError> {
-        let file = std::fs::File::open(path).map_err(|e| CatalogError {
+    pub fn read_csv(path: &Path) -> Result<StaticSources, StaticSourcesError> {
+        let file = std::fs::File::open(path).map_err(|e| StaticSourcesError {
             path: path.to_path_buf(),
             reason: e.to_string(),
         })?;
-        Catalog::from_csv(path, std::io::BufReader::new(file))
+        StaticSources::from_csv(path, std::io::BufReader::new(file))
     }
 
     /// Parses CSV catalogue text from `data`; `path` names it in errors. RA is wrapped into
     /// [0°, 360°); a Dec outside [−90°, 90°] or a non-finite number is an error naming the
     /// line.
-    pub fn from_csv(path: &Path, data: impl std::io::Read) -> Result<Catalog, CatalogError> {
-        let fail = |reason: String| CatalogError {
+    pub fn from_csv(
+        path: &Path,
+        data: impl std::io::Read,
+    ) -> Result<StaticSources, StaticSourcesError> {
+        let fail = |reason: String| StaticSourcesError {
             path: path.to_path_buf(),
             reason,
         };
@@ -104,7 +107,7 @@ impl Catalog {
         for rec in rdr.records() {
             let r = rec.map_err(|e| fail(e.to_string()))?;
             let line = r.position().map_or(0, |p| p.line());
-            let num = |i: usize, name: &str| -> Result<f64, CatalogError> {
+            let num = |i: usize, name: &str| -> Result<f64, StaticSourcesError> {
                 let t = r.get(i).unwrap_or("");
                 t.parse::<f64>()
                     .ok()
@@ -132,7 +135,7 @@ impl Catalog {
                     .collect(),
             });
         }
-        Ok(Catalog::new(sources))
+        Ok(StaticSources::new(sources))
     }
 
     /// Sources within `radius_arcsec` of (RA, Dec), with their separations in arcsec.
@@ -213,7 +216,7 @@ mod tests {
             mag,
             flags: f.split_whitespace().map(String::from).collect(),
         };
-        let c = Catalog::new(vec![
+        let c = StaticSources::new(vec![
             s(10.0, 20.0 + 1.0 / 3600.0, 18.0, ""), // 1″, 3 mag fainter: contaminates
             s(10.0, 20.0 + 2.0 / 3600.0, 21.0, ""), // 6 mag fainter: harmless
             s(10.0, 20.0, 15.0, "sso"),             // the target itself

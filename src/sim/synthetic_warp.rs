@@ -16,6 +16,11 @@ use crate::fits::{FitsError, Wcs};
 use crate::kernels::noise::{NoiseModel, Sky, add_poisson_noise, item_rng};
 use crate::kernels::psf::{Companion, RenderParams, TrailedSource, render, render_binary};
 
+/// A simulation specification that cannot be drawn (sizes, margins, ranges), with why.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("simulation spec: {0}")]
+pub struct SpecError(pub String);
+
 /// The target of a warp.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TargetSpec {
@@ -236,18 +241,21 @@ pub fn random_stars<R: Rng>(
     a_min: f64,
     a_max: f64,
     slope: f64,
-) -> Result<Vec<(f64, f64, f64)>, String> {
+) -> Result<Vec<(f64, f64, f64)>, SpecError> {
     let room = |n: usize| {
-        Uniform::new(margin, n as f64 - 1.0 - margin)
-            .map_err(|_| format!("a {n}-px axis leaves no room inside {margin}-px margins"))
+        Uniform::new(margin, n as f64 - 1.0 - margin).map_err(|_| {
+            SpecError(format!(
+                "a {n}-px axis leaves no room inside {margin}-px margins"
+            ))
+        })
     };
     let (ux, uy) = (room(nx)?, room(ny)?);
     if !(a_min > 0.0 && a_max > a_min && slope > 0.0) {
-        return Err(format!(
+        return Err(SpecError(format!(
             "need 0 < a_min < a_max and slope > 0 (got {a_min}, {a_max}, {slope})"
-        ));
+        )));
     }
-    let u = Uniform::new(0.0f64, 1.0).map_err(|e| e.to_string())?;
+    let u = Uniform::new(0.0f64, 1.0).map_err(|e| SpecError(e.to_string()))?;
     Ok((0..n)
         .map(|_| {
             let x = ux.sample(rng);

@@ -7,7 +7,7 @@ use std::path::Path;
 
 use rand::Rng;
 
-use super::warp::{TargetSpec, WarpSpec, random_stars};
+use super::synthetic_warp::{SpecError, TargetSpec, WarpSpec, random_stars};
 use crate::core::Survey;
 use crate::fits::FitsError;
 use crate::kernels::noise::item_rng;
@@ -28,7 +28,7 @@ pub struct WarpSetSpec {
 }
 
 /// The warp of image `i` (drawn from stream (seed, i), so any subset can be regenerated).
-pub fn warp_spec(s: &WarpSetSpec, i: usize) -> Result<WarpSpec, String> {
+pub fn warp_spec(s: &WarpSetSpec, i: usize) -> Result<WarpSpec, SpecError> {
     let mut rng = item_rng(s.seed, i as u64);
     let sv = &s.survey;
     let fwhm_px = sv.seeing_fwhm_arcsec / sv.pixel_scale_arcsec * rng.random_range(0.8..1.25);
@@ -73,15 +73,12 @@ pub fn write_warp_set(
     s: &WarpSetSpec,
     dir: &Path,
     progress: &(dyn Fn() + Sync),
-) -> Result<(), FitsError> {
+) -> Result<(), WarpSetError> {
     use rayon::prelude::*;
     let rows: Vec<String> = (0..s.images)
         .into_par_iter()
         .map(|i| {
-            let w = warp_spec(s, i).map_err(|reason| FitsError::Header {
-                key: "warp set".into(),
-                reason,
-            })?;
+            let w = warp_spec(s, i)?;
             let name = format!("warp-{i:06}.fits");
             w.write(&dir.join(&name), s.seed, 1_000_000 + i as u64)?;
             progress();
@@ -97,7 +94,7 @@ pub fn write_warp_set(
                 w.exptime_s
             ))
         })
-        .collect::<Result<_, FitsError>>()?;
+        .collect::<Result<_, WarpSetError>>()?;
     let mut text = String::from(
         "image_path,target_id,ra_deg,dec_deg,dra_cosdec_arcsec_per_hr,ddec_arcsec_per_hr,vmag,mjd,exptime_s\n",
     );
@@ -106,8 +103,19 @@ pub fn write_warp_set(
         text.push('\n');
     }
     let path = dir.join("manifest.csv");
-    crate::table::write_file_atomic(&path, text.as_bytes()).map_err(|e| FitsError::Unreadable {
-        path,
-        reason: e.to_string(),
-    })
+    Ok(crate::table::write_file_atomic(&path, text.as_bytes())?)
+}
+
+/// Why a warp set could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum WarpSetError {
+    /// The specification cannot be drawn.
+    #[error(transparent)]
+    Spec(#[from] SpecError),
+    /// Writing a warp failed.
+    #[error(transparent)]
+    Fits(#[from] FitsError),
+    /// Writing the manifest failed.
+    #[error(transparent)]
+    Manifest(#[from] crate::table::TableError),
 }

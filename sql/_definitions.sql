@@ -1,0 +1,94 @@
+-- _definitions: the rules every catalog question shares, defined once as views over the
+-- measurement tables and the thresholds of the run that made them (`runs`). binast's session
+-- creates them when it opens a data folder (a view whose tables are absent is left out);
+-- DuckDB users run this file once after creating views over the tables. Changing a
+-- threshold in the configuration changes every answer that depends on it.
+--
+-- Each statement ends with a semicolon at the end of a line (split there to run them one by one).
+
+-- settings: one row, the thresholds the catalog applies (from the run record)
+--   star_e_strict, star_e_loose: field-star ellipticity filters (images.pass_e_strict / _loose)
+--   bin_fraction_loose, bin_fraction_strict: technique (i) hit when the bin count is below
+--     this fraction of the baseline's mean count (the loose one is the anomaly rule)
+--   chi2_quantile_lo, chi2_quantile_mid, chi2_quantile_hi: technique (ii) band edges, as
+--     quantile levels of the χ² distribution over all measured images
+--   binary_fit_p_max: technique (iii) hit when the calibrated p_single is below this
+CREATE OR REPLACE VIEW settings AS
+SELECT DISTINCT
+    star_e_strict, star_e_loose, bin_fraction_loose, bin_fraction_strict,
+    chi2_quantile_lo, chi2_quantile_mid, chi2_quantile_hi, binary_fit_p_max
+FROM runs;
+
+-- crosstrack_bands: one row, the χ² values at the three quantile levels over all images
+-- with a χ² (flag 'ok'): n_images, the levels, and q_lo, q_mid, q_hi (reduced χ²). Exact
+-- linear interpolation between order statistics (numpy's default "linear", DuckDB's
+-- quantile_cont): with the values sorted x_0 ≤ … ≤ x_(n−1) and h = (n − 1)·level,
+-- q = x_⌊h⌋ + (h − ⌊h⌋)·(x_⌈h⌉ − x_⌊h⌋). Written with window functions, not
+-- quantile_cont, because DuckDB takes only constant quantile levels.
+CREATE OR REPLACE VIEW crosstrack_bands AS
+WITH measured AS (
+    SELECT chi2 FROM crosstrack WHERE chi2 IS NOT NULL AND flag = 'ok'
+),
+counted AS (
+    SELECT count(*) AS n FROM measured
+),
+ranked AS (
+    SELECT chi2, row_number() OVER (ORDER BY chi2) - 1 AS k FROM measured
+),
+levels AS (
+    SELECT 'lo' AS level, chi2_quantile_lo AS q FROM settings
+    UNION ALL SELECT 'mid' AS level, chi2_quantile_mid AS q FROM settings
+    UNION ALL SELECT 'hi' AS level, chi2_quantile_hi AS q FROM settings
+),
+positions AS (
+    SELECT l.level, (c.n - 1) * l.q AS h
+    FROM levels l CROSS JOIN counted c
+),
+ends AS (
+    SELECT p.level, p.h,
+           max(CASE WHEN r.k = floor(p.h) THEN r.chi2 END) AS x0,
+           max(CASE WHEN r.k = ceil(p.h) THEN r.chi2 END) AS x1
+    FROM positions p JOIN ranked r ON r.k >= floor(p.h) AND r.k <= ceil(p.h)
+    GROUP BY p.level, p.h
+),
+interpolated AS (
+    SELECT level, x0 + (h - floor(h)) * (x1 - x0) AS value FROM ends
+)
+SELECT
+    c.n AS n_images,
+    s.chi2_quantile_lo AS level_lo,
+    s.chi2_quantile_mid AS level_mid,
+    s.chi2_quantile_hi AS level_hi,
+    max(CASE WHEN v.level = 'lo' THEN v.value END) AS q_lo,
+    max(CASE WHEN v.level = 'mid' THEN v.value END) AS q_mid,
+    max(CASE WHEN v.level = 'hi' THEN v.value END) AS q_hi
+FROM settings s
+CROSS JOIN counted c
+LEFT JOIN interpolated v ON true
+GROUP BY c.n, s.chi2_quantile_lo, s.chi2_quantile_mid, s.chi2_quantile_hi;
+
+-- major_axis_anomalies: technique (i) measurements that enter the joined questions (accepted
+-- images passing the loose field-star filter, inside a baseline): row, target_id, anomalous
+-- (bin count below bin_fraction_loose × the baseline's mean count; paper §6).
+CREATE OR REPLACE VIEW major_axis_anomalies AS
+SELECT a.row, a.target_id,
+       a.bin_count < s.bin_fraction_loose * a.mean_bin_count AS anomalous
+FROM major_axis a JOIN images i ON a.row = i.row CROSS JOIN settings s
+WHERE i.status = 'ok' AND i.pass_e_loose AND a.bin_count IS NOT NULL;
+
+-- crosstrack_anomalies: technique (ii) measurements with a χ² (flag 'ok'): row, target_id,
+-- chi2, anomalous (χ² in the wide band, q_lo ≤ χ² < q_hi; paper §6).
+CREATE OR REPLACE VIEW crosstrack_anomalies AS
+SELECT c.row, c.target_id, c.chi2,
+       c.chi2 >= b.q_lo AND c.chi2 < b.q_hi AS anomalous
+FROM crosstrack c CROSS JOIN crosstrack_bands b
+WHERE c.chi2 IS NOT NULL AND c.flag = 'ok';
+
+-- binary_fit_anomalies: technique (iii) fits that are calibrated and whose PSF model is
+-- trusted (accepted images, flag 'ok', p_single not NULL; no ellipticity filter): row,
+-- target_id, p_single, anomalous (p_single < binary_fit_p_max).
+CREATE OR REPLACE VIEW binary_fit_anomalies AS
+SELECT f.row, f.target_id, f.p_single,
+       f.p_single < s.binary_fit_p_max AS anomalous
+FROM binary_fit f JOIN images i ON f.row = i.row CROSS JOIN settings s
+WHERE i.status = 'ok' AND f.flag = 'ok' AND f.p_single IS NOT NULL;
