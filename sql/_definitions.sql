@@ -12,22 +12,36 @@
 --     this fraction of the baseline's mean count (the loose one is the anomaly rule)
 --   chi2_quantile_lo, chi2_quantile_mid, chi2_quantile_hi: technique (ii) band edges, as
 --     quantile levels of the χ² distribution over all measured images
+--   chi2_statistic: technique (ii)'s χ², 'paper' (crosstrack.chi2) or 'noise_aware'
+--     (crosstrack.chi2_noise, σ including the target's own noise)
 --   binary_fit_p_max: technique (iii) hit when the calibrated p_single is below this
 CREATE OR REPLACE VIEW settings AS
 SELECT DISTINCT
     star_e_strict, star_e_loose, bin_fraction_loose, bin_fraction_strict,
-    chi2_quantile_lo, chi2_quantile_mid, chi2_quantile_hi, binary_fit_p_max
+    chi2_quantile_lo, chi2_quantile_mid, chi2_quantile_hi, chi2_statistic, binary_fit_p_max
 FROM runs;
 
--- crosstrack_bands: one row, the χ² values at the three quantile levels over all images
--- with a χ² (flag 'ok'): n_images, the levels, and q_lo, q_mid, q_hi (reduced χ²). Exact
+-- crosstrack_measured: technique (ii) images with the catalog's χ² (flag 'ok'): row,
+-- target_id, chi2 (reduced; the paper's crosstrack.chi2, or crosstrack.chi2_noise when
+-- chi2_statistic is 'noise_aware'). Every band and hit reads χ² from here.
+CREATE OR REPLACE VIEW crosstrack_measured AS
+SELECT row, target_id, chi2 FROM (
+    SELECT c.row, c.target_id,
+           CASE WHEN s.chi2_statistic = 'noise_aware' THEN c.chi2_noise ELSE c.chi2 END AS chi2
+    FROM crosstrack c CROSS JOIN settings s
+    WHERE c.flag = 'ok'
+) m
+WHERE chi2 IS NOT NULL;
+
+-- crosstrack_bands: one row, the χ² values at the three quantile levels over the images of
+-- crosstrack_measured: n_images, the levels, and q_lo, q_mid, q_hi (reduced χ²). Exact
 -- linear interpolation between order statistics (numpy's default "linear", DuckDB's
 -- quantile_cont): with the values sorted x_0 ≤ … ≤ x_(n−1) and h = (n − 1)·level,
 -- q = x_⌊h⌋ + (h − ⌊h⌋)·(x_⌈h⌉ − x_⌊h⌋). Written with window functions, not
 -- quantile_cont, because DuckDB takes only constant quantile levels.
 CREATE OR REPLACE VIEW crosstrack_bands AS
 WITH measured AS (
-    SELECT chi2 FROM crosstrack WHERE chi2 IS NOT NULL AND flag = 'ok'
+    SELECT chi2 FROM crosstrack_measured
 ),
 counted AS (
     SELECT count(*) AS n FROM measured
@@ -76,13 +90,12 @@ SELECT a.row, a.target_id,
 FROM major_axis a JOIN images i ON a.row = i.row CROSS JOIN settings s
 WHERE i.status = 'ok' AND i.pass_e_loose AND a.bin_count IS NOT NULL;
 
--- crosstrack_anomalies: technique (ii) measurements with a χ² (flag 'ok'): row, target_id,
--- chi2, anomalous (χ² in the wide band, q_lo ≤ χ² < q_hi; paper §6).
+-- crosstrack_anomalies: the images of crosstrack_measured: row, target_id, chi2 (the
+-- catalog's), anomalous (χ² in the wide band, q_lo ≤ χ² < q_hi; paper §6).
 CREATE OR REPLACE VIEW crosstrack_anomalies AS
 SELECT c.row, c.target_id, c.chi2,
        c.chi2 >= b.q_lo AND c.chi2 < b.q_hi AS anomalous
-FROM crosstrack c CROSS JOIN crosstrack_bands b
-WHERE c.chi2 IS NOT NULL AND c.flag = 'ok';
+FROM crosstrack_measured c CROSS JOIN crosstrack_bands b;
 
 -- binary_fit_anomalies: technique (iii) fits that are calibrated and whose PSF model is
 -- trusted (accepted images, flag 'ok', p_single not NULL; no ellipticity filter): row,

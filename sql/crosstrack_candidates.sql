@@ -1,14 +1,15 @@
 -- crosstrack_candidates: technique (ii) hits and hit ratio per target in the wide (default 90–99 %) and narrow (95–99 %) χ² bands, with images above the upper edge counted apart as likely artefacts (paper table 4)
 --
--- Inputs:  crosstrack (chi2), crosstrack_bands (sql/_definitions.sql: exact quantiles over all
---          measured images at the levels of settings).
+-- Inputs:  crosstrack_measured (the catalog's χ², paper or noise-aware as settings say) and
+--          crosstrack_bands (exact quantiles over those images at the levels of settings),
+--          both of sql/_definitions.sql.
 -- Output:  one row per (band, target): level_lo (the band's lower quantile level: lo for the
 --          wide band, mid for the narrow one), level_hi (its upper level), target_id,
 --          n_images (with a χ²), hits (q(level_lo) ≤ χ² < q(level_hi)), above_hi
 --          (χ² ≥ q(level_hi)), hit_ratio (hits / n_images), rank within the band (most
 --          hits, then ratio, then target_id).
 WITH c AS (
-    SELECT target_id, chi2 FROM crosstrack WHERE chi2 IS NOT NULL AND flag = 'ok'
+    SELECT target_id, chi2 FROM crosstrack_measured
 ),
 bands AS (
     SELECT level_lo, level_hi, q_lo AS lo, q_hi AS hi FROM crosstrack_bands

@@ -1,7 +1,7 @@
 -- selection_effects: distributions of anomalous vs all measurements of both techniques by seeing, V magnitude, trail length and trail angle, and their ratio (paper figs. 13–16)
 --
 -- Inputs:  images (fwhm_px, vmag, trail_len_px, trail_angle_rad, pass_e_loose), major_axis
---          (bin_count, mean_bin_count), crosstrack (chi2).
+--          (bin_count, mean_bin_count), crosstrack (the catalog's χ²).
 -- Anomalous: major_axis_anomalies and crosstrack_anomalies (sql/_definitions.sql): technique
 --          (i) a hit at the loose bin fraction among images passing the loose field-star
 --          filter; technique (ii) χ² in the wide band of all measured images.

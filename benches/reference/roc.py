@@ -6,12 +6,13 @@ per-target rates at a combined FAP of 10^-3, with bootstrap intervals over targe
 
     cargo build --release
     python3 benches/reference/roc.py [--binary target/release/binast] [--seeds 1] [--targets 40]
-        [--images-per-target 8] [--size 800] [--stars 600] [--binary-fraction 0.5] [--keep DIR]
+        [--images-per-target 8] [--size 800] [--stars 600] [--binary-fraction 0.5] [--psf moffat]
+        [--keep DIR]
 
 Each seed simulates a survey (`binast simulate survey`), computes a small baseline grid, measures
 it and reads the joined per-image table through `binast sql` (no Python packages needed). The
 statistics: (i) −bin_count/mean_bin_count among images passing the 0.02 field-star filter and
-|residual| among the same; (ii) the paper's χ²; (iii) Δχ² and −ln p_single among calibrated fits
+|residual| among the same; (ii) the paper's χ² and the noise-aware one; (iii) Δχ² and −ln p_single among calibrated fits
 with a trusted PSF (flag 'ok'). AUC = P(score of a binary image > score of a single), ties ½.
 """
 import argparse
@@ -29,7 +30,7 @@ JOINED = """
 SELECT i.target_id, t.binary, t.separation_px AS sep, t.contrast_mag AS dm,
        CASE WHEN i.pass_e_loose THEN -a.bin_count / a.mean_bin_count END AS s_i,
        CASE WHEN i.pass_e_loose THEN abs(a.residual_rad) END AS s_i_resid,
-       c.chi2 AS s_ii,
+       c.chi2 AS s_ii, c.chi2_noise AS s_ii_noise, f.flux_dn AS flux,
        CASE WHEN f.flag = 'ok' THEN f.delta_chi2 END AS s_iii_dchi2,
        CASE WHEN f.flag = 'ok' THEN f.p_single END AS p_single
 FROM images i JOIN truth t ON i.image_id = t.image_id
@@ -104,6 +105,18 @@ def bootstrap(rows, stat, reps=200, seed=1):
     return vals[int(0.16 * len(vals))], vals[int(0.84 * len(vals)) - 1]
 
 
+def slope(pts):
+    """Least-squares slope of y on x and the correlation coefficient."""
+    n = len(pts)
+    if n < 3:
+        return float("nan"), float("nan")
+    mx, my = sum(p[0] for p in pts) / n, sum(p[1] for p in pts) / n
+    sxx = sum((p[0] - mx) ** 2 for p in pts)
+    syy = sum((p[1] - my) ** 2 for p in pts)
+    sxy = sum((p[0] - mx) * (p[1] - my) for p in pts)
+    return sxy / sxx, sxy / math.sqrt(sxx * syy)
+
+
 def auc_of(rows, key):
     pos = [r[key] for r in rows if r["binary"] and r[key] is not None]
     neg = [r[key] for r in rows if not r["binary"] and r[key] is not None]
@@ -120,6 +133,7 @@ def main():
     ap.add_argument("--size", type=int, default=800)
     ap.add_argument("--stars", type=int, default=600)
     ap.add_argument("--binary-fraction", type=float, default=0.5)
+    ap.add_argument("--psf", default="moffat", choices=["moffat", "gaussian"])
     ap.add_argument("--keep")
     a = ap.parse_args()
     work = pathlib.Path(a.keep) if a.keep else pathlib.Path(tempfile.mkdtemp(prefix="binast-roc-"))
@@ -131,7 +145,7 @@ def main():
         if not (d / "data" / "images").exists():
             sh([a.binary, "simulate", "survey", "--out", d, "--targets", a.targets, "--images-per-target",
                 a.images_per_target, "--size", a.size, "--stars", a.stars, "--binary-fraction", a.binary_fraction,
-                "--seed", seed])
+                "--psf", a.psf, "--seed", seed])
             sh([a.binary, "baseline", "--out", d / "baselines.parquet", "--iterations", 20000, "--poisson", "normal"])
             sh([a.binary, "measure", "--manifest", d / "manifest.csv", "--out", d / "data", "--catalog",
                 d / "catalog.csv", "--baselines", d / "baselines.parquet"])
@@ -146,9 +160,16 @@ def main():
     print(f"{len(rows)} accepted images ({sum(r['binary'] for r in rows)} binary) over {a.seeds} seed(s)")
     print("per-image ROC AUC (16-84 % bootstrap over targets):")
     for key, label in [("s_i", "(i) bin-count ratio, 0.02 filter"), ("s_i_resid", "(i) |residual|, 0.02 filter"),
-                       ("s_ii", "(ii) chi2"), ("s_iii_dchi2", "(iii) delta chi2"), ("s_iii_p", "(iii) -ln p_single")]:
+                       ("s_ii", "(ii) chi2 (paper)"), ("s_ii_noise", "(ii) chi2 (noise-aware)"),
+                       ("s_iii_dchi2", "(iii) delta chi2"), ("s_iii_p", "(iii) -ln p_single")]:
         lo, hi = bootstrap(rows, lambda s, k=key: auc_of(s, k))
         print(f"  {label:34} {auc_of(rows, key):.3f}  [{lo:.3f}, {hi:.3f}]")
+    print("(ii) singles: slope of ln chi2 against ln flux (0 = independent of brightness):")
+    for key, label in [("s_ii", "paper"), ("s_ii_noise", "noise-aware")]:
+        pts = [(math.log(r["flux"]), math.log(r[key])) for r in rows
+               if not r["binary"] and r[key] and r["flux"] and r["flux"] > 0 and r[key] > 0]
+        b, corr = slope(pts)
+        print(f"  {label:12} slope {b:+.2f}, correlation {corr:+.2f}  (n = {len(pts)})")
     cal = [r for r in rows if r["p_single"] is not None]
     easy = [r["p_single"] < 0.01 for r in cal if r["binary"] and r["sep"] >= 2 and r["dm"] <= 1]
     singles = [r["p_single"] < 0.01 for r in cal if not r["binary"]]

@@ -32,12 +32,27 @@ def main():
         elif name.endswith(".parquet"):
             con.execute(f"CREATE VIEW {name[:-8]} AS SELECT * FROM read_parquet('{p}')")
             tables.append(name[:-8])
-    names = sorted(f[:-4] for f in os.listdir(catalog) if f.endswith(".sql"))
+    # The catalog's shared views, from the file binast's session runs; a view over a table
+    # these folders lack (binary_fit, truth) is left out, as binast leaves it out.
+    views = set()
+    for statement in open(os.path.join(catalog, "_definitions.sql")).read().split(";\n"):
+        body = [l for l in statement.splitlines() if l.strip() and not l.strip().startswith("--")]
+        if not body:
+            continue
+        try:
+            con.execute(statement)
+            views.add(re.search(r"VIEW\s+(\w+)", statement).group(1))
+        except duckdb.Error:
+            pass
+    names = sorted(f[:-4] for f in os.listdir(catalog) if f.endswith(".sql") and not f.startswith("_"))
     print(f"{'query':28} {'binast':>10} {'DuckDB':>10} {'ratio':>7}")
     tot_b = tot_d = 0.0
     for q in names:
         sql = open(os.path.join(catalog, f"{q}.sql")).read()
-        if "truth" in re.findall(r"\b(?:FROM|JOIN)\s+(\w+)", sql) and "truth" not in tables:
+        used = set(re.findall(r"\b(?:FROM|JOIN)\s+(\w+)", sql))
+        known = set(tables) | views | set(re.findall(r"\b(\w+)\s+AS\s*\(", sql))
+        if not used <= known:
+            print(f"{q:28} skipped: needs {', '.join(sorted(used - known))}")
             continue
         r = subprocess.run([binast, "sql", "--data", data, "--name", q, "--repeat", str(repeat), "--format", "csv"],
                            capture_output=True, text=True)

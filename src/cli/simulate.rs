@@ -76,12 +76,22 @@ pub struct SurveyArgs {
     /// Survey profile (ps1 or lsst).
     #[arg(long, default_value = "ps1")]
     survey: String,
+    /// Seeing profile: Moffat with β drawn per image in 2.5–4.5, or Gaussian.
+    #[arg(long, value_enum, default_value_t = PsfArg::Moffat)]
+    psf: PsfArg,
     /// Run seed.
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// Worker threads (0 = one per core).
     #[arg(long, default_value_t = 0)]
     threads: usize,
+}
+
+/// `--psf` of `simulate survey`.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum PsfArg {
+    Moffat,
+    Gaussian,
 }
 
 #[derive(Debug, Args)]
@@ -415,7 +425,7 @@ fn warps(a: WarpsArgs) -> anyhow::Result<()> {
 }
 
 fn survey(a: SurveyArgs) -> anyhow::Result<()> {
-    use binast::sim::survey::{SurveySpec, write_survey};
+    use binast::sim::survey::{PsfFamily, SurveySpec, write_survey};
     anyhow::ensure!(
         a.targets > 0 && a.images_per_target > 0,
         "--targets and --images-per-target must be at least 1"
@@ -433,6 +443,10 @@ fn survey(a: SurveyArgs) -> anyhow::Result<()> {
         stars_per_image: a.stars,
         binary_fraction: a.binary_fraction,
         survey: binast::core::Survey::by_name(&a.survey)?,
+        psf: match a.psf {
+            PsfArg::Moffat => PsfFamily::Moffat,
+            PsfArg::Gaussian => PsfFamily::Gaussian,
+        },
         seed: a.seed,
     };
     std::fs::create_dir_all(&a.out)

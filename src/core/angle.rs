@@ -66,6 +66,15 @@ pub fn residual_angle(theta: f64, motion: f64) -> f64 {
     wrap_half_pi(theta - motion)
 }
 
+/// Angular separation of two sky positions (haversine formula, exact at small separations),
+/// arcsec; RA and Dec in degrees.
+pub fn separation_arcsec(ra1: f64, dec1: f64, ra2: f64, dec2: f64) -> f64 {
+    let (d1, d2) = (dec1.to_radians(), dec2.to_radians());
+    let (dd, da) = (d2 - d1, (ra2 - ra1).to_radians());
+    let a = (dd / 2.0).sin().powi(2) + d1.cos() * d2.cos() * (da / 2.0).sin().powi(2);
+    2.0 * a.sqrt().min(1.0).asin().to_degrees() * 3600.0
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -95,6 +95,24 @@ pub struct ContaminationConfig {
     pub ignore_flags: Vec<String>,
 }
 
+impl ContaminationConfig {
+    /// The contamination rule (paper §3.2) for one static source `sep_arcsec` from the
+    /// target: within `radius_arcsec`, carrying none of `ignore_flags` (case-insensitive),
+    /// and brighter than the target's V + `max_delta_mag` (any brightness when the target's
+    /// V is unknown). The pipeline's rejection and the simulator's truth both apply it.
+    pub fn contaminates<'a>(
+        &self,
+        sep_arcsec: f64,
+        mag: f64,
+        mut flags: impl Iterator<Item = &'a str>,
+        target_vmag: Option<f64>,
+    ) -> bool {
+        sep_arcsec <= self.radius_arcsec
+            && !flags.any(|f| self.ignore_flags.iter().any(|g| g.eq_ignore_ascii_case(f)))
+            && target_vmag.is_none_or(|v| mag < v + self.max_delta_mag)
+    }
+}
+
 impl Default for ContaminationConfig {
     fn default() -> Self {
         ContaminationConfig {
@@ -147,6 +165,10 @@ pub struct CrossTrackParams {
     pub star_clip_quantile: f64,
     /// Minimum stars for a model (paper: 10).
     pub min_model_stars: usize,
+    /// Noise realisations that measure the target profile's own photon and sky noise for
+    /// the noise-aware χ² (`crosstrack.chi2_noise`; issue 12 item 9): σ per bin has relative
+    /// precision ≈ 1/√(2·draws). 0 skips it (`chi2_noise` NULL). Not in the paper.
+    pub noise_draws: usize,
 }
 
 impl Default for CrossTrackParams {
@@ -157,6 +179,7 @@ impl Default for CrossTrackParams {
             smoothing_px: 5,
             star_clip_quantile: 0.90,
             min_model_stars: 10,
+            noise_draws: 24,
         }
     }
 }
@@ -201,6 +224,32 @@ pub struct CrossTrackHitConfig {
     /// edge of the wide band, the low edge of the narrow band and the shared upper edge
     /// (paper: 0.90, 0.95, 0.99; the SQL's `chi2_quantile_lo`, `_mid`, `_hi`).
     pub chi2_quantiles: Vec<f64>,
+    /// Which χ² the bands are drawn on (the SQL's `chi2_statistic`).
+    pub statistic: Chi2Statistic,
+}
+
+/// The χ² of technique (ii) that the catalog's bands and hits use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Chi2Statistic {
+    /// The paper's: σ from the star-to-star scatter of the model only (`crosstrack.chi2`).
+    /// For single targets it falls with brightness, so its upper band favours faint
+    /// targets; kept as the default because it is the paper's reference.
+    #[default]
+    Paper,
+    /// σ² = the model's scatter² + the target profile's own photon and sky noise²
+    /// (`crosstrack.chi2_noise`); independent of brightness for singles.
+    NoiseAware,
+}
+
+impl Chi2Statistic {
+    /// The name in the configuration and in the SQL `settings` view.
+    pub fn name(self) -> &'static str {
+        match self {
+            Chi2Statistic::Paper => "paper",
+            Chi2Statistic::NoiseAware => "noise_aware",
+        }
+    }
 }
 
 impl CrossTrackHitConfig {
@@ -215,6 +264,7 @@ impl Default for CrossTrackHitConfig {
     fn default() -> Self {
         CrossTrackHitConfig {
             chi2_quantiles: vec![0.90, 0.95, 0.99],
+            statistic: Chi2Statistic::Paper,
         }
     }
 }
@@ -496,6 +546,9 @@ impl Config {
             return Err(bad("crosstrack.smoothing_px", 0, "must be ≥ 1"));
         }
         unit("crosstrack.star_clip_quantile", c.star_clip_quantile)?;
+        if c.noise_draws == 1 {
+            return Err(bad("crosstrack.noise_draws", 1, "must be 0 (off) or ≥ 2"));
+        }
         Ok(())
     }
 
@@ -730,6 +783,18 @@ mod tests {
         assert_eq!(c.crosstrack.upscale, 3);
         assert_eq!(c.crosstrack.smoothing_px, 5);
         assert_eq!(c.survey, Survey::ps1());
+    }
+
+    #[test]
+    fn the_chi2_statistic_is_named_in_snake_case() {
+        let c = Config::from_toml_str("[crosstrack_hits]\nstatistic = \"noise_aware\"\n").unwrap();
+        assert_eq!(c.crosstrack_hits.statistic, Chi2Statistic::NoiseAware);
+        assert_eq!(c.crosstrack_hits.statistic.name(), "noise_aware");
+        assert_eq!(Config::default().crosstrack_hits.statistic.name(), "paper");
+        let e = Config::from_toml_str("[crosstrack_hits]\nstatistic = \"noisy\"\n").unwrap_err();
+        assert!(e.to_string().contains("noisy"), "{e}");
+        let e = Config::from_toml_str("[crosstrack]\nnoise_draws = 1\n").unwrap_err();
+        assert!(e.to_string().contains("crosstrack.noise_draws"), "{e}");
     }
 
     #[test]

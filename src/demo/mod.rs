@@ -20,7 +20,7 @@ use crate::query::{QueryCatalog, Session};
 use crate::report::ReportSummary;
 use crate::report::summary::CatalogSummary;
 use crate::sim::baseline::{BaselineSpec, run_all};
-use crate::sim::survey::{SurveySpec, write_survey};
+use crate::sim::survey::{PsfFamily, SurveySpec, write_survey};
 
 /// How much to simulate.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -182,6 +182,7 @@ pub fn run(spec: &DemoSpec, event: &(dyn Fn(DemoEvent) + Sync)) -> Result<DemoOu
         stars_per_image: spec.stars_per_image,
         binary_fraction: spec.binary_fraction,
         survey: Survey::ps1(),
+        psf: PsfFamily::default(),
         seed: spec.seed,
     };
     let images = write_survey(&survey, &survey_dir, &|| event(DemoEvent::Advance(1)))?;

@@ -325,6 +325,148 @@ pub fn render_anisotropic(
     }
 }
 
+/// A Moffat seeing profile (Moffat 1969; Trujillo et al. 2001, MNRAS 328, 977) of shape β,
+/// elliptical as in [`Anisotropy`]: surface brightness
+///
+/// I(d) = F · (β − 1) / (π α² √(1 − η²)) · [1 + dᵀ A d / α²]^(−β),
+///
+/// with A = R(φ)·diag(1/(1 + η), 1/(1 − η))·R(φ)ᵀ (the Gaussian's metric of the same η and
+/// φ), α = FWHM / (2 √(2^(1/β) − 1)), and FWHM = 2√(2 ln 2)·σ of the source, so a Moffat
+/// and a Gaussian source of the same σ have the same FWHM (along the geometric mean axis).
+/// Its integral over the plane is F for β > 1; the wings fall as r^(−2β), far heavier than a
+/// Gaussian's (β → ∞ is the Gaussian).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Moffat {
+    /// Shape β (> 1; ground-based seeing: 2.5–4.5).
+    pub beta: f64,
+}
+
+impl Moffat {
+    /// α of a source of Gaussian-equivalent σ (same FWHM), px.
+    pub fn alpha(&self, sigma: f64) -> f64 {
+        let fwhm = crate::core::units::sigma_to_fwhm(sigma);
+        fwhm / (2.0 * (2f64.powf(1.0 / self.beta) - 1.0).sqrt())
+    }
+
+    /// Fraction of the flux within the ellipse dᵀ A d ≤ r² (r in px, circular for η = 0):
+    /// 1 − (1 + r²/α²)^(1 − β).
+    pub fn enclosed(&self, sigma: f64, r: f64) -> f64 {
+        let a = self.alpha(sigma);
+        1.0 - (1.0 + r * r / (a * a)).powf(1.0 - self.beta)
+    }
+}
+
+/// Surface brightness of an untrailed [`Moffat`] source at the point (x, y), DN/px²; the
+/// point value the pixel render integrates (and the slow reference of its tests).
+pub fn moffat_intensity(
+    src: &TrailedSource,
+    m: &Moffat,
+    aniso: &Anisotropy,
+    x: f64,
+    y: f64,
+) -> f64 {
+    let (metric, norm) = moffat_metric(src, m, aniso);
+    let (dx, dy) = (x - src.x, y - src.y);
+    src.flux * norm * (1.0 + metric.quad(dx, dy)).powf(-m.beta)
+}
+
+/// dᵀ A d / α² as a quadratic form, and the normalisation (β − 1)/(π α² √(1 − η²)).
+#[derive(Debug, Clone, Copy)]
+struct Metric {
+    a11: f64,
+    a22: f64,
+    a12: f64,
+}
+
+impl Metric {
+    #[inline]
+    fn quad(&self, dx: f64, dy: f64) -> f64 {
+        self.a11 * dx * dx + 2.0 * self.a12 * dx * dy + self.a22 * dy * dy
+    }
+}
+
+fn moffat_metric(src: &TrailedSource, m: &Moffat, aniso: &Anisotropy) -> (Metric, f64) {
+    let a = m.alpha(src.sigma);
+    let eta = aniso.eta;
+    let (sf, cf) = aniso.angle.sin_cos();
+    let (l1, l2) = (a * a * (1.0 + eta), a * a * (1.0 - eta));
+    let metric = Metric {
+        a11: cf * cf / l1 + sf * sf / l2,
+        a22: sf * sf / l1 + cf * cf / l2,
+        a12: sf * cf * (1.0 / l1 - 1.0 / l2),
+    };
+    let norm = (m.beta - 1.0) / (std::f64::consts::PI * a * a * (1.0 - eta * eta).sqrt());
+    (metric, norm)
+}
+
+/// Like [`render_anisotropic`] with a [`Moffat`] seeing profile. Pixels within two FWHM of
+/// a trail node are integrated with a 4×4 Gauss–Legendre rule, the smooth wings beyond by
+/// their centre value (the midpoint rule's error there, ∇²I/24, is below 10⁻⁵ of the
+/// peak). The heavy wings are rendered out to where they fall below `floor_dn` DN/px (at
+/// least 4 and at most 30 FWHM from the trail), so the flux beyond is lost: the fraction
+/// 1 − [`Moffat::enclosed`] at that radius. β ≤ 1, η outside [0, 1) or non-finite
+/// parameters add nothing.
+pub fn render_moffat(
+    image: &mut ArrayViewMut2<f64>,
+    src: &TrailedSource,
+    m: &Moffat,
+    aniso: &Anisotropy,
+    p: &RenderParams,
+    floor_dn: f64,
+) {
+    let (sig, eta) = (src.sigma, aniso.eta);
+    if !(sig > 0.0
+        && m.beta > 1.0
+        && (0.0..1.0).contains(&eta)
+        && src.flux.is_finite()
+        && src.x.is_finite()
+        && src.y.is_finite())
+    {
+        return;
+    }
+    let (metric, norm) = moffat_metric(src, m, aniso);
+    let fwhm = crate::core::units::sigma_to_fwhm(sig);
+    // I(r) = F·norm·(1 + r²/α²)^−β along the major axis; solve I(R) = floor.
+    let peak = src.flux.abs() * norm;
+    let a_major = m.alpha(sig) * (1.0 + eta).sqrt();
+    let ratio = (peak / floor_dn.max(f64::MIN_POSITIVE)).max(1.0);
+    let r_floor = a_major * (ratio.powf(1.0 / m.beta) - 1.0).max(0.0).sqrt();
+    let reach = r_floor.clamp(4.0 * fwhm, 30.0 * fwhm);
+    let Some(fp) = Footprint::new(src, p, reach, image.dim()) else {
+        return;
+    };
+    let (sub_u, sub_w) = gauss_legendre(SUBPIXEL_NODES);
+    let core2 = (2.0 * fwhm).powi(2);
+    let (nodes, weights, half, s, c) = (fp.nodes, fp.weights, fp.half, fp.sin, fp.cos);
+    let ((bx0, bx1), (by0, by1)) = (fp.x, fp.y);
+    let nb = -m.beta;
+    for (t, w) in nodes.iter().zip(weights) {
+        let xk = src.x + half * t * c;
+        let yk = src.y + half * t * s;
+        let fw = src.flux * 0.5 * w * norm;
+        for i in by0..=by1 {
+            let dy0 = i as f64 - yk;
+            for j in bx0..=bx1 {
+                let dx0 = j as f64 - xk;
+                let v = if dx0 * dx0 + dy0 * dy0 > core2 {
+                    (1.0 + metric.quad(dx0, dy0)).powf(nb)
+                } else {
+                    let mut acc = 0.0;
+                    for (ub, wb) in sub_u.iter().zip(sub_w) {
+                        let dy = dy0 + 0.5 * ub;
+                        for (ua, wa) in sub_u.iter().zip(sub_w) {
+                            let dx = dx0 + 0.5 * ua;
+                            acc += wa * wb * (1.0 + metric.quad(dx, dy)).powf(nb);
+                        }
+                    }
+                    0.25 * acc
+                };
+                image[[i, j]] += fw * v;
+            }
+        }
+    }
+}
+
 /// Adds a binary (primary + companion, sharing `src`'s total flux and trail) to `image`.
 /// See [`TrailedSource::binary`] for the flux split and geometry.
 pub fn render_binary(
@@ -578,5 +720,98 @@ mod tests {
         let bad = TrailedSource { sigma: 0.0, ..src };
         render(&mut img.view_mut(), &bad, &RenderParams::default());
         assert_eq!(img.sum(), 0.0);
+    }
+
+    /// A Moffat render against the slow reference (32×32 midpoint sub-samples of the point
+    /// intensity per pixel), its flux against the closed-form enclosed fraction, and its
+    /// half-maximum at FWHM/2.
+    #[test]
+    fn moffat_render_matches_the_point_profile_and_its_flux() {
+        let src = TrailedSource {
+            x: 40.3,
+            y: 39.6,
+            flux: 1e5,
+            sigma: crate::core::units::fwhm_to_sigma(5.0),
+            length: 0.0,
+            angle: 0.0,
+        };
+        let m = Moffat { beta: 2.5 };
+        let an = Anisotropy {
+            eta: 0.1,
+            angle: 0.7,
+        };
+        let mut img = Array2::zeros((81, 81));
+        render_moffat(
+            &mut img.view_mut(),
+            &src,
+            &m,
+            &an,
+            &RenderParams::default(),
+            0.0,
+        );
+        let k = 32;
+        let slow = Array2::from_shape_fn((81, 81), |(i, j)| {
+            let mut acc = 0.0;
+            for a in 0..k {
+                for b in 0..k {
+                    let (x, y) = (
+                        j as f64 - 0.5 + (b as f64 + 0.5) / k as f64,
+                        i as f64 - 0.5 + (a as f64 + 0.5) / k as f64,
+                    );
+                    acc += moffat_intensity(&src, &m, &an, x, y);
+                }
+            }
+            acc / (k * k) as f64
+        });
+        let peak = slow.iter().copied().fold(0.0, f64::max);
+        let worst = img
+            .iter()
+            .zip(&slow)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(
+            worst < 2e-4 * peak,
+            "max |render − reference| = {:.2e} of the peak",
+            worst / peak
+        );
+        // Circular: the flux inside the stamp is the enclosed fraction of its inscribed circle
+        // or more, and at most that of its circumscribed one.
+        let round = Anisotropy {
+            eta: 0.0,
+            angle: 0.0,
+        };
+        let mut img = Array2::zeros((81, 81));
+        render_moffat(
+            &mut img.view_mut(),
+            &src,
+            &m,
+            &round,
+            &RenderParams::default(),
+            0.0,
+        );
+        let f = img.sum() / src.flux;
+        let (inner, outer) = (
+            m.enclosed(src.sigma, 40.0),
+            m.enclosed(src.sigma, 40.0 * 2f64.sqrt()),
+        );
+        assert!(
+            f > inner - 1e-4 && f < outer + 1e-4,
+            "flux {f} not in [{inner}, {outer}]"
+        );
+        let centre = moffat_intensity(&src, &m, &round, src.x, src.y);
+        let half = moffat_intensity(&src, &m, &round, src.x + 2.5, src.y);
+        assert!((half / centre - 0.5).abs() < 1e-12, "{}", half / centre);
+        // A floor cuts the wings where they fall below it, and only there.
+        let mut cut = Array2::zeros((81, 81));
+        render_moffat(
+            &mut cut.view_mut(),
+            &src,
+            &m,
+            &round,
+            &RenderParams::default(),
+            1.0,
+        );
+        assert!(cut.sum() < img.sum() && cut.sum() > 0.99 * img.sum());
+        assert_eq!(cut[[40, 40]], img[[40, 40]]);
     }
 }

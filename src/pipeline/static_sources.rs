@@ -163,23 +163,14 @@ impl StaticSources {
     ) -> Vec<(&Source, f64)> {
         self.near(ra_deg, dec_deg, cfg.radius_arcsec)
             .into_iter()
-            .filter(|(s, _)| {
-                !s.flags
-                    .iter()
-                    .any(|f| cfg.ignore_flags.iter().any(|g| g.eq_ignore_ascii_case(f)))
+            .filter(|(s, sep)| {
+                cfg.contaminates(*sep, s.mag, s.flags.iter().map(|f| f.as_str()), vmag)
             })
-            .filter(|(s, _)| vmag.is_none_or(|v| s.mag < v + cfg.max_delta_mag))
             .collect()
     }
 }
 
-/// Angular separation (haversine), arcsec.
-pub fn separation_arcsec(ra1: f64, dec1: f64, ra2: f64, dec2: f64) -> f64 {
-    let (d1, d2) = (dec1.to_radians(), dec2.to_radians());
-    let (dd, da) = (d2 - d1, (ra2 - ra1).to_radians());
-    let a = (dd / 2.0).sin().powi(2) + d1.cos() * d2.cos() * (da / 2.0).sin().powi(2);
-    2.0 * a.sqrt().min(1.0).asin().to_degrees() * 3600.0
-}
+pub use crate::core::angle::separation_arcsec;
 
 /// Position angle of (ra2, dec2) seen from (ra1, dec1), degrees east of north in [0, 360).
 pub fn position_angle_deg(ra1: f64, dec1: f64, ra2: f64, dec2: f64) -> f64 {

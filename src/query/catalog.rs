@@ -76,6 +76,7 @@ const BUILTIN: &[(&str, &str)] = &[
         "major_axis_candidates",
         include_str!("../../sql/major_axis_candidates.sql"),
     ),
+    ("roc_curves", include_str!("../../sql/roc_curves.sql")),
     (
         "selection_effects",
         include_str!("../../sql/selection_effects.sql"),

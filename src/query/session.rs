@@ -3,7 +3,8 @@
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use datafusion::arrow::array::RecordBatch;
+use datafusion::arrow::array::{Array, RecordBatch, StringArray};
+use datafusion::arrow::compute::cast;
 use datafusion::arrow::datatypes::DataType;
 use datafusion::datasource::MemTable;
 use datafusion::datasource::file_format::parquet::ParquetFormat;
@@ -13,6 +14,7 @@ use datafusion::prelude::{CsvReadOptions, ParquetReadOptions, SessionConfig, Ses
 use datafusion::sql::parser::DFParser;
 
 use crate::core::Config;
+use crate::core::config::Chi2Statistic;
 use crate::table::runs::{RUNS_DIR, RunRecord, Settings, runs};
 
 /// Why a query could not run.
@@ -366,6 +368,7 @@ impl Session {
                 .collect(),
             _ => Vec::new(),
         };
+        let chi2_statistic = self.chi2_statistic().await?;
         match v.as_slice() {
             &[
                 star_e_strict,
@@ -382,6 +385,7 @@ impl Session {
                 bin_fraction_loose,
                 bin_fraction_strict,
                 chi2_quantiles: (lo, mid, hi),
+                chi2_statistic,
                 binary_fit_p_max,
             }),
             _ => Err(QueryError::Data {
@@ -389,6 +393,27 @@ impl Session {
                 reason: "the settings view does not hold one row of eight numbers".into(),
             }),
         }
+    }
+
+    /// The settings view's `chi2_statistic`, as one of the configuration's names.
+    async fn chi2_statistic(&self) -> Result<&'static str, QueryError> {
+        let b = self.run("SELECT chi2_statistic FROM settings").await?;
+        // Parquet strings may arrive as Utf8View: cast to one type before reading.
+        let name = b.first().filter(|b| b.num_rows() == 1).and_then(|b| {
+            let a = cast(b.column(0), &DataType::Utf8).ok()?;
+            let a = a.as_any().downcast_ref::<StringArray>()?;
+            (!a.is_null(0)).then(|| a.value(0).to_string())
+        });
+        [Chi2Statistic::Paper, Chi2Statistic::NoiseAware]
+            .into_iter()
+            .map(Chi2Statistic::name)
+            .find(|n| Some(*n) == name.as_deref())
+            .ok_or_else(|| QueryError::Data {
+                path: self.data.join(RUNS_DIR),
+                reason: format!(
+                    "settings.chi2_statistic is {name:?}; expected 'paper' or 'noise_aware'"
+                ),
+            })
     }
 }
 

@@ -211,10 +211,14 @@ pub async fn build(
         binary_fit_section(&mut w).await?;
     }
     selection_section(&mut w).await?;
-    w.section("Both techniques");
-    let cross = w.query("cross_technique").await?;
-    w.body.push_str("<p>Combined rank: Stouffer's (z_i + z_ii)/√2 of each technique's binomial z-score against its overall hit rate.</p>");
-    w.table(&cross, 15);
+    w.section("The techniques together");
+    if has("binary_fit") {
+        let cross = w.query("cross_technique").await?;
+        w.body.push_str("<p>Combined rank: Stouffer's Σz/√k over the k techniques that measured the target, each z the technique's binomial z-score against its overall hit rate.</p>");
+        w.table(&cross, 15);
+    } else {
+        w.body.push_str("<p>No <code>binary_fit</code> table (measured before technique (iii)): no combined ranking.</p>");
+    }
     let agree = w.query("technique_agreement").await?;
     w.table(&agree, 4);
     if has("truth") {
@@ -330,9 +334,9 @@ async fn crosstrack_section(w: &mut Writer<'_>) -> Result<(), ReportError> {
     let prof = w
         .session
         .run(
-            "SELECT c.image_id, c.target_id, c.chi2, c.bin_px, c.profile, c.model, c.model_sigma \
+            "SELECT c.image_id, c.target_id, x.chi2, c.bin_px, c.profile, c.model, c.model_sigma \
              FROM crosstrack c JOIN crosstrack_anomalies x ON c.row = x.row \
-             WHERE x.anomalous ORDER BY c.chi2 DESC, c.image_id LIMIT 3",
+             WHERE x.anomalous ORDER BY x.chi2 DESC, c.image_id LIMIT 3",
         )
         .await
         .map_err(|source| ReportError::Query {
@@ -371,9 +375,10 @@ async fn crosstrack_section(w: &mut Writer<'_>) -> Result<(), ReportError> {
     if !figs.is_empty() {
         let (lo, _, hi) = w.settings.chi2_quantiles;
         w.body.push_str(&format!(
-            "<h3>Most anomalous profiles in the {}–{} % band</h3><div class=\"figs\">{figs}</div>",
+            "<h3>Most anomalous profiles in the {}–{} % band ({} χ²)</h3><div class=\"figs\">{figs}</div>",
             100.0 * lo,
-            100.0 * hi
+            100.0 * hi,
+            w.settings.chi2_statistic.replace('_', "-"),
         ));
     }
     Ok(())
@@ -465,8 +470,41 @@ async fn injection_section(w: &mut Writer<'_>) -> Result<(), ReportError> {
             let svg = plots::rates(&format!("completeness by {label}"), label, &series)?;
             figs.push_str(&w.figure(&format!("completeness_{v}"), svg, &format!("Completeness of each technique on injected binaries by {label}, binomial errors."))?);
         }
+        figs.push_str(&roc_figure(w).await?);
         w.body
             .push_str(&format!("<div class=\"figs\">{figs}</div>"));
     }
     Ok(())
+}
+
+/// The ROC curves of the three techniques (`roc_curves`), their areas in the legend.
+async fn roc_figure(w: &mut Writer<'_>) -> Result<String, ReportError> {
+    let roc = w.query("roc_curves").await?;
+    let (tech, tpr, fpr, auc) = (
+        strs(&roc, "technique"),
+        f64s(&roc, "tpr"),
+        f64s(&roc, "fpr"),
+        f64s(&roc, "auc"),
+    );
+    let curves: Vec<plots::RocCurve> = ["major_axis", "crosstrack", "binary_fit"]
+        .iter()
+        .filter_map(|t| {
+            let rows: Vec<usize> = (0..tech.len()).filter(|&i| tech[i] == *t).collect();
+            let area = auc[*rows.first()?]?;
+            let pts = rows
+                .iter()
+                .filter_map(|&i| Some((fpr[i]?, tpr[i]?)))
+                .collect();
+            Some((format!("{t} (AUC {area:.2})"), pts))
+        })
+        .collect();
+    if curves.is_empty() {
+        return Ok(String::new());
+    }
+    let svg = plots::roc("ROC: injected binaries against singles", &curves)?;
+    w.figure(
+        "roc",
+        svg,
+        "Each technique's own statistic (bin-count ratio, χ², p_single) thresholded at every value: completeness on binary images against the false-positive rate on single ones; the area is the probability that a binary image outscores a single one.",
+    )
 }

@@ -228,6 +228,55 @@ pub fn profile(
     })
 }
 
+/// One curve of [`roc`]: its label and points (false-positive rate, true-positive rate), in
+/// order of decreasing score (the curve starts at the origin).
+pub type RocCurve = (String, Vec<(f64, f64)>);
+
+/// ROC curves of several techniques on one plot, with the diagonal of a score that carries
+/// no information.
+pub fn roc(title: &str, curves: &[RocCurve]) -> Result<String> {
+    svg_figure((420, 400), |root| {
+        let mut chart = ChartBuilder::on(root)
+            .caption(title, ("sans-serif", 15))
+            .margin(10)
+            .x_label_area_size(36)
+            .y_label_area_size(44)
+            .build_cartesian_2d(0.0..1.0, 0.0..1.0)
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .x_desc("false-positive rate (singles)")
+            .y_desc("completeness (binaries)")
+            .draw()
+            .map_err(err)?;
+        chart
+            .draw_series(LineSeries::new(
+                [(0.0, 0.0), (1.0, 1.0)],
+                ALL.stroke_width(1),
+            ))
+            .map_err(err)?;
+        for (k, (label, pts)) in curves.iter().enumerate() {
+            let col = PALETTE[k % PALETTE.len()];
+            let line = std::iter::once((0.0, 0.0)).chain(pts.iter().copied());
+            chart
+                .draw_series(LineSeries::new(line, col.stroke_width(2)))
+                .map_err(err)?
+                .label(label.as_str())
+                .legend(line_key(col.stroke_width(2)));
+        }
+        draw_legend(&mut chart)?;
+        Ok(())
+    })
+}
+
+/// Line colours of the multi-series figures, one per technique in catalog order.
+const PALETTE: [RGBColor; 4] = [
+    ANOMALOUS,
+    RGBColor(40, 90, 200),
+    RGBColor(30, 140, 60),
+    RGBColor(120, 60, 160),
+];
+
 /// One line of [`rates`]: its label and points (x, rate, binomial error).
 pub type RateSeries = (String, Vec<(f64, f64, f64)>);
 
@@ -257,14 +306,8 @@ pub fn rates(title: &str, x_label: &str, series: &[RateSeries]) -> Result<String
             .y_desc("rate")
             .draw()
             .map_err(err)?;
-        let colours = [
-            ANOMALOUS,
-            RGBColor(40, 90, 200),
-            RGBColor(30, 140, 60),
-            RGBColor(120, 60, 160),
-        ];
         for (k, (label, pts)) in series.iter().enumerate() {
-            let col = colours[k % colours.len()];
+            let col = PALETTE[k % PALETTE.len()];
             chart
                 .draw_series(pts.iter().map(|&(x, y, e)| {
                     PathElement::new(vec![(x, (y - e).max(0.0)), (x, (y + e).min(1.05))], col)

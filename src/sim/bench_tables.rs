@@ -6,7 +6,8 @@
 //! log-normal around 4.6 px, V uniform 14–16, trail 0.5–3 px, angle uniform; the 0.02 / 0.01
 //! filters pass 27 % / 6 % of accepted images (the paper's fractions); bin counts from a
 //! baseline-like distribution (mean 30, a few % of cells below 10 %); χ² log-normal (median 1,
-//! σ_ln 0.6); ten stars per image; targets of ~264 images each (510 000 / 1 929, the paper's
+//! σ_ln 0.6); ten stars per image; technique (iii)'s p_single uniform for 95 % of accepted
+//! images and below 10⁻³ for 5 %; targets of ~264 images each (510 000 / 1 929, the paper's
 //! target count). Rows come from the stream (seed, image), so any subset is reproducible.
 
 use std::path::Path;
@@ -15,6 +16,7 @@ use rand::Rng;
 use rand_distr::{Distribution, Normal};
 
 use crate::kernels::noise::item_rng;
+use crate::table::binary_fit::BinaryFitRow;
 use crate::table::measurements::{
     CrossTrackRow, ImageRow, MajorAxisRow, MeasurementParts, StarRow, TABLES,
 };
@@ -51,6 +53,7 @@ fn image(
     Vec<StarRow>,
     Option<MajorAxisRow>,
     Option<CrossTrackRow>,
+    Option<BinaryFitRow>,
 ) {
     let mut rng = item_rng(s.seed, i as u64);
     let target = format!("T{:05}", rng.random_range(0..s.targets.max(1)));
@@ -89,7 +92,7 @@ fn image(
         ..ImageRow::default()
     };
     if !ok {
-        return (img, Vec::new(), None, None);
+        return (img, Vec::new(), None, None, None);
     }
     let stars = (0..s.stars_per_image)
         .map(|k| StarRow {
@@ -129,11 +132,14 @@ fn image(
         flag: "ok".into(),
         ..MajorAxisRow::default()
     };
+    let chi2 = (0.6 * n(&mut rng)).exp();
     let ct = CrossTrackRow {
         row: i as i64,
         image_id: id,
         target_id: target,
-        chi2: Some((0.6 * n(&mut rng)).exp()),
+        chi2: Some(chi2),
+        // The target's own noise enlarges σ: a smaller χ², as on measured images.
+        chi2_noise: Some(0.8 * chi2),
         n_bins: Some(75),
         n_model_stars: Some(9),
         bin_px: 0.2,
@@ -141,10 +147,33 @@ fn image(
         flag: "ok".into(),
         ..CrossTrackRow::default()
     };
-    (img, stars, Some(ma), Some(ct))
+    // Technique (iii), drawn last so the other tables' values do not depend on it: p_single
+    // uniform for 95 % of images, below 10⁻³ for the rest; a 1–3 px companion 0–3 mag fainter.
+    let hit = rng.random_bool(0.05);
+    let p_single: f64 = if hit {
+        rng.random_range(0.0..1e-3)
+    } else {
+        rng.random_range(0.0..1.0)
+    };
+    let sep = rng.random_range(1.0..3.0);
+    let bf = BinaryFitRow {
+        row: i as i64,
+        image_id: ct.image_id.clone(),
+        target_id: ct.target_id.clone(),
+        n_psf_stars: Some(9),
+        delta_chi2: Some(-2.0 * p_single.max(1e-300).ln()),
+        separation_px: Some(sep),
+        separation_arcsec: Some(0.258 * sep),
+        pa_motion_rad: Some(rng.random_range(-std::f64::consts::PI..std::f64::consts::PI)),
+        delta_mag: Some(rng.random_range(0.0..3.0)),
+        p_single: Some(p_single),
+        flag: "ok".into(),
+        ..BinaryFitRow::default()
+    };
+    (img, stars, Some(ma), Some(ct), Some(bf))
 }
 
-/// Writes `images/`, `stars/`, `major_axis/`, `crosstrack/` under `dir` (one shard, parts of
+/// Writes `images/`, `stars/`, `major_axis/`, `crosstrack/`, `binary_fit/` under `dir` (one shard, parts of
 /// `rows_per_part` images); `progress(images_done)`.
 pub fn write_tables(
     s: &TablesSpec,
@@ -172,11 +201,12 @@ pub fn write_tables(
             .map(|i| image(s, i))
             .collect();
         let mut parts = MeasurementParts::default();
-        for (a, b, c, d) in rows {
+        for (a, b, c, d, e) in rows {
             parts.images.push(a);
             parts.stars.extend(b);
             parts.major_axis.extend(c);
             parts.crosstrack.extend(d);
+            parts.binary_fit.extend(e);
         }
         for t in TABLES {
             let d = dir.join(t).join("shard=0");

@@ -10,10 +10,15 @@
 //! Distributions (stated so the tables can be judged against the paper):
 //! - seeing: log-normal, median 1.2″, σ_ln 0.25, clipped to 0.8″–2.2″ (paper: medians
 //!   1.02″–1.31″ by filter; figs. 13 ranges 3–8 px);
+//! - seeing profile ([`PsfFamily`]): Moffat (the default) with β U(2.5, 4.5) per image, or
+//!   Gaussian; the FWHM is the seeing either way; the wings are rendered down to 0.05 DN/px;
 //! - PSF anisotropy η (intrinsic ellipticity, [`Anisotropy`]): log-normal, median 0.06,
-//!   σ_ln 0.75 — chosen so that roughly 94 % and 73 % of images fail the 0.01 and 0.02
-//!   field-star filters, as the paper found on PS1 (the measured fractions are printed by
-//!   `measure`'s tables, not assumed);
+//!   σ_ln 0.75, axis U(−1.5, 1.5) rad — chosen so that roughly 94 % and 73 % of images fail
+//!   the 0.01 and 0.02 field-star filters, as the paper found on PS1 with a Gaussian PSF (the
+//!   measured fractions are printed by `measure`'s tables, not assumed);
+//! - PSF variation across the field: the FWHM changes linearly by up to ±4 % and each
+//!   anisotropy component (η cos 2φ, η sin 2φ) by up to ±0.02 per half-side of the image
+//!   along each axis (uniform draws per image); `truth` gives the values at the centre;
 //! - target V: 14–16 at opposition (the paper's selection), ±0.2 mag per epoch; peak
 //!   brightness through an exposure zero point of 26.9 mag for 45 s (1 DN), so V = 14 gives
 //!   ≈ 5 000 DN at 1.2″ seeing (the paper's brightest baseline);
@@ -21,10 +26,13 @@
 //! - motion: the opposition rate of the target's a (circular orbit) × U(0.5, 1.1), westward
 //!   ± 0.3 rad from the ecliptic;
 //! - binaries: semi-major separation U(0.2″, 1.2″), contrast U(0, 3) mag, circular orbit of
-//!   period U(0.5, 5) d, inclination uniform in cos i, so the projected separation and position
-//!   angle change between epochs;
+//!   period U(0.5, 5) d, inclination uniform in cos i, line of nodes at a position angle
+//!   U(0, π) on the sky (so companions lie in every direction relative to the motion, not
+//!   mostly along it), so the projected separation and position angle change between epochs;
 //! - contaminants: 8 % of images get a static star 0.5″–2.5″ from the target, 0–4 mag fainter
-//!   (rejecting the image), 5 % a harmless one 6–8 mag fainter.
+//!   (rejecting the image), 5 % a harmless one 6–8 mag fainter; the truth's `contaminant`
+//!   flag is the contamination rule itself applied to the catalogue written, so it also
+//!   flags field stars that fall within 3″ of the target.
 
 use crate::core::angle::wrap_degrees;
 use std::path::Path;
@@ -37,11 +45,15 @@ use rand::Rng;
 use rand_distr::{Distribution, Normal, Poisson};
 
 use crate::core::Survey;
+use crate::core::angle::separation_arcsec;
+use crate::core::config::ContaminationConfig;
 use crate::core::units::fwhm_to_sigma;
 use crate::fits::FitsError;
 use crate::fits::write::{KeyValue, PixelType, write_image};
 use crate::kernels::noise::{NoiseModel, Sky, add_poisson_noise, item_rng};
-use crate::kernels::psf::{Anisotropy, Companion, RenderParams, TrailedSource, render_anisotropic};
+use crate::kernels::psf::{
+    Anisotropy, Companion, Moffat, RenderParams, TrailedSource, render_anisotropic, render_moffat,
+};
 use crate::orbit::brightness::{CERES, apparent_vmag};
 use crate::orbit::hill::SpectralType;
 use crate::orbit::motion::opposition_rate_arcsec_per_hr;
@@ -88,8 +100,20 @@ pub struct SurveySpec {
     pub binary_fraction: f64,
     /// Survey profile.
     pub survey: Survey,
+    /// Seeing profile of every source.
+    pub psf: PsfFamily,
     /// Run seed.
     pub seed: u64,
+}
+
+/// The seeing profile a survey is rendered with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum PsfFamily {
+    /// Moffat, β drawn per image (ground-based seeing; the default).
+    #[default]
+    Moffat,
+    /// Gaussian (the profile of the paper's simulations and of the baselines).
+    Gaussian,
 }
 
 /// One target.
@@ -107,10 +131,42 @@ pub struct Target {
     pub v_opposition: f64,
     /// Diameter from V, a and the type's albedo (paper eq. 1), km.
     pub diameter_km: f64,
-    /// Companion, if any: (semi-major separation ″, contrast mag, period d, cos i, phase rad).
-    pub companion: Option<(f64, f64, f64, f64, f64)>,
+    /// Companion, if any.
+    pub companion: Option<Orbit>,
     /// Sky position at the first epoch, deg.
     pub radec: (f64, f64),
+}
+
+/// A companion's circular orbit about the primary (relative orbit, so the separation is the
+/// primary–companion distance).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Orbit {
+    /// Semi-major axis (the separation), arcsec.
+    pub a_arcsec: f64,
+    /// Companion − primary, mag.
+    pub contrast_mag: f64,
+    /// Period, days.
+    pub period_d: f64,
+    /// cos of the inclination (1 = face-on).
+    pub cos_i: f64,
+    /// Orbital phase at the survey's first night, rad.
+    pub phase_rad: f64,
+    /// Position angle of the line of nodes on the sky, rad from east towards north.
+    pub node_rad: f64,
+}
+
+impl Orbit {
+    /// The companion's offset from the primary at `mjd`, arcsec (east, north): in the orbit's
+    /// frame (cos φ, cos i · sin φ)·a, rotated by the line of nodes.
+    pub fn offset_arcsec(&self, mjd: f64) -> (f64, f64) {
+        let phi = self.phase_rad + std::f64::consts::TAU * (mjd - model::MJD0) / self.period_d;
+        let (u, v) = (
+            self.a_arcsec * phi.cos(),
+            self.a_arcsec * self.cos_i * phi.sin(),
+        );
+        let (sn, cn) = self.node_rad.sin_cos();
+        (u * cn - v * sn, u * sn + v * cn)
+    }
 }
 
 /// The injected truth of one image.
@@ -136,8 +192,10 @@ pub struct ImageTruth {
     pub vmag: f64,
     /// Seeing, px.
     pub fwhm_px: f64,
-    /// PSF anisotropy η.
+    /// PSF anisotropy η at the image centre.
     pub psf_eta: f64,
+    /// Moffat β (NaN for a Gaussian PSF).
+    pub psf_beta: f64,
     /// Trail, px.
     pub trail_px: f64,
     /// A contaminating static source was placed.
@@ -161,14 +219,13 @@ pub fn draw_target(s: &SurveySpec, k: usize) -> Target {
     let v1 = apparent_vmag(1.0, ty.albedo(), a_au, a_au - 1.0, &CERES).unwrap_or(20.0);
     let diameter_km = 10f64.powf((v1 - v_opp) / 5.0);
     let binary = rng.random_bool(s.binary_fraction.clamp(0.0, 1.0));
-    let companion = binary.then(|| {
-        (
-            rng.random_range(0.2..1.2),
-            rng.random_range(0.0..3.0),
-            rng.random_range(0.5..5.0),
-            rng.random_range(0.0..1.0),
-            rng.random_range(0.0..std::f64::consts::TAU),
-        )
+    let companion = binary.then(|| Orbit {
+        a_arcsec: rng.random_range(0.2..1.2),
+        contrast_mag: rng.random_range(0.0..3.0),
+        period_d: rng.random_range(0.5..5.0),
+        cos_i: rng.random_range(0.0..1.0),
+        phase_rad: rng.random_range(0.0..std::f64::consts::TAU),
+        node_rad: rng.random_range(0.0..std::f64::consts::PI),
     });
     Target {
         id: format!("T{k:05}"),
@@ -225,6 +282,14 @@ mod model {
     pub const ETA_MAX: f64 = 0.5;
     /// Range of the anisotropy's axis angle, rad.
     pub const ETA_ANGLE: std::ops::Range<f64> = -1.5..1.5;
+    /// Moffat β per image (ground-based seeing; Trujillo et al. 2001).
+    pub const MOFFAT_BETA: std::ops::Range<f64> = 2.5..4.5;
+    /// Largest relative change of the FWHM per half-side of the image, each axis.
+    pub const FWHM_GRADIENT: f64 = 0.04;
+    /// Largest change of each anisotropy component per half-side, each axis.
+    pub const E_GRADIENT: f64 = 0.02;
+    /// Moffat wings are rendered until they fall below this, DN/px (≈ 10⁻³ of the sky noise).
+    pub const MOFFAT_FLOOR_DN: f64 = 0.05;
     /// Sky level relative to the survey's, per image.
     pub const SKY_SPREAD: std::ops::Range<f64> = 0.8..1.2;
     /// The rate relative to the opposition rate (slower away from opposition).
@@ -304,7 +369,8 @@ pub fn simulate_epoch(
     let (truth, target_px) = add_target(t, e, &c, &wcs, &mut img);
     let mut truth = truth;
     catalog.push((c.ra, c.dec, c.vmag, "sso"));
-    truth.contaminant = add_contaminant(&mut rng, s, &c, target_px, &wcs, &mut img, &mut catalog);
+    add_contaminant(&mut rng, s, &c, target_px, &wcs, &mut img, &mut catalog);
+    truth.contaminant = contaminated(&c, &catalog);
     let model = img.mapv(|v| v + c.sky);
     let noise = NoiseModel {
         gain_e_per_dn: s.survey.gain_e_per_dn,
@@ -346,8 +412,7 @@ struct Conditions {
     mjd: f64,
     exptime: f64,
     fwhm_px: f64,
-    sigma: f64,
-    aniso: Anisotropy,
+    psf: FieldPsf,
     sky: f64,
     zp: f64,
     ra: f64,
@@ -363,22 +428,80 @@ impl Conditions {
         10f64.powf(-0.4 * (mag - self.zp))
     }
 
-    /// Renders a static star (the epoch's anisotropic PSF).
+    /// Renders a static star (the epoch's PSF at its place).
     fn star(&self, img: &mut Array2<f64>, x: f64, y: f64, flux: f64) {
         let src = TrailedSource {
             x,
             y,
             flux,
-            sigma: self.sigma,
+            sigma: self.psf.sigma,
             length: 0.0,
             angle: 0.0,
         };
-        render_anisotropic(
-            &mut img.view_mut(),
-            &src,
-            &self.aniso,
-            &RenderParams::default(),
+        self.psf.render(img, src);
+    }
+}
+
+/// An epoch's PSF and its variation across the field: the seeing and the anisotropy's
+/// components (η cos 2φ, η sin 2φ) change linearly with position, by the stated gradients
+/// per half-side of the image from their values at its centre.
+#[derive(Debug, Clone, Copy)]
+struct FieldPsf {
+    /// Moffat β, or `None` for a Gaussian.
+    beta: Option<f64>,
+    /// Gaussian-equivalent σ (same FWHM) at the centre, px.
+    sigma: f64,
+    /// Anisotropy components at the centre.
+    e: (f64, f64),
+    /// Relative change of the FWHM per half-side along x and y.
+    grad_fwhm: (f64, f64),
+    /// Change of (e₁, e₂) per half-side along x, and along y.
+    grad_e: [(f64, f64); 2],
+    /// Image centre and half-side, px.
+    centre: f64,
+    half: f64,
+}
+
+impl FieldPsf {
+    fn eta_at_centre(&self) -> f64 {
+        self.e.0.hypot(self.e.1)
+    }
+
+    /// σ and anisotropy at (x, y).
+    fn at(&self, x: f64, y: f64) -> (f64, Anisotropy) {
+        let (u, v) = ((x - self.centre) / self.half, (y - self.centre) / self.half);
+        let sigma = self.sigma * (1.0 + self.grad_fwhm.0 * u + self.grad_fwhm.1 * v).max(0.5);
+        let [gx, gy] = self.grad_e;
+        let (e1, e2) = (
+            self.e.0 + gx.0 * u + gy.0 * v,
+            self.e.1 + gx.1 * u + gy.1 * v,
         );
+        let eta = e1.hypot(e2).min(model::ETA_MAX);
+        (
+            sigma,
+            Anisotropy {
+                eta,
+                angle: 0.5 * e2.atan2(e1),
+            },
+        )
+    }
+
+    /// Renders `src` with the PSF at its place (its σ replaced by the local one).
+    fn render(&self, img: &mut Array2<f64>, src: TrailedSource) {
+        let (sigma, aniso) = self.at(src.x, src.y);
+        let src = TrailedSource { sigma, ..src };
+        let p = RenderParams::default();
+        match self.beta {
+            Some(beta) => render_moffat(
+                &mut img.view_mut(),
+                &src,
+                &Moffat { beta },
+                &aniso,
+                &p,
+                model::MOFFAT_FLOOR_DN,
+            ),
+            None => render_anisotropic(&mut img.view_mut(), &src, &aniso, &p),
+        }
     }
 }
 
@@ -404,10 +527,8 @@ fn draw_conditions<R: Rng>(
     let fwhm_arcsec = lognormal(rng, sv.seeing_fwhm_arcsec, SEEING_SIGMA_LN)
         .clamp(SEEING_CLIP_ARCSEC.0, SEEING_CLIP_ARCSEC.1);
     let fwhm_px = fwhm_arcsec / scale;
-    let aniso = Anisotropy {
-        eta: lognormal(rng, ETA_MEDIAN, ETA_SIGMA_LN).min(ETA_MAX),
-        angle: rng.random_range(ETA_ANGLE),
-    };
+    let eta = lognormal(rng, ETA_MEDIAN, ETA_SIGMA_LN).min(ETA_MAX);
+    let phi: f64 = rng.random_range(ETA_ANGLE);
     let sky = sv.background_dn * rng.random_range(SKY_SPREAD) * exptime / 45.0;
     let zp = ZP_45S + 2.5 * (exptime / 45.0f64).log10();
     // Ephemeris: the opposition rate of a, slower away from opposition, westward.
@@ -445,13 +566,29 @@ fn draw_conditions<R: Rng>(
         stars: Vec::new(),
         target: None,
     };
+    let mut g = |r: f64| rng.random_range(-r..r);
+    let psf = FieldPsf {
+        beta: None,
+        sigma: fwhm_to_sigma(fwhm_px),
+        e: (eta * (2.0 * phi).cos(), eta * (2.0 * phi).sin()),
+        grad_fwhm: (g(FWHM_GRADIENT), g(FWHM_GRADIENT)),
+        grad_e: [
+            (g(E_GRADIENT), g(E_GRADIENT)),
+            (g(E_GRADIENT), g(E_GRADIENT)),
+        ],
+        centre: 0.5 * (s.size as f64 - 1.0),
+        half: 0.5 * s.size as f64,
+    };
+    let psf = FieldPsf {
+        beta: (s.psf == PsfFamily::Moffat).then(|| rng.random_range(MOFFAT_BETA)),
+        ..psf
+    };
     Conditions {
         spec,
         mjd,
         exptime,
         fwhm_px,
-        sigma: fwhm_to_sigma(fwhm_px),
-        aniso,
+        psf,
         sky,
         zp,
         ra,
@@ -485,7 +622,7 @@ fn add_field_stars<R: Rng>(
         );
         let u: f64 = rng.random_range(0.0..1.0);
         let amp = (lo.powf(-slope) + u * (hi.powf(-slope) - lo.powf(-slope))).powf(-1.0 / slope);
-        let flux = amp * 2.0 * std::f64::consts::PI * c.sigma * c.sigma;
+        let flux = amp * 2.0 * std::f64::consts::PI * c.psf.sigma * c.psf.sigma;
         c.star(img, x, y, flux);
         let (sra, sdec) = wcs.pixel_to_world(x, y);
         catalog.push((sra, sdec, c.zp - 2.5 * flux.log10(), ""));
@@ -525,7 +662,7 @@ fn add_target(
         x: tx,
         y: ty,
         flux: c.flux_of(c.vmag),
-        sigma: c.sigma,
+        sigma: c.psf.sigma,
         length: trail,
         angle: motion,
     };
@@ -540,17 +677,16 @@ fn add_target(
         position_angle_rad: f64::NAN,
         vmag: c.vmag,
         fwhm_px: c.fwhm_px,
-        psf_eta: c.aniso.eta,
+        psf_eta: c.psf.eta_at_centre(),
+        psf_beta: c.psf.beta.unwrap_or(f64::NAN),
         trail_px: trail,
         contaminant: false,
         nan_edge: false,
     };
-    let p = RenderParams::default();
     match t.companion {
-        Some((a_sep, dm, period, cosi, phase)) => {
-            // Circular orbit seen at inclination i: sky offset (cos φ, cos i · sin φ)·a.
-            let phi = phase + std::f64::consts::TAU * (c.mjd - model::MJD0) / period;
-            let (east, north) = (a_sep * phi.cos(), a_sep * cosi * phi.sin());
+        Some(orbit) => {
+            let dm = orbit.contrast_mag;
+            let (east, north) = orbit.offset_arcsec(c.mjd);
             let [je, jn] = wcs.jacobian(c.ra, c.dec).unwrap_or([[0.0; 2]; 2]);
             let (cx, cy) = (je[0] * east + jn[0] * north, je[1] * east + jn[1] * north);
             let sep = cx.hypot(cy);
@@ -561,19 +697,30 @@ fn add_target(
                 contrast_mag: dm,
             };
             for part in tsrc.binary(&comp) {
-                render_anisotropic(&mut img.view_mut(), &part, &c.aniso, &p);
+                c.psf.render(img, part);
             }
             truth.separation_px = sep;
             truth.contrast_mag = dm;
             truth.position_angle_rad = crate::core::angle::wrap_pi(pa);
         }
-        None => render_anisotropic(&mut img.view_mut(), &tsrc, &c.aniso, &p),
+        None => c.psf.render(img, tsrc),
     }
     (truth, (tx, ty))
 }
 
-/// A static source near the target in some images; returns whether it is harmful (bright
-/// enough to reject the image).
+/// Whether the contamination rule of the default configuration
+/// ([`ContaminationConfig::contaminates`], the rule `measure` applies) flags the target among
+/// this epoch's catalogued static sources: a placed contaminant or any field star.
+fn contaminated(c: &Conditions, catalog: &[CatalogLine]) -> bool {
+    let rule = ContaminationConfig::default();
+    catalog.iter().any(|&(ra, dec, mag, flags)| {
+        let sep = separation_arcsec(c.ra, c.dec, ra, dec);
+        rule.contaminates(sep, mag, flags.split_whitespace(), Some(c.vmag))
+    })
+}
+
+/// A static source near the target in some images (harmful, 0–4 mag fainter, or harmless,
+/// 6–8 mag fainter).
 fn add_contaminant<R: Rng>(
     rng: &mut R,
     s: &SurveySpec,
@@ -582,11 +729,11 @@ fn add_contaminant<R: Rng>(
     wcs: &crate::fits::Wcs,
     img: &mut Array2<f64>,
     catalog: &mut Vec<CatalogLine>,
-) -> bool {
+) {
     use model::*;
     let roll: f64 = rng.random_range(0.0..1.0);
     if roll >= CONTAMINANT_ANY {
-        return false;
+        return;
     }
     let harmful = roll < CONTAMINANT_HARMFUL;
     let r = rng.random_range(CONTAMINANT_DISTANCE_ARCSEC) / s.survey.pixel_scale_arcsec;
@@ -601,7 +748,6 @@ fn add_contaminant<R: Rng>(
     c.star(img, cx, cy, c.flux_of(mag));
     let (cra, cdec) = wcs.pixel_to_world(cx, cy);
     catalog.push((cra, cdec, mag, ""));
-    harmful
 }
 
 /// Saturation, bad columns, cosmic rays and a NaN warp edge, each with its mask bit. Returns
@@ -759,13 +905,20 @@ pub fn truth_batch(
                 "",
                 "injected PSF anisotropy η (intrinsic ellipticity)",
             ),
+            field(
+                "psf_beta",
+                Float64,
+                true,
+                "",
+                "injected Moffat β (NULL: Gaussian PSF)",
+            ),
             field("trail_px", Float64, false, "px", "injected trail length"),
             field(
                 "contaminant",
                 Boolean,
                 false,
                 "",
-                "a static source 0–4 mag fainter within 2.5″",
+                "the contamination rule (default configuration) flags the image: a catalogued static source within 3″, brighter than V + 5",
             ),
             field("nan_edge", Boolean, false, "", "a NaN warp edge was drawn"),
         ],
@@ -809,6 +962,7 @@ pub fn truth_batch(
             f(&|r| r.vmag),
             f(&|r| r.fwhm_px),
             f(&|r| r.psf_eta),
+            fo(&|r| r.psf_beta),
             f(&|r| r.trail_px),
             b(&|r| r.contaminant),
             b(&|r| r.nan_edge),
@@ -872,9 +1026,9 @@ pub fn write_survey(
             t.companion
                 .map_or((String::new(), String::new(), String::new()), |c| {
                     (
-                        format!("{:.4}", c.0),
-                        format!("{:.3}", c.1),
-                        format!("{:.3}", c.2),
+                        format!("{:.4}", c.a_arcsec),
+                        format!("{:.3}", c.contrast_mag),
+                        format!("{:.3}", c.period_d),
                     )
                 });
         tcsv.push_str(&format!(

@@ -243,8 +243,10 @@ pub struct CrossTrackRow {
     pub image_id: String,
     /// Target identifier.
     pub target_id: String,
-    /// Reduced χ² of the target profile against the star model.
+    /// Reduced χ² of the target profile against the star model (the paper's).
     pub chi2: Option<f64>,
+    /// Reduced χ² with the target's own noise in σ (noise-aware).
+    pub chi2_noise: Option<f64>,
     /// Bins in the χ².
     pub n_bins: Option<i32>,
     /// Stars kept in the model.
@@ -263,6 +265,8 @@ pub struct CrossTrackRow {
     pub model: Option<Vec<f64>>,
     /// Model σ per bin, scaled.
     pub model_sigma: Option<Vec<f64>>,
+    /// The target profile's own noise σ per bin.
+    pub profile_noise: Option<Vec<f64>>,
     /// `ok` or why the χ² is missing.
     pub flag: String,
 }
@@ -810,8 +814,16 @@ pub fn crosstrack() -> TableDef<CrossTrackRow> {
                 f64,
                 true,
                 "",
-                "reduced χ² of target against model",
+                "reduced χ² of target against model (the paper's: σ = the stars' scatter)",
                 |r| r.chi2
+            ),
+            col!(
+                "chi2_noise",
+                f64,
+                true,
+                "",
+                "reduced χ² with σ² = stars' scatter² + the target profile's own noise²",
+                |r| r.chi2_noise
             ),
             col!("n_bins", i32, true, "", "profile bins in the χ²", |r| r
                 .n_bins),
@@ -878,6 +890,14 @@ pub fn crosstrack() -> TableDef<CrossTrackRow> {
                 "DN",
                 "model σ per bin, scaled",
                 |r| r.model_sigma.as_deref()
+            ),
+            col!(
+                "profile_noise",
+                list,
+                true,
+                "DN",
+                "target profile's own photon and sky noise σ per bin",
+                |r| r.profile_noise.as_deref()
             ),
             col!("flag", str, false, "", "ok or why χ² is missing", |r| {
                 Some(r.flag.as_str())

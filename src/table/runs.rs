@@ -121,6 +121,8 @@ pub struct Settings {
     /// Technique (ii) quantile levels: wide band's lower edge, narrow band's lower edge,
     /// the shared upper edge.
     pub chi2_quantiles: (f64, f64, f64),
+    /// Technique (ii)'s χ²: `paper` or `noise_aware` ([`crate::core::config::Chi2Statistic::name`]).
+    pub chi2_statistic: &'static str,
     /// Technique (iii) p_single below which an image is a hit.
     pub binary_fit_p_max: f64,
 }
@@ -134,6 +136,7 @@ impl Settings {
             bin_fraction_loose: c.major_axis_hits.loose(),
             bin_fraction_strict: c.major_axis_hits.strict(),
             chi2_quantiles: c.crosstrack_hits.levels(),
+            chi2_statistic: c.crosstrack_hits.statistic.name(),
             binary_fit_p_max: c.binary_fit.hit_p_single,
         }
     }
@@ -270,6 +273,14 @@ pub fn runs() -> TableDef<RunRecord> {
                 "",
                 "technique (ii): upper edge of both bands (above: likely artefacts)",
                 |r| Some(Settings::from_config(&r.config).chi2_quantiles.2)
+            ),
+            col!(
+                "chi2_statistic",
+                str,
+                false,
+                "",
+                "technique (ii): the χ² the bands use, 'paper' (crosstrack.chi2) or 'noise_aware' (crosstrack.chi2_noise)",
+                |r| Some(Settings::from_config(&r.config).chi2_statistic)
             ),
             col!(
                 "binary_fit_p_max",

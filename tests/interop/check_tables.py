@@ -98,7 +98,7 @@ def main():
         if statement.strip() and not all(l.strip().startswith("--") or not l.strip() for l in statement.splitlines()):
             con.execute(statement)
     names = {n for n, _, _ in tables(data)}
-    extra = ["injection_recovery", "injection_recovery_binned"] if {"truth", "binary_fit"} <= names else []
+    extra = ["injection_recovery", "injection_recovery_binned", "roc_curves"] if {"truth", "binary_fit"} <= names else []
     for q in QUERIES + extra:
         sql = open(os.path.join(catalog, f"{q}.sql")).read()
         rows = con.execute(sql).fetchall()

@@ -11,6 +11,9 @@ ROWS = list(range(12))
 TARGET = ["A", "A", "B", "B", "B", "B", "C", "C", "C", "A", "C", "C"]
 CHI2 = [0.5, 8.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 6.0, 1.0, 50.0, None]
 CFLAG = ["ok"] * 11 + ["non_finite_pixels"]
+# The noise-aware χ² (crosstrack.chi2_noise): another order than CHI2, and one image (row 3)
+# whose noise was not measured.
+CHI2_NOISE = [0.6, 2.0, 1.4, None, 2.2, 2.6, 3.1, 3.3, 1.2, 1.1, 9.0, None]
 BIN = [0.5, 5, 50, 2, 8, None, 0, 30, 3, 0, 60, 9]
 LOOSE = [i < 8 for i in ROWS]
 STRICT = [i < 4 for i in ROWS]
@@ -31,8 +34,11 @@ SETTINGS = {
     "star_e_strict": 0.01, "star_e_loose": 0.02,
     "bin_fraction_loose": 0.10, "bin_fraction_strict": 0.01,
     "chi2_quantile_lo": 0.90, "chi2_quantile_mid": 0.95, "chi2_quantile_hi": 0.99,
+    "chi2_statistic": "paper",
     "binary_fit_p_max": 0.01,
 }
+# The χ² the catalog's bands use (crosstrack_measured).
+CHI = CHI2 if SETTINGS["chi2_statistic"] == "paper" else CHI2_NOISE
 EXTRA = [(12, "B", "too_few_stars"), (13, "C", "file_missing"), (14, "A", "too_few_stars")]
 
 
@@ -44,8 +50,8 @@ def sql_fixture():
     out.append(",\n".join("(" + ", ".join(v(x) if not isinstance(x, int) or isinstance(x, bool) else str(x) for x in r) + ")" for r in img))
     out += ["", "statement ok", "CREATE TABLE major_axis (row BIGINT, target_id VARCHAR, bin_count DOUBLE, mean_bin_count DOUBLE) AS VALUES"]
     out.append(",\n".join(f"({r}, '{TARGET[r]}', {v(BIN[r])}, 100.0)" for r in ROWS))
-    out += ["", "statement ok", "CREATE TABLE crosstrack (row BIGINT, target_id VARCHAR, chi2 DOUBLE, flag VARCHAR) AS VALUES"]
-    out.append(",\n".join(f"({r}, '{TARGET[r]}', {v(CHI2[r])}, '{CFLAG[r]}')" for r in ROWS))
+    out += ["", "statement ok", "CREATE TABLE crosstrack (row BIGINT, target_id VARCHAR, chi2 DOUBLE, chi2_noise DOUBLE, flag VARCHAR) AS VALUES"]
+    out.append(",\n".join(f"({r}, '{TARGET[r]}', {v(CHI2[r])}, {v(CHI2_NOISE[r])}, '{CFLAG[r]}')" for r in ROWS))
     out += ["", "statement ok", "CREATE TABLE binary_fit (row BIGINT, target_id VARCHAR, p_single DOUBLE, separation_px DOUBLE, separation_arcsec DOUBLE, delta_mag DOUBLE, pa_motion_rad DOUBLE, flag VARCHAR) AS VALUES"]
     out.append(",\n".join(
         f"({r}, '{TARGET[r]}', {v(P_SINGLE[r])}, {v(SEP[r])}, {v(None if SEP[r] is None else SEP[r] * SCALE)}, {v(DMAG[r])}, {v(PA_MOTION[r])}, '{BFLAG[r]}')"
@@ -53,8 +59,9 @@ def sql_fixture():
     out += ["", "statement ok", "CREATE TABLE truth (image_id VARCHAR, binary BOOLEAN, separation_px DOUBLE, contrast_mag DOUBLE) AS VALUES"]
     out.append(",\n".join(
         f"('i{r}', {'true' if TARGET[r] in BINARY else 'false'}, {BINARY.get(TARGET[r], (0.0, None))[0]!r}, {v(BINARY.get(TARGET[r], (0.0, None))[1])})" for r in ROWS))
-    out += ["", "statement ok", "CREATE OR REPLACE TABLE runs (" + ", ".join(f"{k} DOUBLE" for k in SETTINGS) + ") AS VALUES"]
-    out.append("(" + ", ".join(repr(float(x)) for x in SETTINGS.values()) + ")")
+    out += ["", "statement ok", "CREATE OR REPLACE TABLE runs (" + ", ".join(
+        f"{k} {'VARCHAR' if isinstance(x, str) else 'DOUBLE'}" for k, x in SETTINGS.items()) + ") AS VALUES"]
+    out.append("(" + ", ".join(f"'{x}'" if isinstance(x, str) else repr(float(x)) for x in SETTINGS.values()) + ")")
     out += ["", "define"]
     return "\n".join(out) + "\n"
 
@@ -115,7 +122,7 @@ def main():
     if sys.argv[1:] == ["fixture"]:
         print(sql_fixture(), end="")
         return
-    chi = np.array([c for c, f in zip(CHI2, CFLAG) if c is not None and f == "ok"])
+    chi = np.array([c for c, f in zip(CHI, CFLAG) if c is not None and f == "ok"])
     S = SETTINGS
     levels = (S["chi2_quantile_lo"], S["chi2_quantile_mid"], S["chi2_quantile_hi"])
     q90, q95, q99 = (float(np.quantile(chi, q)) for q in levels)
@@ -142,7 +149,7 @@ def main():
     for band, lo in (((levels[0], levels[2]), q90), ((levels[1], levels[2]), q95)):
         per = {}
         for r in ROWS:
-            c = CHI2[r]
+            c = CHI[r]
             if c is None or CFLAG[r] != "ok":
                 continue
             n, h, a = per.get(TARGET[r], (0, 0, 0))
@@ -155,8 +162,8 @@ def main():
     def ma_anom(r):
         return BIN[r] < S["bin_fraction_loose"] * 100
     ma_rows = [r for r in ROWS if LOOSE[r] and BIN[r] is not None]
-    ct_rows = [r for r in ROWS if CHI2[r] is not None and CFLAG[r] == "ok"]
-    ct_anom = lambda r: q90 <= CHI2[r] < q99
+    ct_rows = [r for r in ROWS if CHI[r] is not None and CFLAG[r] == "ok"]
+    ct_anom = lambda r: q90 <= CHI[r] < q99
     pairs = {}
     for r in ma_rows:
         if r in ct_rows:
@@ -172,17 +179,23 @@ def main():
     for r in ct_rows:
         nn, h = ct.get(TARGET[r], (0, 0))
         ct[TARGET[r]] = (nn + 1, h + ct_anom(r))
-    p_ma = sum(h for _, h in ma.values()) / sum(nn for nn, _ in ma.values())
-    p_ct = sum(h for _, h in ct.values()) / sum(nn for nn, _ in ct.values())
-    z = lambda h, nn, p: (h - nn * p) / math.sqrt(nn * p * (1 - p))
+    bf_rows_ct = [r for r in ROWS if P_SINGLE[r] is not None and BFLAG[r] == "ok"]
+    bf = {}
+    for r in bf_rows_ct:
+        nn, h = bf.get(TARGET[r], (0, 0))
+        bf[TARGET[r]] = (nn + 1, h + (P_SINGLE[r] < S["binary_fit_p_max"]))
+    rate_of = lambda d: sum(h for _, h in d.values()) / sum(nn for nn, _ in d.values())
+    p_ma, p_ct, p_bf = rate_of(ma), rate_of(ct), rate_of(bf)
+    z = lambda h, nn, p: (h - nn * p) / math.sqrt(nn * p * (1 - p)) if 0 < p < 1 else None
     out = []
-    for t in sorted(set(ma) | set(ct)):
-        zm = z(ma[t][1], ma[t][0], p_ma) if t in ma else None
-        zc = z(ct[t][1], ct[t][0], p_ct) if t in ct else None
-        comb = (zm + zc) / math.sqrt(2) if zm is not None and zc is not None else (zm if zm is not None else zc)
-        out.append([t, ma.get(t, (0, 0))[0], ma.get(t, (0, 0))[1], ct.get(t, (0, 0))[0], ct.get(t, (0, 0))[1], zm, zc, comb,
-                    ma.get(t, (0, 0))[1] > 0 and ct.get(t, (0, 0))[1] > 0])
-    out.sort(key=lambda r: (-r[7], r[0]))
+    for t in sorted(set(ma) | set(ct) | set(bf)):
+        zs = [z(d[t][1], d[t][0], p) if t in d else None for d, p in ((ma, p_ma), (ct, p_ct), (bf, p_bf))]
+        present = [v for v in zs if v is not None]
+        comb = sum(present) / math.sqrt(len(present)) if present else None
+        hits = [d.get(t, (0, 0))[1] for d in (ma, ct, bf)]
+        out.append([t, ma.get(t, (0, 0))[0], hits[0], ct.get(t, (0, 0))[0], hits[1], bf.get(t, (0, 0))[0], hits[2],
+                    *zs, comb, hits[0] > 0 and hits[1] > 0, sum(h > 0 for h in hits)])
+    out.sort(key=lambda r: (-r[10], r[0]))
     show("cross_technique", [tuple(r) + (k + 1,) for k, r in enumerate(out)])
 
     measured = [("major_axis", r, ma_anom(r)) for r in ma_rows] + [("crosstrack", r, ct_anom(r)) for r in ct_rows]
@@ -225,6 +238,25 @@ def main():
                 p = sum(v) / len(v)
                 rows.append((tech, s, len(v), sum(v), p, math.sqrt(p * (1 - p) / len(v))))
     show("injection_recovery", rows)
+    # ROC: points from sorting, area from the Mann–Whitney rank formula (independent of the
+    # SQL's trapezoid sum).
+    scores = {"major_axis": [(-BIN[r] / 100, truth_bin(r)) for r in ma_rows],
+              "crosstrack": [(CHI[r], truth_bin(r)) for r in ct_rows],
+              "binary_fit": [(-P_SINGLE[r], truth_bin(r)) for r in bf_rows]}
+    rows = []
+    for tech in sorted(scores):
+        sc = scores[tech]
+        npos, nneg = sum(p for _, p in sc), sum(not p for _, p in sc)
+        if not npos or not nneg:
+            continue
+        pos = [v for v, p in sc if p]
+        neg = [v for v, p in sc if not p]
+        auc = sum((a > b) + 0.5 * (a == b) for a in pos for b in neg) / (npos * nneg)
+        for v in sorted({v for v, _ in sc}, reverse=True):
+            tp = sum(1 for x, p in sc if p and x >= v)
+            fp = sum(1 for x, p in sc if not p and x >= v)
+            rows.append((tech, v, npos, nneg, tp / npos, fp / nneg, auc))
+    show("roc_curves", rows)
     widths = {"separation_px": 0.5, "contrast_mag": 0.5, "seeing_px": 0.5, "vmag": 0.25, "trail_px": 0.25}
     rows = []
     for var in sorted(widths):
@@ -256,6 +288,9 @@ def main():
         ("crosstrack", len(ct_rows), sum(ct_anom(r) for r in ct_rows)),
         ("binary_fit", len(bf_rows), sum(P_SINGLE[r] < S["binary_fit_p_max"] for r in bf_rows)),
     ]))
+    noisy = np.array([c for c, f in zip(CHI2_NOISE, CFLAG) if c is not None and f == "ok"])
+    show("_definitions: crosstrack_bands on the noise-aware χ²", [
+        (len(noisy), levels[0], levels[1], levels[2]) + tuple(float(np.quantile(noisy, q)) for q in levels)])
     med = float(np.quantile(chi, 0.5))
     show("_definitions: crosstrack_bands at levels 0.5, 0.73, 0.83", [
         (len(chi), 0.5, 0.73, 0.83, med, float(np.quantile(chi, 0.73)), float(np.quantile(chi, 0.83)))])

@@ -252,3 +252,84 @@ fn profile_noise_matches_the_spread_over_noise_realisations() {
         "median σ ratio {med:.3}; bins far off: {ratios:?}"
     );
 }
+
+/// Issue 12 item 9: for single targets the paper's χ² (σ from the stars' scatter alone)
+/// falls with brightness, so its upper band selects faint targets; with the target's own
+/// noise in σ the dependence mostly goes. Fitted slope of ln χ² against ln amplitude over
+/// 1 000–32 000 DN (six amplitudes × 30 singles); numbers printed for the record (cargo
+/// test -- --nocapture). Measured: paper −1.15 (median χ² 24.7 → 0.57), noise-aware −0.21
+/// (0.98 → 0.52). What is left is the stars' own noise inside their scatter: for bright
+/// targets σ_model, made from fainter stars, overstates what the target's profile can vary
+/// by, so χ² falls below 1 (separating the stars' noise from their intrinsic scatter is the
+/// next step, see ARCHITECTURE decision 40).
+#[test]
+fn noise_aware_chi2_of_singles_does_not_depend_on_brightness() {
+    use binast::kernels::crosstrack::{profile_noise, reduced_chi2_with_noise};
+    use binast::kernels::noise::{PixelVariance, item_rng};
+    let model = star_model(6);
+    let p = CrossTrackParams::default();
+    let var = PixelVariance::Model {
+        sky_var: PS1.background_dn / PS1.gain_e_per_dn,
+        gain: PS1.gain_e_per_dn,
+    };
+    let (mut lx, mut lp, mut ln) = (Vec::new(), Vec::new(), Vec::new());
+    for (a, amp) in [1000.0, 2000.0, 4000.0, 8000.0, 16000.0, 32000.0]
+        .iter()
+        .enumerate()
+    {
+        for k in 0..30u64 {
+            let spec = StampSpec {
+                amplitude_dn: *amp,
+                ..target(k, 1.5, None)
+            };
+            let index = 100 * a as u64 + k;
+            let img = noisy_stamp(&spec, &PS1, 8, index);
+            let c = 0.5 * (spec.size as f64 - 1.0);
+            let at = (c + spec.offset.0, c + spec.offset.1);
+            let prof = crosstrack_profile(img.view(), at.0, at.1, MOTION, FWHM, &p).unwrap();
+            let fit = fit_target(&prof, &model).unwrap();
+            let mut rng = item_rng(9, index);
+            let noise =
+                profile_noise(img.view(), &var, at, MOTION, FWHM, &p, 24, &mut rng).unwrap();
+            let (chi2_noise, _) =
+                reduced_chi2_with_noise(&prof.values, &fit.model, &fit.model_sigma, &noise);
+            lx.push(amp.ln());
+            lp.push(fit.chi2.ln());
+            ln.push(chi2_noise.ln());
+        }
+    }
+    let slope = |y: &[f64]| {
+        let n = lx.len() as f64;
+        let (mx, my) = (lx.iter().sum::<f64>() / n, y.iter().sum::<f64>() / n);
+        let sxy: f64 = lx.iter().zip(y).map(|(x, y)| (x - mx) * (y - my)).sum();
+        let sxx: f64 = lx.iter().map(|x| (x - mx).powi(2)).sum();
+        sxy / sxx
+    };
+    let (paper, noisy) = (slope(&lp), slope(&ln));
+    let median = quantile_finite(&ln.iter().map(|v| v.exp()).collect::<Vec<_>>(), 0.5);
+    for (a, chunk) in lp.chunks(30).zip(ln.chunks(30)).enumerate() {
+        let med = |c: &[f64]| quantile_finite(&c.iter().map(|v| v.exp()).collect::<Vec<_>>(), 0.5);
+        println!(
+            "  amplitude {:>6.0} DN: median χ² paper {:.2}, noise-aware {:.2}",
+            1000.0 * 2f64.powi(a as i32),
+            med(chunk.0),
+            med(chunk.1)
+        );
+    }
+    println!(
+        "ln χ² against ln amplitude, singles: paper slope {paper:.2}, noise-aware {noisy:.2} \
+         (median noise-aware χ² {median:.2})"
+    );
+    assert!(
+        paper < -0.8,
+        "the paper's χ² should fall with brightness: slope {paper:.2}"
+    );
+    assert!(
+        noisy.abs() < 0.3 && noisy.abs() < 0.25 * paper.abs(),
+        "noise-aware χ² depends on brightness: slope {noisy:.2} (paper {paper:.2})"
+    );
+    assert!(
+        (0.3..3.0).contains(&median),
+        "noise-aware χ² of singles ≈ 1, got {median:.2}"
+    );
+}

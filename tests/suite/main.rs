@@ -16,6 +16,7 @@ mod layering;
 mod moments;
 mod paper;
 mod pipeline;
+mod psf_galsim;
 mod real_data;
 mod real_fits;
 mod recovery;

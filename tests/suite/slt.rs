@@ -245,12 +245,13 @@ fn every_threshold_moves_exactly_the_questions_that_use_it() {
         "binary_fit_p_max",
     ];
     let base = [0.01, 0.02, 0.10, 0.01, 0.5, 0.6, 0.8, 0.01];
-    let mut set_runs = |values: &[f64; 8]| {
-        let cols: Vec<String> = COLUMNS
+    let mut set_runs = |values: &[f64; 8], statistic: &str| {
+        let mut cols: Vec<String> = COLUMNS
             .iter()
             .zip(values)
             .map(|(c, v)| format!("CAST({v} AS DOUBLE) AS {c}"))
             .collect();
+        cols.push(format!("'{statistic}' AS chi2_statistic"));
         rt.block_on(session.run(&format!(
             "CREATE OR REPLACE TABLE runs AS SELECT {}",
             cols.join(", ")
@@ -259,7 +260,7 @@ fn every_threshold_moves_exactly_the_questions_that_use_it() {
         rt.block_on(session.define()).unwrap();
         answers(&rt, &session)
     };
-    let before = set_runs(&base);
+    let before = set_runs(&base, "paper");
     let band = [
         "crosstrack_thresholds",
         "crosstrack_candidates",
@@ -295,16 +296,16 @@ fn every_threshold_moves_exactly_the_questions_that_use_it() {
             0.1,
             &[
                 "binary_fit_candidates",
+                "cross_technique",
                 "injection_recovery",
                 "injection_recovery_binned",
             ][..],
         ),
     ];
     let mut wrong = Vec::new();
-    for (k, value, expected) in cases {
-        let mut v = base;
-        v[k] = value;
-        let after = set_runs(&v);
+    let mut check = |setting: String,
+                     after: &std::collections::BTreeMap<String, Vec<String>>,
+                     expected: &[&str]| {
         let moved: Vec<&str> = before
             .iter()
             .filter(|(name, rows)| after.get(*name) != Some(*rows))
@@ -313,11 +314,18 @@ fn every_threshold_moves_exactly_the_questions_that_use_it() {
         let mut want: Vec<&str> = expected.to_vec();
         want.sort();
         if moved != want {
-            wrong.push(format!(
-                "{} = {value}: moved {moved:?}, expected {want:?}",
-                COLUMNS[k]
-            ));
+            wrong.push(format!("{setting}: moved {moved:?}, expected {want:?}"));
         }
+    };
+    for (k, value, expected) in cases {
+        let mut v = base;
+        v[k] = value;
+        let after = set_runs(&v, "paper");
+        check(format!("{} = {value}", COLUMNS[k]), &after, expected);
     }
+    // The other χ² moves every question that reads technique (ii)'s bands, and its ROC.
+    let after = set_runs(&base, "noise_aware");
+    let statistic: Vec<&str> = band.iter().copied().chain(["roc_curves"]).collect();
+    check("chi2_statistic = noise_aware".into(), &after, &statistic);
     assert!(wrong.is_empty(), "{}", wrong.join("\n"));
 }

@@ -7,7 +7,7 @@ use binast::core::{Config, Survey};
 use binast::fits::mask::{MaskKind, mask_kind};
 use binast::fits::{HduSelector, ImageMeta, read_image};
 use binast::pipeline::{Manifest, RunInputs, RunOptions, StaticSources, run};
-use binast::sim::survey::{SurveySpec, write_survey};
+use binast::sim::survey::{PsfFamily, SurveySpec, write_survey};
 use binast::table::read_parquet;
 
 use crate::pipeline::scratch;
@@ -21,6 +21,7 @@ fn spec() -> SurveySpec {
         stars_per_image: 2000.0,
         binary_fraction: 0.5,
         survey: Survey::ps1(),
+        psf: PsfFamily::Moffat,
         seed: 11,
     }
 }
@@ -94,4 +95,82 @@ fn survey_is_deterministic_and_measurable() {
     let s = run(&m, &Config::default(), &inputs, &opts, &|_| {}).unwrap();
     assert_eq!(s.status.values().sum::<usize>(), 8, "{s:?}");
     assert!(s.status.get("ok").copied().unwrap_or(0) >= 4, "{s:?}");
+}
+
+/// Issue 12 item 10: the truth's `contaminant` flag is the rule `measure` applies — the
+/// pipeline's own contamination search over the catalogue written, for every image —
+/// including field stars that happen to fall within 3″ of the target.
+#[test]
+fn truth_contamination_is_the_rule_measure_applies() {
+    let dir = scratch("survey-contamination");
+    let spec = SurveySpec {
+        targets: 30,
+        images_per_target: 2,
+        size: 128,
+        stars_per_image: 300.0,
+        seed: 5,
+        ..spec()
+    };
+    write_survey(&spec, &dir, &|| {}).unwrap();
+    let m = Manifest::read(&dir.join("manifest.csv")).unwrap();
+    let cat = StaticSources::read_csv(&dir.join("catalog.csv")).unwrap();
+    let (_, truth) = read_parquet(&dir.join("truth.parquet")).unwrap();
+    let col = |name: &str| -> Vec<String> {
+        use datafusion::arrow::array::{Array, StringArray};
+        use datafusion::arrow::datatypes::DataType;
+        let mut out = Vec::new();
+        for b in &truth {
+            let a = b.column_by_name(name).unwrap();
+            let a = datafusion::arrow::compute::cast(a, &DataType::Utf8).unwrap();
+            let a = a.as_any().downcast_ref::<StringArray>().unwrap();
+            out.extend((0..a.len()).map(|i| a.value(i).to_string()));
+        }
+        out
+    };
+    let flagged: std::collections::HashMap<String, bool> = col("image_id")
+        .into_iter()
+        .zip(col("contaminant").into_iter().map(|v| v == "true"))
+        .collect();
+    let cfg = Config::default().contamination;
+    let mut disagree = Vec::new();
+    for r in m.rows.iter().map(|r| r.as_ref().unwrap()) {
+        let rule = !cat
+            .contaminants(r.ra_deg, r.dec_deg, r.vmag, &cfg)
+            .is_empty();
+        if rule != flagged[&r.image_path] {
+            disagree.push(format!("{}: rule {rule}, truth {}", r.image_path, !rule));
+        }
+    }
+    let n_flagged = flagged.values().filter(|&&f| f).count();
+    assert!(disagree.is_empty(), "{disagree:?}");
+    assert!(
+        (3..=57).contains(&n_flagged),
+        "{n_flagged} of 60 flagged: the check needs both kinds"
+    );
+}
+
+/// Issue 12 item 10: companions lie in every direction relative to the motion (the line of
+/// nodes is drawn at random), so |sin PA| of the companion from the (westward) motion has the
+/// median of a uniform direction, sin 45° ≈ 0.71 (with the line of nodes east–west it was
+/// 0.46).
+#[test]
+fn companions_lie_in_every_direction_relative_to_the_motion() {
+    use binast::sim::survey::draw_target;
+    let s = SurveySpec {
+        binary_fraction: 1.0,
+        ..spec()
+    };
+    let mut sins: Vec<f64> = (0..4000)
+        .filter_map(|k| {
+            let orbit = draw_target(&s, k).companion?;
+            let (east, north) = orbit.offset_arcsec(56_000.0 + 0.37 * k as f64);
+            // The motion is westward (−east) within ±0.3 rad; use due west.
+            (east.hypot(north) > 0.0)
+                .then(|| (north.atan2(east) - std::f64::consts::PI).sin().abs())
+        })
+        .collect();
+    sins.sort_by(f64::total_cmp);
+    let median = sins[sins.len() / 2];
+    assert!(sins.len() == 4000, "every target a binary");
+    assert!((median - 0.707).abs() < 0.03, "median |sin PA| {median:.3}");
 }

@@ -7,7 +7,7 @@ use crate::kernels::binary_fit::{
     BinaryFit, Frame, TrailedPsf, fit_single_and_binary, null_delta_chi2,
 };
 use crate::kernels::epsf::{Epsf, build_epsf};
-use crate::kernels::noise::{PixelVariance, item_rng};
+use crate::kernels::noise::item_rng;
 use crate::kernels::psf_moments::{MomentExcess, moment_excess};
 use crate::kernels::stats::median_finite;
 use crate::kernels::tail::{NullFit, scaled_chi2_fit};
@@ -56,13 +56,7 @@ pub fn binary_fit(
     let bc = &cfg.binary_fit;
     let frame = Frame {
         image: sky.sub.view(),
-        variance: match &bad.variance {
-            Some(v) => PixelVariance::Map(v.view()),
-            None => PixelVariance::Model {
-                sky_var: sky.rms * sky.rms,
-                gain: l.meta.gain.unwrap_or(cfg.survey.gain_e_per_dn),
-            },
-        },
+        variance: sky.variance(bad, l, cfg),
         bad: bad.map.view(),
     };
     let mut out = BinaryStage {

@@ -172,7 +172,17 @@ fn run_stages(m: &ManifestRow, ctx: &Context, out: &mut ImageResult) -> Result<(
     } else {
         (place.x, place.y)
     };
-    let ct = techniques::crosstrack(&sky, (px, py), motion.angle_rad, &stars, &cfg.crosstrack);
+    let variance = sky.variance(&bad, &loaded, cfg);
+    let (at, row) = ((px, py), m.row as u64);
+    let ct = techniques::crosstrack(
+        &sky,
+        &variance,
+        at,
+        motion.angle_rad,
+        &stars,
+        &cfg.crosstrack,
+        row,
+    );
     out.stars = rows::star_rows(m, &stars, &ct.star_fits);
     out.crosstrack = Some(rows::crosstrack_row(
         m,

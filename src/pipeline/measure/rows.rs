@@ -197,6 +197,7 @@ pub fn crosstrack_row(
         image_id: m.image_id.clone(),
         target_id: m.target_id.clone(),
         chi2: fit.map(|f| f.chi2),
+        chi2_noise: c.chi2_noise,
         n_bins: fit.map(|f| f.n_bins as i32),
         n_model_stars: c.model_stars.map(|s| s.0 as i32),
         n_star_profiles: c.n_star_profiles.map(|n| n as i32),
@@ -206,6 +207,7 @@ pub fn crosstrack_row(
         profile: c.profile.clone(),
         model: fit.map(|f| f.model.clone()),
         model_sigma: fit.map(|f| f.model_sigma.clone()),
+        profile_noise: c.profile_noise.clone(),
         flag: c.flag.into(),
     }
 }

@@ -4,8 +4,10 @@
 use ndarray::Array2;
 
 use super::{BadPixels, Loaded, Rejection};
+use crate::core::Config;
 use crate::core::config::DetectionConfig;
 use crate::kernels::background::{Background, estimate_background};
+use crate::kernels::noise::PixelVariance;
 use crate::table::Status;
 
 /// The background model and the image with it subtracted.
@@ -53,5 +55,18 @@ impl Sky {
             sub,
             rms,
         })
+    }
+
+    /// The variance of each pixel of [`Sky::sub`]: the manifest's variance image when it
+    /// gave one, else the sky noise plus the source's photons at the image's gain (the
+    /// header's, else the survey profile's).
+    pub fn variance<'a>(&self, bad: &'a BadPixels, l: &Loaded, cfg: &Config) -> PixelVariance<'a> {
+        match &bad.variance {
+            Some(v) => PixelVariance::Map(v.view()),
+            None => PixelVariance::Model {
+                sky_var: self.rms * self.rms,
+                gain: l.meta.gain.unwrap_or(cfg.survey.gain_e_per_dn),
+            },
+        }
     }
 }

@@ -7,9 +7,11 @@ use crate::core::angle::residual_angle;
 use crate::core::config::CrossTrackParams;
 use crate::kernels::baseline::choose_baseline;
 use crate::kernels::crosstrack::{
-    CrossTrackFit, Profile, build_star_model, crosstrack_profile, fit_target,
+    CrossTrackFit, Profile, build_star_model, crosstrack_profile, fit_target, profile_noise,
+    reduced_chi2_with_noise,
 };
 use crate::kernels::moments::{Moments, weighted_moments};
+use crate::kernels::noise::{PixelVariance, item_rng};
 use crate::table::Status;
 
 /// The baseline map a technique (i) measurement was judged against.
@@ -122,20 +124,32 @@ pub struct CrossTrack {
     pub model_stars: Option<(usize, f64)>,
     /// The model fitted to the target.
     pub fit: Option<CrossTrackFit>,
+    /// Per-bin σ of the target's profile from its own photon and sky noise (issue 12 item
+    /// 9), when `noise_draws` ≥ 2 and the fit exists.
+    pub profile_noise: Option<Vec<f64>>,
+    /// χ² with that noise added to the model's scatter (the noise-aware statistic).
+    pub chi2_noise: Option<f64>,
     /// `ok` or the kernel error code that stopped it.
     pub flag: &'static str,
     /// Per field star (same order as [`FieldStars::stars`]); `None` = not in the model.
     pub star_fits: Vec<Option<StarFit>>,
 }
 
+/// Seed of the profile-noise draws; image `row` draws from stream `row`, so the noise-aware
+/// χ² does not depend on threads, shards or chunks.
+const PROFILE_NOISE_SEED: u64 = 0x0b1a_5717_0002;
+
 /// Stage *technique (ii)*: the profile of the target at `at` and of the stars, all at the
-/// motion angle, the star model and the χ² of the target against it.
+/// motion angle, the star model and the χ² of the target against it — the paper's, and the
+/// noise-aware one whose σ adds the target's own noise (`variance`, image `row`'s stream).
 pub fn crosstrack(
     sky: &Sky,
+    variance: &PixelVariance,
     at: (f64, f64),
     motion_angle: f64,
     stars: &FieldStars,
     p: &CrossTrackParams,
+    row: u64,
 ) -> CrossTrack {
     let fwhm = stars.fwhm;
     let mut out = CrossTrack {
@@ -175,7 +189,27 @@ pub fn crosstrack(
     }
     out.model_stars = Some((model.n_kept(), model.clip_threshold));
     match fit_target(&target, &model) {
-        Ok(fit) => out.fit = Some(fit),
+        Ok(fit) => {
+            if p.noise_draws >= 2 {
+                let mut rng = item_rng(PROFILE_NOISE_SEED, row);
+                let (sub, draws) = (sky.sub.view(), p.noise_draws);
+                let noise =
+                    profile_noise(sub, variance, at, motion_angle, fwhm, p, draws, &mut rng);
+                // The target's profile was made, so the noisy copies can be too; an error
+                // here leaves only the noise-aware χ² unmeasured.
+                if let Ok(noise) = noise {
+                    let (chi2, n) = reduced_chi2_with_noise(
+                        &target.values,
+                        &fit.model,
+                        &fit.model_sigma,
+                        &noise,
+                    );
+                    out.chi2_noise = (n > 0 && chi2.is_finite()).then_some(chi2);
+                    out.profile_noise = Some(noise);
+                }
+            }
+            out.fit = Some(fit);
+        }
         Err(e) => out.flag = e.code(),
     }
     out
