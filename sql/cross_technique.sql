@@ -12,74 +12,53 @@
 --          hits_crosstrack, n_binary_fit, hits_binary_fit, z_major_axis, z_crosstrack,
 --          z_binary_fit, combined_z, in_both (hits in both paper techniques), n_hit
 --          (techniques with at least one hit, 0–3), rank.
--- Each technique's overall hit rate is a window over its per-target rows, so each join and
--- scan runs once (scalar subqueries over the CTEs would evaluate them again).
-WITH ma AS (
-    SELECT target_id, n, hits,
-           CAST(sum(hits) OVER () AS DOUBLE) / sum(n) OVER () AS p
-    FROM (
-        SELECT target_id, count(*) AS n,
-               sum(CASE WHEN anomalous THEN 1 ELSE 0 END) AS hits
-        FROM major_axis_anomalies
-        GROUP BY target_id
-    ) per_target
+-- One pass: the three anomaly views stacked, grouped per (technique, target), each
+-- technique's overall hit rate a window over its rows, then pivoted to one row per target.
+WITH measured AS (
+    SELECT 'major_axis' AS technique, target_id, anomalous FROM major_axis_anomalies
+    UNION ALL
+    SELECT 'crosstrack' AS technique, target_id, anomalous FROM crosstrack_anomalies
+    UNION ALL
+    SELECT 'binary_fit' AS technique, target_id, anomalous FROM binary_fit_anomalies
 ),
-ct AS (
-    SELECT target_id, n, hits,
-           CAST(sum(hits) OVER () AS DOUBLE) / sum(n) OVER () AS p
-    FROM (
-        SELECT target_id, count(*) AS n,
-               sum(CASE WHEN anomalous THEN 1 ELSE 0 END) AS hits
-        FROM crosstrack_anomalies
-        GROUP BY target_id
-    ) per_target
+per_target AS (
+    SELECT technique, target_id, count(*) AS n,
+           sum(CASE WHEN anomalous THEN 1 ELSE 0 END) AS hits
+    FROM measured
+    GROUP BY technique, target_id
 ),
-bf AS (
-    SELECT target_id, n, hits,
-           CAST(sum(hits) OVER () AS DOUBLE) / sum(n) OVER () AS p
-    FROM (
-        SELECT target_id, count(*) AS n,
-               sum(CASE WHEN anomalous THEN 1 ELSE 0 END) AS hits
-        FROM binary_fit_anomalies
-        GROUP BY target_id
-    ) per_target
-),
-paired AS (
-    SELECT coalesce(ma.target_id, ct.target_id) AS target_id,
-           ma.n AS ma_n, ma.hits AS ma_hits, ma.p AS ma_p,
-           ct.n AS ct_n, ct.hits AS ct_hits, ct.p AS ct_p
-    FROM ma FULL OUTER JOIN ct ON ma.target_id = ct.target_id
+rated AS (
+    SELECT technique, target_id, n, hits,
+           CAST(sum(hits) OVER (PARTITION BY technique) AS DOUBLE)
+               / sum(n) OVER (PARTITION BY technique) AS p
+    FROM per_target
 ),
 scored AS (
-    SELECT
-        coalesce(x.target_id, bf.target_id) AS target_id,
-        coalesce(x.ma_n, 0) AS n_major_axis,
-        coalesce(x.ma_hits, 0) AS hits_major_axis,
-        coalesce(x.ct_n, 0) AS n_crosstrack,
-        coalesce(x.ct_hits, 0) AS hits_crosstrack,
-        coalesce(bf.n, 0) AS n_binary_fit,
-        coalesce(bf.hits, 0) AS hits_binary_fit,
-        (x.ma_hits - x.ma_n * x.ma_p) / nullif(sqrt(x.ma_n * x.ma_p * (1 - x.ma_p)), 0) AS z_major_axis,
-        (x.ct_hits - x.ct_n * x.ct_p) / nullif(sqrt(x.ct_n * x.ct_p * (1 - x.ct_p)), 0) AS z_crosstrack,
-        (bf.hits - bf.n * bf.p) / nullif(sqrt(bf.n * bf.p * (1 - bf.p)), 0) AS z_binary_fit
-    FROM paired x FULL OUTER JOIN bf ON x.target_id = bf.target_id
+    SELECT technique, target_id, n, hits,
+           (hits - n * p) / nullif(sqrt(n * p * (1 - p)), 0) AS z
+    FROM rated
 ),
-combined AS (
-    SELECT *,
-        (coalesce(z_major_axis, 0) + coalesce(z_crosstrack, 0) + coalesce(z_binary_fit, 0))
-            / nullif(sqrt(CAST(
-                (CASE WHEN z_major_axis IS NULL THEN 0 ELSE 1 END)
-                + (CASE WHEN z_crosstrack IS NULL THEN 0 ELSE 1 END)
-                + (CASE WHEN z_binary_fit IS NULL THEN 0 ELSE 1 END) AS DOUBLE)), 0) AS combined_z,
-        hits_major_axis > 0 AND hits_crosstrack > 0 AS in_both,
-        (CASE WHEN hits_major_axis > 0 THEN 1 ELSE 0 END)
-            + (CASE WHEN hits_crosstrack > 0 THEN 1 ELSE 0 END)
-            + (CASE WHEN hits_binary_fit > 0 THEN 1 ELSE 0 END) AS n_hit
+pivoted AS (
+    SELECT target_id,
+        coalesce(max(CASE WHEN technique = 'major_axis' THEN n END), 0) AS n_major_axis,
+        coalesce(max(CASE WHEN technique = 'major_axis' THEN hits END), 0) AS hits_major_axis,
+        coalesce(max(CASE WHEN technique = 'crosstrack' THEN n END), 0) AS n_crosstrack,
+        coalesce(max(CASE WHEN technique = 'crosstrack' THEN hits END), 0) AS hits_crosstrack,
+        coalesce(max(CASE WHEN technique = 'binary_fit' THEN n END), 0) AS n_binary_fit,
+        coalesce(max(CASE WHEN technique = 'binary_fit' THEN hits END), 0) AS hits_binary_fit,
+        max(CASE WHEN technique = 'major_axis' THEN z END) AS z_major_axis,
+        max(CASE WHEN technique = 'crosstrack' THEN z END) AS z_crosstrack,
+        max(CASE WHEN technique = 'binary_fit' THEN z END) AS z_binary_fit,
+        sum(z) / nullif(sqrt(CAST(count(z) AS DOUBLE)), 0) AS combined_z
     FROM scored
+    GROUP BY target_id
 )
 SELECT target_id, n_major_axis, hits_major_axis, n_crosstrack, hits_crosstrack,
        n_binary_fit, hits_binary_fit, z_major_axis, z_crosstrack, z_binary_fit, combined_z,
-       in_both, n_hit,
+       hits_major_axis > 0 AND hits_crosstrack > 0 AS in_both,
+       (CASE WHEN hits_major_axis > 0 THEN 1 ELSE 0 END)
+           + (CASE WHEN hits_crosstrack > 0 THEN 1 ELSE 0 END)
+           + (CASE WHEN hits_binary_fit > 0 THEN 1 ELSE 0 END) AS n_hit,
        row_number() OVER (ORDER BY combined_z DESC NULLS LAST, target_id) AS rank
-FROM combined
+FROM pivoted
 ORDER BY rank;
