@@ -147,8 +147,14 @@ fn image(
         flag: "ok".into(),
         ..CrossTrackRow::default()
     };
-    // Technique (iii), drawn last so the other tables' values do not depend on it: p_single
-    // uniform for 95 % of images, below 10⁻³ for the rest; a 1–3 px companion 0–3 mag fainter.
+    // Technique (iii), drawn last so the other tables' values do not depend on it.
+    let bf = binary_fit_row(&mut rng, &ct);
+    (img, stars, Some(ma), Some(ct), Some(bf))
+}
+
+/// Technique (iii)'s row of an accepted image: p_single uniform for 95 % of images, below 10⁻³
+/// for the rest; a 1–3 px companion 0–3 mag fainter.
+fn binary_fit_row<R: Rng>(rng: &mut R, ct: &CrossTrackRow) -> BinaryFitRow {
     let hit = rng.random_bool(0.05);
     let p_single: f64 = if hit {
         rng.random_range(0.0..1e-3)
@@ -156,8 +162,8 @@ fn image(
         rng.random_range(0.0..1.0)
     };
     let sep = rng.random_range(1.0..3.0);
-    let bf = BinaryFitRow {
-        row: i as i64,
+    BinaryFitRow {
+        row: ct.row,
         image_id: ct.image_id.clone(),
         target_id: ct.target_id.clone(),
         n_psf_stars: Some(9),
@@ -169,8 +175,7 @@ fn image(
         p_single: Some(p_single),
         flag: "ok".into(),
         ..BinaryFitRow::default()
-    };
-    (img, stars, Some(ma), Some(ct), Some(bf))
+    }
 }
 
 /// Writes `images/`, `stars/`, `major_axis/`, `crosstrack/`, `binary_fit/` under `dir` (one shard, parts of
