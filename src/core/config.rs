@@ -367,18 +367,48 @@ impl Default for BinaryFitConfig {
     }
 }
 
-/// How `p_single` is calibrated: singles drawn from the image's own fitted single model and
-/// noise, fitted as the target was.
+/// How `p_single` is calibrated: singles made with the image's own fitted single model,
+/// fitted as the target was.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct CalibrationConfig {
     /// Null draws per image (0: no calibration, `p_single` is NULL).
     pub null_draws: usize,
+    /// Where the null singles' noise comes from.
+    pub method: NullMethod,
 }
 
 impl Default for CalibrationConfig {
     fn default() -> Self {
-        CalibrationConfig { null_draws: 24 }
+        CalibrationConfig {
+            null_draws: 24,
+            method: NullMethod::Injection,
+        }
+    }
+}
+
+/// The noise of technique (iii)'s null draws.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum NullMethod {
+    /// The target's fitted single model injected into the image's own background at empty
+    /// places near the target, with its photon noise: the null then holds the image's real
+    /// noise (correlated by warping, non-Gaussian), residual background structure and
+    /// undetected faint sources.
+    #[default]
+    Injection,
+    /// The fitted single model plus white Gaussian noise of the pixel variance (a
+    /// parametric bootstrap): knows only the noise model.
+    Parametric,
+}
+
+impl NullMethod {
+    /// The name in the configuration and in the run record.
+    pub fn name(self) -> &'static str {
+        match self {
+            NullMethod::Injection => "injection",
+            NullMethod::Parametric => "parametric",
+        }
     }
 }
 

@@ -35,6 +35,27 @@ use super::epsf::{Epsf, solve3};
 use super::noise::PixelVariance;
 use super::quadrature::gauss_legendre;
 
+/// The quadrature of a trail of length `l` px at `angle_rad`: (offset x, offset y, weight)
+/// of Gauss–Legendre nodes spaced ≤ ¼ px, weights summing to 1.
+pub fn trail_nodes(l: f64, angle_rad: f64) -> Vec<(f64, f64, f64)> {
+    let n_nodes = ((4.0 * l).ceil() as usize + 1).min(super::quadrature::MAX_ORDER);
+    let (t, w) = gauss_legendre(n_nodes);
+    let (c, s) = (angle_rad.cos(), angle_rad.sin());
+    t.iter()
+        .zip(w)
+        .map(|(&tk, &wk)| (0.5 * l * tk * c, 0.5 * l * tk * s, 0.5 * wk))
+        .collect()
+}
+
+/// T(dx, dy) = Σₖ wₖ ψ(dx − oₓₖ, dy − oᵧₖ) evaluated exactly (no template) over the
+/// [`trail_nodes`] `nodes`.
+pub fn trailed_value(psf: &Epsf, nodes: &[(f64, f64, f64)], dx: f64, dy: f64) -> f64 {
+    nodes
+        .iter()
+        .map(|&(ox, oy, wk)| wk * psf.value(dx - ox, dy - oy))
+        .sum()
+}
+
 /// Template grid nodes per pixel.
 pub const TEMPLATE_STEPS_PER_PX: usize = 8;
 
@@ -59,14 +80,7 @@ impl TrailedPsf {
         } else {
             0.0
         };
-        let n_nodes = ((4.0 * l).ceil() as usize + 1).min(super::quadrature::MAX_ORDER);
-        let (t, w) = gauss_legendre(n_nodes);
-        let (c, s) = (angle_rad.cos(), angle_rad.sin());
-        let nodes: Vec<(f64, f64, f64)> = t
-            .iter()
-            .zip(w)
-            .map(|(&tk, &wk)| (0.5 * l * tk * c, 0.5 * l * tk * s, 0.5 * wk))
-            .collect();
+        let nodes = trail_nodes(l, angle_rad);
         let half_px = psf.radius_px as f64 + 0.5 * l + 1.0;
         let steps = TEMPLATE_STEPS_PER_PX as f64;
         let n = 2 * (half_px * steps).ceil() as usize + 1;
@@ -75,13 +89,11 @@ impl TrailedPsf {
         let mut sigma = Array2::zeros((n, n));
         for ((j, i), v) in values.indexed_iter_mut() {
             let (dx, dy) = ((i as f64 - c0) / steps, (j as f64 - c0) / steps);
-            let (mut acc, mut sacc) = (0.0, 0.0);
-            for &(ox, oy, wk) in &nodes {
-                acc += wk * psf.value(dx - ox, dy - oy);
-                sacc += wk * psf.sigma_at(dx - ox, dy - oy);
-            }
-            *v = acc;
-            sigma[[j, i]] = sacc;
+            *v = trailed_value(psf, &nodes, dx, dy);
+            sigma[[j, i]] = nodes
+                .iter()
+                .map(|&(ox, oy, wk)| wk * psf.sigma_at(dx - ox, dy - oy))
+                .sum();
         }
         TrailedPsf {
             values,

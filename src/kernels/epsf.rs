@@ -26,9 +26,15 @@
 //! σ_ψ² = Σ_K t²·Σw²r² / (Σ_K t·W)² for the kernel taps t — the scatter of the samples
 //! themselves, pooled exactly as the model was. A model pixel then has variance F²σ_ψ².
 //!
+//! **Variation across the field** is not modelled: callers give the stars nearest the
+//! target, and the model is their weighted mean. On the synthetic survey (FWHM ±4 %,
+//! e ±0.02 per half-side) that mean differs from the target's PSF enough to matter for bright
+//! targets (see `ARCHITECTURE.md`, decision 43).
+//!
+//! **Bootstrap.** [`Epsf::bootstrap`] gives replicates with the model's own sampling error,
+//! for technique (iii)'s null draws.
+//!
 //! Fails (typed [`KernelError`]) with fewer than `min_stars` usable stars or bad parameters.
-//! Variation of the PSF across the field is not modelled: callers give the stars nearest the
-//! target, which share its PSF.
 
 use ndarray::{Array2, ArrayView2};
 
@@ -69,8 +75,18 @@ pub struct Epsf {
     pub sigma: Array2<f64>,
     /// The stars, in input order.
     pub stars: Vec<EpsfStar>,
+    /// Each kept star's weighted residual sums against the final model (for
+    /// [`Epsf::bootstrap`]); empty for models not built from stars.
+    residuals: Vec<NodeSums>,
     /// Spline coefficients of the padded value grid.
     coef: Array2<f64>,
+}
+
+/// One star's residuals pooled per node: S = Σ w·r and W = Σ w over its samples.
+#[derive(Debug, Clone)]
+struct NodeSums {
+    sum: Array2<f64>,
+    w: Array2<f64>,
 }
 
 impl Epsf {
@@ -85,6 +101,7 @@ impl Epsf {
             values,
             sigma,
             stars: Vec::new(),
+            residuals: Vec::new(),
             coef: Array2::zeros((1, 1)),
         };
         e.normalise();
@@ -139,6 +156,41 @@ impl Epsf {
     /// Number of stars in the final model.
     pub fn n_kept(&self) -> usize {
         self.stars.iter().filter(|s| s.kept).count()
+    }
+
+    /// A bootstrap replicate of the model: the kept stars resampled with replacement, and
+    /// the model moved by the difference between the smoothed mean residual of the resample
+    /// and that of the stars as they are — one Gauss–Newton step of the build from its fixed
+    /// point (a one-step bootstrap; Davison & Hinkley 1997, §9.4). ψ_b − ψ then has the
+    /// sampling covariance of ψ − ψ_true, smooth and correlated between nodes as the real
+    /// error is, which white noise of variance σ_ψ² is not. `None` for a model not built from
+    /// stars.
+    pub fn bootstrap<R: rand::Rng>(&self, rng: &mut R) -> Option<Epsf> {
+        let k = self.residuals.len();
+        if k == 0 {
+            return None;
+        }
+        let mut counts = vec![0.0f64; k];
+        for _ in 0..k {
+            counts[rng.random_range(0..k)] += 1.0;
+        }
+        let n = self.values.nrows();
+        let pooled = |c: &dyn Fn(usize) -> f64| {
+            let (mut sum, mut w) = (Array2::zeros((n, n)), Array2::zeros((n, n)));
+            for (i, r) in self.residuals.iter().enumerate() {
+                sum.scaled_add(c(i), &r.sum);
+                w.scaled_add(c(i), &r.w);
+            }
+            smooth_ratio(&sum, &w, self.oversampling)
+        };
+        let moved = pooled(&|i| counts[i]) - pooled(&|_| 1.0);
+        let mut values = &self.values + &moved;
+        values.mapv_inplace(|v| if v.is_finite() { v } else { 0.0 });
+        Some(Epsf::from_nodes(
+            values,
+            self.sigma.clone(),
+            self.oversampling,
+        ))
     }
 }
 
@@ -357,8 +409,58 @@ pub fn build_epsf(
             got: kept,
         });
     }
+    psf.residuals = star_residuals(&psf, &stamps, &stars, p.pixel_clip);
     psf.stars = stars;
     Ok(psf)
+}
+
+/// Each kept star's residual sums per node against `psf` (the pooling of [`node_update`]).
+fn star_residuals(
+    psf: &Epsf,
+    stamps: &[Option<Samples>],
+    stars: &[EpsfStar],
+    pixel_clip: f64,
+) -> Vec<NodeSums> {
+    let n = psf.values.nrows();
+    stars
+        .iter()
+        .zip(stamps)
+        .filter_map(|(st, s)| {
+            let s = s.as_ref().filter(|_| st.kept)?;
+            let mut acc = NodeSums {
+                sum: Array2::zeros((n, n)),
+                w: Array2::zeros((n, n)),
+            };
+            for (at, wt, r) in residual_samples(psf, s, st, pixel_clip) {
+                acc.sum[at] += wt * r;
+                acc.w[at] += wt;
+            }
+            Some(acc)
+        })
+        .collect()
+}
+
+/// The samples of one star as (nearest node, weight F²/V, normalised residual
+/// pixel/F − ψ), those beyond `pixel_clip` σ or off the grid left out.
+fn residual_samples<'a>(
+    psf: &'a Epsf,
+    s: &'a Samples,
+    st: &'a EpsfStar,
+    pixel_clip: f64,
+) -> impl Iterator<Item = ([usize; 2], f64, f64)> + 'a {
+    let n = psf.values.nrows() as f64;
+    let os = psf.oversampling as f64;
+    let c = psf.centre();
+    s.px.iter().filter_map(move |&(i, j, v, var)| {
+        let (dx, dy) = (i as f64 - st.x, j as f64 - st.y);
+        let (u, q) = ((dx * os + c).round(), (dy * os + c).round());
+        if u < 0.0 || q < 0.0 || u >= n || q >= n {
+            return None;
+        }
+        let r = v / st.flux - psf.value(dx, dy);
+        let wt = st.flux * st.flux / var;
+        (r * r * wt <= pixel_clip * pixel_clip).then_some(([q as usize, u as usize], wt, r))
+    })
 }
 
 /// The model's half-size, px: `radius_fwhm` × FWHM rounded up, within 4 … 64.
@@ -482,8 +584,6 @@ fn node_update(
     pixel_clip: f64,
 ) -> (Array2<f64>, Array2<f64>) {
     let n = psf.values.nrows();
-    let os = psf.oversampling as f64;
-    let c = psf.centre();
     let (mut sum, mut w, mut sum2) = (
         Array2::<f64>::zeros((n, n)),
         Array2::<f64>::zeros((n, n)),
@@ -493,18 +593,7 @@ fn node_update(
         let (Some(s), true) = (s, st.kept) else {
             continue;
         };
-        for &(i, j, v, var) in &s.px {
-            let (dx, dy) = (i as f64 - st.x, j as f64 - st.y);
-            let (u, q) = ((dx * os + c).round(), (dy * os + c).round());
-            if u < 0.0 || q < 0.0 || u >= n as f64 || q >= n as f64 {
-                continue;
-            }
-            let r = v / st.flux - psf.value(dx, dy);
-            let wt = st.flux * st.flux / var;
-            if r * r * wt > pixel_clip * pixel_clip {
-                continue;
-            }
-            let at = [q as usize, u as usize];
+        for (at, wt, r) in residual_samples(psf, s, st, pixel_clip) {
             sum[at] += wt * r;
             w[at] += wt;
             sum2[at] += wt * wt * r * r;
@@ -537,6 +626,15 @@ mod tests {
             assert!((got[k] - x[k]).abs() < 1e-12);
         }
         assert!(solve3([[0.0; 3]; 3], b).is_none());
+    }
+
+    #[test]
+    fn a_model_not_built_from_stars_has_no_bootstrap() {
+        let e = Epsf::from_nodes(gaussian_nodes(4.0, 10, 2), Array2::zeros((41, 41)), 2);
+        assert!(
+            e.bootstrap(&mut crate::kernels::noise::item_rng(1, 0))
+                .is_none()
+        );
     }
 
     #[test]

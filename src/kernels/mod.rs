@@ -13,6 +13,7 @@ pub mod detect;
 pub mod epsf;
 pub mod fwhm;
 pub mod hexbin;
+pub mod injection;
 pub mod moments;
 pub mod noise;
 pub mod psf;

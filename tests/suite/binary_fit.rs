@@ -400,3 +400,60 @@ fn psf_corrected_moments_give_the_binary_excess_along_its_axis() {
         }
     }
 }
+
+/// With the pipeline's calibration — the fitted single injected into the stamp's own sky at
+/// empty places, each from a bootstrap replicate of the ePSF — `p_single` of singles is
+/// uniform (KS at 5 %) and a binary at 2.5 px, Δm 0.75 gets p < 10⁻³.
+#[test]
+fn injected_null_gives_uniform_p_single_for_singles() {
+    use binast::kernels::injection::{injected_null, injection_sites};
+    let (l, phi) = (1.2, 0.3);
+    let (img_stars, centres) = star_field(&psf(), 41);
+    let epsf = epsf_of(&img_stars, &centres);
+    let model = TrailedPsf::new(&epsf, l, phi);
+    let n_side = 200;
+    let bad = Array2::from_elem((n_side, n_side), false);
+    let params = FitParams::default();
+    let p_of = |primary: (f64, f64), companion: Option<((f64, f64), f64)>, k: u64| {
+        let mut img = Array2::zeros((n_side, n_side));
+        add_source(&mut img, &psf(), primary, 1.5e5, (l, phi), 18);
+        if let Some((c, f)) = companion {
+            add_source(&mut img, &psf(), c, f, (l, phi), 18);
+        }
+        add_noise(&mut img, 77, 500 + k);
+        let frame = Frame {
+            image: img.view(),
+            variance: variance(),
+            bad: bad.view(),
+        };
+        let f = fit_single_and_binary(&frame, &model, primary, &[], 4.6, &params).unwrap();
+        let radius = params.fit_radius_fwhm * 4.6 + 0.5 * l;
+        let sites = injection_sites(&frame, &[], (f.single.x, f.single.y), radius, 1.5, 24);
+        assert_eq!(sites.len(), 24);
+        let mut rng = item_rng(8, k);
+        let draws = injected_null(
+            &frame, &epsf, &model, &f, &sites, GAIN, 4.6, &params, &mut rng,
+        );
+        scaled_chi2_fit(&draws, f.delta_chi2).unwrap().p_single
+    };
+    let n = 40;
+    let mut ps: Vec<f64> = (0..n as u64)
+        .map(|k| {
+            let p = (100.0 + 0.13 * k as f64 % 1.0, 100.0 + 0.29 * k as f64 % 1.0);
+            p_of(p, None, k)
+        })
+        .collect();
+    ps.sort_by(f64::total_cmp);
+    let d = ps
+        .iter()
+        .enumerate()
+        .map(|(i, &p)| (p - i as f64 / n as f64).max((i + 1) as f64 / n as f64 - p))
+        .fold(0.0, f64::max);
+    assert!(
+        d < 1.36 / (n as f64).sqrt(),
+        "KS distance {d:.3} for p = {ps:?}"
+    );
+    let c = (100.0 + 2.5 * 1.1f64.cos(), 100.0 + 2.5 * 1.1f64.sin());
+    let pb = p_of((100.0, 100.0), Some((c, 1.5e5 * 0.5)), 999);
+    assert!(pb < 1e-3, "binary p_single {pb}");
+}

@@ -3,10 +3,12 @@
 
 use super::{BadPixels, FieldStars, Loaded, Motion, Sky};
 use crate::core::Config;
+use crate::core::config::NullMethod;
 use crate::kernels::binary_fit::{
     BinaryFit, Frame, TrailedPsf, fit_single_and_binary, null_delta_chi2,
 };
 use crate::kernels::epsf::{Epsf, build_epsf};
+use crate::kernels::injection::{injected_null, injection_sites};
 use crate::kernels::noise::item_rng;
 use crate::kernels::psf_moments::{MomentExcess, moment_excess};
 use crate::kernels::stats::median_finite;
@@ -96,16 +98,8 @@ pub fn binary_fit(
     };
     out.excess = psf_corrected_moments(&frame, &model, &fit, stars.fwhm, cfg);
     if bc.calibration.null_draws > 0 {
-        let mut rng = item_rng(CALIBRATION_SEED, row);
-        let draws = null_delta_chi2(
-            &frame,
-            &model,
-            &fit,
-            &exclude,
-            stars.fwhm,
-            &bc.fit,
-            bc.calibration.null_draws,
-            &mut rng,
+        let draws = null_draws(
+            &frame, &epsf, &model, &fit, &exclude, stars, sky, l, row, cfg,
         );
         out.null = scaled_chi2_fit(&draws, fit.delta_chi2);
     }
@@ -116,6 +110,54 @@ pub fn binary_fit(
     }
     out.fit = Some(fit);
     out
+}
+
+/// Δχ² of the null singles of image `row`, by the configured [`NullMethod`].
+#[allow(clippy::too_many_arguments)]
+fn null_draws(
+    frame: &Frame,
+    epsf: &Epsf,
+    model: &TrailedPsf,
+    fit: &BinaryFit,
+    exclude: &[(f64, f64, f64)],
+    stars: &FieldStars,
+    sky: &Sky,
+    l: &Loaded,
+    row: u64,
+    cfg: &Config,
+) -> Vec<f64> {
+    let bc = &cfg.binary_fit;
+    let n = bc.calibration.null_draws;
+    let mut rng = item_rng(CALIBRATION_SEED, row);
+    match bc.calibration.method {
+        NullMethod::Parametric => {
+            null_delta_chi2(frame, model, fit, exclude, stars.fwhm, &bc.fit, n, &mut rng)
+        }
+        NullMethod::Injection => {
+            let radius = bc.fit.fit_radius_fwhm * stars.fwhm + 0.5 * model.trail_px;
+            let sources: Vec<(f64, f64, f64)> = stars
+                .peaks
+                .iter()
+                .map(|pk| {
+                    let reach = light_reach(stars.fwhm, pk.value, sky.rms);
+                    (pk.x as f64, pk.y as f64, reach)
+                })
+                .collect();
+            let target = (fit.single.x, fit.single.y);
+            let sites = injection_sites(frame, &sources, target, radius, bc.max_reduced_chi2, n);
+            let gain = l.meta.gain.unwrap_or(cfg.survey.gain_e_per_dn);
+            injected_null(
+                frame, epsf, model, fit, &sites, gain, stars.fwhm, &bc.fit, &mut rng,
+            )
+        }
+    }
+}
+
+/// Where a source whose peak is `peak` DN above the sky falls to the noise `rms`: the
+/// radius of a Gaussian of the seeing with that peak, times 1.5 for the heavier wings of
+/// real PSFs, px.
+fn light_reach(fwhm: f64, peak: f64, rms: f64) -> f64 {
+    0.75 * fwhm * (peak / rms).max(2.0).log2().sqrt()
 }
 
 /// The target's moments in excess of its single model's (Henry 1998), with the paper's
@@ -158,7 +200,7 @@ fn neighbours(
         .filter_map(|pk| {
             let (x, y) = (pk.x as f64, pk.y as f64);
             let d = (x - start.0).hypot(y - start.1);
-            let r = 0.75 * fwhm * (pk.value / rms).max(2.0).log2().sqrt();
+            let r = light_reach(fwhm, pk.value, rms);
             (d > search + 1.0 && d < fit_r + r).then_some((x, y, r))
         })
         .collect()
