@@ -287,6 +287,12 @@ pub struct EpsfParams {
     pub pixel_clip: f64,
     /// Fewest stars a model may rest on.
     pub min_stars: usize,
+    /// Model the PSF at the target's place under a linear variation across the field (a
+    /// local-linear fit per node, see `kernels::epsf`); off (the default): the stars'
+    /// weighted mean. Off because on the synthetic survey it did not lower the false-alarm
+    /// rate (12 of 121 Moffat singles below p 0.01 against 7 without), while it removes most
+    /// of a linear gradient's bias in the kernel test.
+    pub linear_variation: bool,
 }
 
 impl Default for EpsfParams {
@@ -298,6 +304,7 @@ impl Default for EpsfParams {
             star_clip: 5.0,
             pixel_clip: 5.0,
             min_stars: 5,
+            linear_variation: false,
         }
     }
 }

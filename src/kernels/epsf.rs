@@ -26,10 +26,16 @@
 //! σ_ψ² = Σ_K t²·Σw²r² / (Σ_K t·W)² for the kernel taps t — the scatter of the samples
 //! themselves, pooled exactly as the model was. A model pixel then has variance F²σ_ψ².
 //!
-//! **Variation across the field** is not modelled: callers give the stars nearest the
-//! target, and the model is their weighted mean. On the synthetic survey (FWHM ±4 %,
-//! e ±0.02 per half-side) that mean differs from the target's PSF enough to matter for bright
-//! targets (see `ARCHITECTURE.md`, decision 43).
+//! **Variation across the field.** With `linear_variation` and a place `at` (the target),
+//! the model is a plane in the stars' offsets d from that place, ψ + d·∇ψ: each star is
+//! fitted to, and its residuals taken against, the model at its own offset, and step (4)
+//! fits per node a weighted plane a + b·d to the smoothed residual sums, adding a to ψ and
+//! b to ∇ψ (PSFEx's degree-1 model, evaluated at the target). The intercept's variance is
+//! larger than the mean's by (M⁻¹)₀₀·W, capped at [`MAX_INFLATION`] (beyond it — stars all
+//! on one side — the node takes the mean). The gradient starts at zero and converges more
+//! slowly than ψ (in the test of a linear FWHM gradient, 45 % of the plain model's bias is
+//! left after 8 iterations, 24 % after 30). Off by default: on the synthetic survey it did
+//! not lower technique (iii)'s false-alarm rate (see `ARCHITECTURE.md`, decision 43).
 //!
 //! **Bootstrap.** [`Epsf::bootstrap`] gives replicates with the model's own sampling error,
 //! for technique (iii)'s null draws.
@@ -78,16 +84,28 @@ pub struct Epsf {
     /// Each kept star's weighted residual sums against the final model (for
     /// [`Epsf::bootstrap`]); empty for models not built from stars.
     residuals: Vec<NodeSums>,
+    /// Whether the stars were pooled by the local-linear fit.
+    linear: bool,
     /// Spline coefficients of the padded value grid.
     coef: Array2<f64>,
 }
 
-/// One star's residuals pooled per node: S = Σ w·r and W = Σ w over its samples.
+/// One star's residuals pooled per node: S = Σ w·r, W = Σ w and Σ w²r² over its samples,
+/// and the star's offset from the place the model is for, in units of [`OFFSET_UNIT_PX`].
 #[derive(Debug, Clone)]
 struct NodeSums {
     sum: Array2<f64>,
     w: Array2<f64>,
+    sum2: Array2<f64>,
+    d: (f64, f64),
 }
+
+/// Unit of the stars' offsets in the local-linear fit (conditioning only).
+const OFFSET_UNIT_PX: f64 = 100.0;
+
+/// Largest variance inflation of a node's intercept that the local-linear fit may cost
+/// over the plain mean; beyond it (stars on one side of the target) the node takes the mean.
+const MAX_INFLATION: f64 = 4.0;
 
 impl Epsf {
     /// Wraps a node grid (odd side, centre node at the source), normalised to unit sum per
@@ -102,6 +120,7 @@ impl Epsf {
             sigma,
             stars: Vec::new(),
             residuals: Vec::new(),
+            linear: false,
             coef: Array2::zeros((1, 1)),
         };
         e.normalise();
@@ -174,16 +193,10 @@ impl Epsf {
         for _ in 0..k {
             counts[rng.random_range(0..k)] += 1.0;
         }
-        let n = self.values.nrows();
-        let pooled = |c: &dyn Fn(usize) -> f64| {
-            let (mut sum, mut w) = (Array2::zeros((n, n)), Array2::zeros((n, n)));
-            for (i, r) in self.residuals.iter().enumerate() {
-                sum.scaled_add(c(i), &r.sum);
-                w.scaled_add(c(i), &r.w);
-            }
-            smooth_ratio(&sum, &w, self.oversampling)
-        };
-        let moved = pooled(&|i| counts[i]) - pooled(&|_| 1.0);
+        let ones = vec![1.0; k];
+        let os = self.oversampling;
+        let moved = correction(&self.residuals, &counts, os, self.linear).a
+            - correction(&self.residuals, &ones, os, self.linear).a;
         let mut values = &self.values + &moved;
         values.mapv_inplace(|v| if v.is_finite() { v } else { 0.0 });
         Some(Epsf::from_nodes(
@@ -347,26 +360,23 @@ fn convolve(a: &Array2<f64>, taps: &[f64]) -> Array2<f64> {
     pass(&pass(a, true), false)
 }
 
-/// Normalised convolution: Σ_K sum / Σ_K w per node (0 where no weight is near).
-fn smooth_ratio(sum: &Array2<f64>, w: &Array2<f64>, os: usize) -> Array2<f64> {
-    let t = taps(os);
-    let (s, ww) = (convolve(sum, &t), convolve(w, &t));
-    ndarray::Zip::from(&s)
-        .and(&ww)
-        .map_collect(|&a, &b| if b > 0.0 { a / b } else { 0.0 })
-}
-
 /// Builds the ePSF of the stars at `centres` (windowed centroids, px) on the
-/// background-subtracted `image` with per-pixel `variance` (DN²) and `bad` pixels.
+/// background-subtracted `image` with per-pixel `variance` (DN²) and `bad` pixels, as the
+/// PSF is at `at` (px) under a linear variation across the field when
+/// `p.linear_variation` (see [`correction`]); `None` or without it, the stars' weighted mean.
+#[allow(clippy::too_many_arguments)]
 pub fn build_epsf(
     image: ArrayView2<f64>,
     variance: &PixelVariance,
     bad: ArrayView2<bool>,
     centres: &[(f64, f64)],
     fwhm_px: f64,
+    at: Option<(f64, f64)>,
     p: &EpsfParams,
 ) -> Result<Epsf, KernelError> {
     check_params(image.dim(), variance, bad.dim(), fwhm_px, p)?;
+    let linear = p.linear_variation && at.is_some();
+    let place = at.unwrap_or((0.0, 0.0));
     let (os, r) = (p.oversampling, radius_px(fwhm_px, p));
     let stamps: Vec<Option<Samples>> = centres
         .iter()
@@ -392,16 +402,24 @@ pub fn build_epsf(
             kept: s.is_some(),
         })
         .collect();
+    // The gradient of the model across the field (node units per OFFSET_UNIT_PX), zero
+    // unless `linear`.
+    let mut grad = (Array2::zeros((n, n)), Array2::zeros((n, n)));
     for it in 0..p.iterations {
-        refit_stars(&psf, &stamps, &mut stars, centres);
+        let models = star_models(&psf, &grad, &stars, place, linear);
+        refit_stars(&models, &stamps, &mut stars, centres);
         reject_stars(&mut stars, p.star_clip);
         let last = it + 1 == p.iterations;
-        let (delta, sigma) = node_update(&psf, &stamps, &stars, p.pixel_clip);
-        let mut values = &psf.values + &delta;
+        let models = star_models(&psf, &grad, &stars, place, linear);
+        let (delta, sigma) = node_update(&models, &stamps, &stars, place, linear, p.pixel_clip);
+        let mut values = &psf.values + &delta.a;
         values.mapv_inplace(|v| if v.is_finite() { v } else { 0.0 });
+        grad.0 += &delta.bx;
+        grad.1 += &delta.by;
         psf = Epsf::from_nodes(values, if last { sigma } else { psf.sigma.clone() }, os);
     }
-    refit_stars(&psf, &stamps, &mut stars, centres);
+    let models = star_models(&psf, &grad, &stars, place, linear);
+    refit_stars(&models, &stamps, &mut stars, centres);
     let kept = stars.iter().filter(|s| s.kept).count();
     if kept < p.min_stars {
         return Err(KernelError::TooFewStars {
@@ -409,35 +427,152 @@ pub fn build_epsf(
             got: kept,
         });
     }
-    psf.residuals = star_residuals(&psf, &stamps, &stars, p.pixel_clip);
+    let models = star_models(&psf, &grad, &stars, place, linear);
+    psf.residuals = star_residuals(&models, &stamps, &stars, place, p.pixel_clip);
+    psf.linear = linear;
     psf.stars = stars;
     Ok(psf)
 }
 
-/// Each kept star's residual sums per node against `psf` (the pooling of [`node_update`]).
-fn star_residuals(
+/// The model as each star sees it: ψ + dₓ·∂ₓψ + d_y·∂_yψ at the star's offset d from `at`
+/// with `linear`, else ψ itself.
+fn star_models(
     psf: &Epsf,
+    grad: &(Array2<f64>, Array2<f64>),
+    stars: &[EpsfStar],
+    at: (f64, f64),
+    linear: bool,
+) -> Vec<Epsf> {
+    stars
+        .iter()
+        .map(|st| {
+            if !linear {
+                return psf.clone();
+            }
+            let (dx, dy) = (
+                (st.x - at.0) / OFFSET_UNIT_PX,
+                (st.y - at.1) / OFFSET_UNIT_PX,
+            );
+            let mut v = psf.values.clone();
+            v.scaled_add(dx, &grad.0);
+            v.scaled_add(dy, &grad.1);
+            Epsf::from_nodes(v, psf.sigma.clone(), psf.oversampling)
+        })
+        .collect()
+}
+
+/// Each kept star's residual sums per node against its model (`models`, one per star) and
+/// its offset from `at`.
+fn star_residuals(
+    models: &[Epsf],
     stamps: &[Option<Samples>],
     stars: &[EpsfStar],
+    at: (f64, f64),
     pixel_clip: f64,
 ) -> Vec<NodeSums> {
-    let n = psf.values.nrows();
+    let n = models.first().map_or(0, |m| m.values.nrows());
     stars
         .iter()
         .zip(stamps)
-        .filter_map(|(st, s)| {
+        .zip(models)
+        .filter_map(|((st, s), psf)| {
             let s = s.as_ref().filter(|_| st.kept)?;
             let mut acc = NodeSums {
                 sum: Array2::zeros((n, n)),
                 w: Array2::zeros((n, n)),
+                sum2: Array2::zeros((n, n)),
+                d: (
+                    (st.x - at.0) / OFFSET_UNIT_PX,
+                    (st.y - at.1) / OFFSET_UNIT_PX,
+                ),
             };
-            for (at, wt, r) in residual_samples(psf, s, st, pixel_clip) {
-                acc.sum[at] += wt * r;
-                acc.w[at] += wt;
+            for (node, wt, r) in residual_samples(psf, s, st, pixel_clip) {
+                acc.sum[node] += wt * r;
+                acc.w[node] += wt;
+                acc.sum2[node] += wt * wt * r * r;
             }
             Some(acc)
         })
         .collect()
+}
+
+/// The correction of every node from the stars' residual sums, each star counted `counts`
+/// times: the smoothed weighted mean residual, or with `linear` the intercept at the
+/// target of a weighted least-squares plane in the stars' offsets (a + b·d), fitted per
+/// node to the smoothed sums — the local-linear estimate, exact for a PSF varying linearly
+/// across the field, whatever each star's weight in each node. Also the per-node variance
+/// inflation of that intercept over the mean, (M⁻¹)₀₀·W (1 for the mean; nodes beyond
+/// [`MAX_INFLATION`] or with a singular M take the mean).
+fn correction(sums: &[NodeSums], counts: &[f64], os: usize, linear: bool) -> Correction {
+    let n = sums.first().map_or(0, |s| s.w.nrows());
+    let t = taps(os);
+    // Smoothed moments: W·[1, dx, dy, dx², dx·dy, dy²] and S·[1, dx, dy].
+    let terms = if linear { 6 } else { 1 };
+    let mut wm = vec![Array2::<f64>::zeros((n, n)); terms];
+    let mut sm = vec![Array2::<f64>::zeros((n, n)); terms.min(3)];
+    for (r, &c) in sums.iter().zip(counts) {
+        let (x, y) = r.d;
+        let f = [1.0, x, y, x * x, x * y, y * y];
+        for (k, g) in wm.iter_mut().enumerate() {
+            g.scaled_add(c * f[k], &r.w);
+        }
+        for (k, g) in sm.iter_mut().enumerate() {
+            g.scaled_add(c * f[k], &r.sum);
+        }
+    }
+    let wm: Vec<Array2<f64>> = wm.iter().map(|g| convolve(g, &t)).collect();
+    let sm: Vec<Array2<f64>> = sm.iter().map(|g| convolve(g, &t)).collect();
+    let mut out = Correction {
+        a: Array2::zeros((n, n)),
+        bx: Array2::zeros((n, n)),
+        by: Array2::zeros((n, n)),
+        inflation: Array2::from_elem((n, n), 1.0),
+    };
+    for j in 0..n {
+        for i in 0..n {
+            out.solve_node([j, i], &wm, &sm, linear);
+        }
+    }
+    out
+}
+
+/// Per node: the intercept a (the correction at the target), the slopes b (the gradient's
+/// correction) and the intercept's variance inflation.
+struct Correction {
+    a: Array2<f64>,
+    bx: Array2<f64>,
+    by: Array2<f64>,
+    inflation: Array2<f64>,
+}
+
+impl Correction {
+    /// Solves node `at` from the smoothed moments (see [`correction`]).
+    fn solve_node(&mut self, at: [usize; 2], wm: &[Array2<f64>], sm: &[Array2<f64>], linear: bool) {
+        let w0 = wm[0][at];
+        if !(w0 > 0.0) {
+            return;
+        }
+        self.a[at] = sm[0][at] / w0;
+        if !linear {
+            return;
+        }
+        let m = [
+            [w0, wm[1][at], wm[2][at]],
+            [wm[1][at], wm[3][at], wm[4][at]],
+            [wm[2][at], wm[4][at], wm[5][at]],
+        ];
+        let fit = solve3(m, [sm[0][at], sm[1][at], sm[2][at]]);
+        let inv00 = solve3(m, [1.0, 0.0, 0.0]).map(|c| c[0] * w0);
+        if let (Some(fit), Some(f)) = (fit, inv00)
+            && f.is_finite()
+            && (1.0 - 1e-9..=MAX_INFLATION).contains(&f)
+        {
+            self.a[at] = fit[0];
+            self.bx[at] = fit[1];
+            self.by[at] = fit[2];
+            self.inflation[at] = f;
+        }
+    }
 }
 
 /// The samples of one star as (nearest node, weight F²/V, normalised residual
@@ -516,12 +651,12 @@ fn check_params(
 /// Fits every usable star to `psf`, then removes the stars' mean shift from their windowed
 /// centroids (the model's gauge).
 fn refit_stars(
-    psf: &Epsf,
+    models: &[Epsf],
     stamps: &[Option<Samples>],
     stars: &mut [EpsfStar],
     centres: &[(f64, f64)],
 ) {
-    for ((st, s), &(x0, y0)) in stars.iter_mut().zip(stamps).zip(centres) {
+    for (((st, s), &(x0, y0)), psf) in stars.iter_mut().zip(stamps).zip(centres).zip(models) {
         if let Some(s) = s {
             let (f, x, y, c) = fit_star(psf, s, st.x, st.y);
             let moved = (x - x0).hypot(y - y0);
@@ -575,40 +710,43 @@ fn reject_stars(stars: &mut [EpsfStar], clip: f64) {
     }
 }
 
-/// The smoothed weighted mean residual per node (the correction), and the per-node standard
-/// error of the mean, both in units of ψ.
+/// The correction per node ([`correction`]) and the per-node standard error of its
+/// intercept, both in units of ψ, from the kept stars' residuals against their `models`.
 fn node_update(
-    psf: &Epsf,
+    models: &[Epsf],
     stamps: &[Option<Samples>],
     stars: &[EpsfStar],
+    at: (f64, f64),
+    linear: bool,
     pixel_clip: f64,
-) -> (Array2<f64>, Array2<f64>) {
+) -> (Correction, Array2<f64>) {
+    let psf = &models[0];
+    let sums = star_residuals(models, stamps, stars, at, pixel_clip);
+    let ones = vec![1.0; sums.len()];
+    let delta = correction(&sums, &ones, psf.oversampling, linear);
     let n = psf.values.nrows();
-    let (mut sum, mut w, mut sum2) = (
-        Array2::<f64>::zeros((n, n)),
-        Array2::<f64>::zeros((n, n)),
-        Array2::<f64>::zeros((n, n)),
-    );
-    for (st, s) in stars.iter().zip(stamps) {
-        let (Some(s), true) = (s, st.kept) else {
-            continue;
-        };
-        for (at, wt, r) in residual_samples(psf, s, st, pixel_clip) {
-            sum[at] += wt * r;
-            w[at] += wt;
-            sum2[at] += wt * wt * r * r;
-        }
+    let (mut w, mut sum2) = (Array2::zeros((n, n)), Array2::zeros((n, n)));
+    for r in &sums {
+        w += &r.w;
+        sum2 += &r.sum2;
     }
-    let delta = smooth_ratio(&sum, &w, psf.oversampling);
-    // The smoothed correction is Σ_K t·S / Σ_K t·W with S = Σ w·r per node; its variance,
-    // with Var(S) estimated by the samples' own Σ w²r², is Σ_K t²·Σw²r² / (Σ_K t·W)².
+    // The smoothed mean is Σ_K t·S / Σ_K t·W with S = Σ w·r per node; its variance, with
+    // Var(S) estimated by the samples' own Σ w²r², is Σ_K t²·Σw²r² / (Σ_K t·W)²; the
+    // local-linear intercept's is that times its inflation.
     let t = taps(psf.oversampling);
     let t2: Vec<f64> = t.iter().map(|v| v * v).collect();
     let num = convolve(&sum2, &t2);
     let den = convolve(&w, &t);
     let sigma = ndarray::Zip::from(&num)
         .and(&den)
-        .map_collect(|&n, &d| if d > 0.0 { (n / (d * d)).sqrt() } else { 0.0 });
+        .and(&delta.inflation)
+        .map_collect(|&n, &d, &f| {
+            if d > 0.0 {
+                (f * n / (d * d)).sqrt()
+            } else {
+                0.0
+            }
+        });
     (delta, sigma)
 }
 

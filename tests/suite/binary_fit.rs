@@ -128,6 +128,7 @@ fn epsf_of(img: &Array2<f64>, centres: &[(f64, f64)]) -> Epsf {
         bad.view(),
         centres,
         4.6,
+        Some((120.0, 120.0)),
         &EpsfParams::default(),
     )
     .unwrap()
@@ -399,6 +400,95 @@ fn psf_corrected_moments_give_the_binary_excess_along_its_axis() {
             );
         }
     }
+}
+
+/// Second moment Σψ·r² / Σψ of a model over whole-pixel offsets within `r` px.
+fn second_moment(value: impl Fn(f64, f64) -> f64, r: i32) -> f64 {
+    let (mut s, mut m) = (0.0, 0.0);
+    for j in -r..=r {
+        for i in -r..=r {
+            let v = value(i as f64, j as f64);
+            s += v;
+            m += v * f64::from(i * i + j * j);
+        }
+    }
+    m / s
+}
+
+/// A PSF whose FWHM grows linearly to the east (8 % per 160 px), seen by bright stars east
+/// of the target and faint ones west: the plain ePSF is biased towards the east's PSF; with
+/// `linear_variation` (a local-linear fit per node) it approaches the target's.
+#[test]
+fn epsf_under_a_linear_psf_gradient_is_the_psf_at_the_target() {
+    let at = (120.0, 120.0);
+    let fwhm_at = |x: f64| 4.6 * (1.0 + 0.08 * (x - at.0) / 160.0);
+    let mut img = Array2::zeros((240, 320));
+    let mut rng = item_rng(5, 0);
+    let mut centres = Vec::new();
+    for k in 0..28 {
+        let (gx, gy) = (k % 7, k / 7);
+        let x = 25.0 + gx as f64 * 45.0 + rng.random_range(-0.5..0.5);
+        let y = 30.0 + gy as f64 * 60.0 + rng.random_range(-0.5..0.5);
+        let flux = if x > at.0 { 6e5 } else { 1e5 } * rng.random_range(0.8..1.2);
+        let psf = Moffat {
+            fwhm: fwhm_at(x),
+            ..psf()
+        };
+        add_source(&mut img, &psf, (x, y), flux, (0.0, 0.0), 14);
+        centres.push((x, y));
+    }
+    add_noise(&mut img, 5, 1);
+    let bad = Array2::from_elem(img.dim(), false);
+    let build = |linear_variation: bool| {
+        let p = EpsfParams {
+            linear_variation,
+            ..EpsfParams::default()
+        };
+        build_epsf(
+            img.view(),
+            &variance(),
+            bad.view(),
+            &centres,
+            4.6,
+            Some(at),
+            &p,
+        )
+        .unwrap()
+    };
+    let truth = Moffat {
+        fwhm: fwhm_at(at.0),
+        ..psf()
+    };
+    let want = second_moment(|dx, dy| truth.pixel(0, 0, -dx, -dy, 0.0, 0.0), 10);
+    let (plain, local) = (build(false), build(true));
+    let got_plain = second_moment(|dx, dy| plain.value(dx, dy), 10);
+    let got = second_moment(|dx, dy| local.value(dx, dy), 10);
+    let (bias_plain, bias) = (got_plain - want, got - want);
+    // The gradient converges more slowly than the mean (it starts at zero): 45 % of the
+    // bias is left after the default 8 iterations, 24 % after 30.
+    let long = EpsfParams {
+        iterations: 30,
+        ..EpsfParams::default()
+    };
+    let e = build_epsf(
+        img.view(),
+        &variance(),
+        bad.view(),
+        &centres,
+        4.6,
+        Some(at),
+        &long,
+    );
+    let e = e.unwrap();
+    let bias_long = second_moment(|dx, dy| e.value(dx, dy), 10) - want;
+    assert!(
+        bias_plain > 0.3,
+        "the test needs a biased plain model: {bias_plain}"
+    );
+    assert!(
+        bias.abs() < 0.5 * bias_plain && bias_long.abs() < 0.3 * bias_plain,
+        "local-linear {got} ({bias_long:+.3} after 30 iterations), plain {got_plain}, truth {want}"
+    );
 }
 
 /// With the pipeline's calibration — the fitted single injected into the stamp's own sky at

@@ -77,6 +77,7 @@ pub fn binary_fit(
         frame.bad,
         &centres,
         stars.fwhm,
+        Some(start),
         &bc.epsf,
     ) {
         Ok(e) => e,
