@@ -294,6 +294,18 @@ fn singles_give_small_delta_chi2_and_binaries_large() {
     );
 }
 
+/// One-sample Kolmogorov–Smirnov test of `ps` against U(0, 1) at the 5 % level.
+fn assert_uniform(mut ps: Vec<f64>) {
+    let n = ps.len() as f64;
+    ps.sort_by(f64::total_cmp);
+    let d = ps
+        .iter()
+        .enumerate()
+        .map(|(i, &p)| (p - i as f64 / n).max((i + 1) as f64 / n - p))
+        .fold(0.0, f64::max);
+    assert!(d < 1.36 / n.sqrt(), "KS distance {d:.3} for p = {ps:?}");
+}
+
 /// The calibration is honest: for singles drawn with a PSF the model only approximates
 /// (Moffat stars, Gaussian-started ePSF), `p_single` is uniform (one-sample Kolmogorov–Smirnov
 /// against U(0, 1), 5 % level) and a binary at 2.5 px, Δm 0.75 gets p < 10⁻³.
@@ -315,22 +327,13 @@ fn p_single_is_uniform_for_singles() {
         scaled_chi2_fit(&draws, f.delta_chi2).unwrap().p_single
     };
     let n = 40;
-    let mut ps: Vec<f64> = (0..n as u64)
+    let ps: Vec<f64> = (0..n as u64)
         .map(|k| {
             let p = (30.0 + 0.13 * k as f64 % 1.0, 30.0 + 0.29 * k as f64 % 1.0);
             p_of(&target(p, 1.5e5, None, (l, phi), 300 + k), p, k)
         })
         .collect();
-    ps.sort_by(f64::total_cmp);
-    let d = ps
-        .iter()
-        .enumerate()
-        .map(|(i, &p)| (p - i as f64 / n as f64).max((i + 1) as f64 / n as f64 - p))
-        .fold(0.0, f64::max);
-    assert!(
-        d < 1.36 / (n as f64).sqrt(),
-        "KS distance {d:.3} for p = {ps:?}"
-    );
+    assert_uniform(ps);
     let c = (30.0 + 2.5 * 1.1f64.cos(), 30.0 + 2.5 * 1.1f64.sin());
     let pb = p_of(
         &target((30.0, 30.0), 1.5e5, Some((c, 1.5e5 * 0.5)), (l, phi), 999),
@@ -527,22 +530,13 @@ fn injected_null_gives_uniform_p_single_for_singles() {
         scaled_chi2_fit(&draws, f.delta_chi2).unwrap().p_single
     };
     let n = 40;
-    let mut ps: Vec<f64> = (0..n as u64)
+    let ps: Vec<f64> = (0..n as u64)
         .map(|k| {
             let p = (100.0 + 0.13 * k as f64 % 1.0, 100.0 + 0.29 * k as f64 % 1.0);
             p_of(p, None, k)
         })
         .collect();
-    ps.sort_by(f64::total_cmp);
-    let d = ps
-        .iter()
-        .enumerate()
-        .map(|(i, &p)| (p - i as f64 / n as f64).max((i + 1) as f64 / n as f64 - p))
-        .fold(0.0, f64::max);
-    assert!(
-        d < 1.36 / (n as f64).sqrt(),
-        "KS distance {d:.3} for p = {ps:?}"
-    );
+    assert_uniform(ps);
     let c = (100.0 + 2.5 * 1.1f64.cos(), 100.0 + 2.5 * 1.1f64.sin());
     let pb = p_of((100.0, 100.0), Some((c, 1.5e5 * 0.5)), 999);
     assert!(pb < 1e-3, "binary p_single {pb}");
