@@ -471,6 +471,7 @@ fn epsf_under_a_linear_psf_gradient_is_the_psf_at_the_target() {
     // bias is left after the default 8 iterations, 24 % after 30.
     let long = EpsfParams {
         iterations: 30,
+        linear_variation: true,
         ..EpsfParams::default()
     };
     let e = build_epsf(
