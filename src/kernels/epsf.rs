@@ -84,6 +84,9 @@ pub struct Epsf {
     /// Each kept star's weighted residual sums against the final model (for
     /// [`Epsf::bootstrap`]); empty for models not built from stars.
     residuals: Vec<NodeSums>,
+    /// The correction those sums give with every star counted once (what a replicate's is
+    /// compared with; kept so a replicate pools the stars once, not twice).
+    base_correction: Array2<f64>,
     /// Whether the stars were pooled by the local-linear fit.
     linear: bool,
     /// Spline coefficients of the padded value grid.
@@ -120,6 +123,7 @@ impl Epsf {
             sigma,
             stars: Vec::new(),
             residuals: Vec::new(),
+            base_correction: Array2::zeros((0, 0)),
             linear: false,
             coef: Array2::zeros((1, 1)),
         };
@@ -193,10 +197,8 @@ impl Epsf {
         for _ in 0..k {
             counts[rng.random_range(0..k)] += 1.0;
         }
-        let ones = vec![1.0; k];
         let os = self.oversampling;
-        let moved = correction(&self.residuals, &counts, os, self.linear).a
-            - correction(&self.residuals, &ones, os, self.linear).a;
+        let moved = correction(&self.residuals, &counts, os, self.linear).a - &self.base_correction;
         let mut values = &self.values + &moved;
         values.mapv_inplace(|v| if v.is_finite() { v } else { 0.0 });
         Some(Epsf::from_nodes(
@@ -429,6 +431,8 @@ pub fn build_epsf(
     }
     let models = star_models(&psf, &grad, &stars, place, linear);
     psf.residuals = star_residuals(&models, &stamps, &stars, place, p.pixel_clip);
+    let ones = vec![1.0; psf.residuals.len()];
+    psf.base_correction = correction(&psf.residuals, &ones, os, linear).a;
     psf.linear = linear;
     psf.stars = stars;
     Ok(psf)

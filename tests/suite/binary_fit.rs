@@ -442,9 +442,10 @@ fn epsf_under_a_linear_psf_gradient_is_the_psf_at_the_target() {
     }
     add_noise(&mut img, 5, 1);
     let bad = Array2::from_elem(img.dim(), false);
-    let build = |linear_variation: bool| {
+    let build = |linear_variation: bool, iterations: usize| {
         let p = EpsfParams {
             linear_variation,
+            iterations,
             ..EpsfParams::default()
         };
         build_epsf(
@@ -463,27 +464,13 @@ fn epsf_under_a_linear_psf_gradient_is_the_psf_at_the_target() {
         ..psf()
     };
     let want = second_moment(|dx, dy| truth.pixel(0, 0, -dx, -dy, 0.0, 0.0), 10);
-    let (plain, local) = (build(false), build(true));
+    let (plain, local) = (build(false, 8), build(true, 8));
     let got_plain = second_moment(|dx, dy| plain.value(dx, dy), 10);
     let got = second_moment(|dx, dy| local.value(dx, dy), 10);
     let (bias_plain, bias) = (got_plain - want, got - want);
     // The gradient converges more slowly than the mean (it starts at zero): 45 % of the
     // bias is left after the default 8 iterations, 24 % after 30.
-    let long = EpsfParams {
-        iterations: 30,
-        linear_variation: true,
-        ..EpsfParams::default()
-    };
-    let e = build_epsf(
-        img.view(),
-        &variance(),
-        bad.view(),
-        &centres,
-        4.6,
-        Some(at),
-        &long,
-    );
-    let e = e.unwrap();
+    let e = build(true, 30);
     let bias_long = second_moment(|dx, dy| e.value(dx, dy), 10) - want;
     assert!(
         bias_plain > 0.3,
