@@ -31,6 +31,8 @@ pub struct Config {
     pub mask: MaskConfig,
     /// Background estimation and field-star selection in real images.
     pub detection: DetectionConfig,
+    /// No-data fill and saturation found in the pixels (beyond the mask).
+    pub defects: DefectParams,
     /// Technique (iii): empirical PSF, single-versus-binary fit and its calibration.
     pub binary_fit: BinaryFitConfig,
 }
@@ -394,6 +396,29 @@ impl Default for CalibrationConfig {
     }
 }
 
+/// How the target's detection is judged (the paper gives no rule).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TargetDetection {
+    /// The PSF-matched signal-to-noise ratio within one FWHM of the ephemeris position
+    /// (`kernels::detect::matched_snr`): the optimal statistic, ≈ 3.5 times the peak pixel's
+    /// S/N at PS1 seeing, so faint targets that are plain to see are not lost.
+    #[default]
+    Matched,
+    /// The brightest pixel within ½ FWHM, in background σ (the rule of earlier versions).
+    Peak,
+}
+
+impl TargetDetection {
+    /// The name in the configuration.
+    pub fn name(self) -> &'static str {
+        match self {
+            TargetDetection::Matched => "matched",
+            TargetDetection::Peak => "peak",
+        }
+    }
+}
+
 /// The noise of technique (iii)'s null draws.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -455,9 +480,11 @@ pub struct DetectionConfig {
     pub detect_snr: f64,
     /// Lowest peak of a field star above the background, in background σ.
     pub star_min_snr: f64,
-    /// Lowest peak of the target above the background, in background σ; fainter targets are
-    /// rejected as not detected.
+    /// Lowest signal-to-noise ratio of the target (by `target_detection`); fainter targets
+    /// are rejected as not detected.
     pub target_min_snr: f64,
+    /// Which S/N `target_min_snr` applies to: `matched` (PSF-matched, the default) or `peak`.
+    pub target_detection: TargetDetection,
     /// A star is isolated if no other detection brighter than this fraction of its peak
     /// lies within `isolation_fwhm` × FWHM.
     pub isolation_peak_fraction: f64,
@@ -472,6 +499,43 @@ pub struct DetectionConfig {
     pub max_stars: usize,
     /// Largest image accepted, pixels (guards against corrupt headers).
     pub max_pixels: usize,
+    /// Detections narrower than this (half-maximum FWHM, px) are cosmic rays or hot pixels,
+    /// not stars: no optics delivers a PSF this sharp on a sampled detector, and a handful of
+    /// them must not set the seeing.
+    pub min_star_fwhm_px: f64,
+    /// The sky around the target (an annulus outside its aperture, σ-clipped) may differ
+    /// from the mesh background by at most this many background σ per pixel; beyond, the
+    /// background failed there (no-data read as sky, a gradient the mesh cannot follow) and
+    /// the image is rejected `background_failed` with the numbers.
+    pub max_local_sky_sigma: f64,
+}
+
+/// Pixels no measurement may use although no mask says so (`kernels::defects`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DefectParams {
+    /// No-data fill shows as runs of at least this many identical values along a row…
+    pub fill_run_px: usize,
+    /// … and a value is fill when at least this many pixels lie in such runs (and the values
+    /// near it hold a tenth as many: a quantised sky repeats all its values alike).
+    pub fill_min_pixels: usize,
+    /// Saturation (the header's `SATURATE`, else the survey's full well over its gain) also
+    /// takes the connected pixels above this fraction of the level: bleed trails fading out,
+    /// the star's non-linear core…
+    pub bleed_fraction: f64,
+    /// … and this many pixels around them (charge spilled into the neighbours).
+    pub saturation_grow_px: usize,
+}
+
+impl Default for DefectParams {
+    fn default() -> Self {
+        DefectParams {
+            fill_run_px: 8,
+            fill_min_pixels: 64,
+            bleed_fraction: 0.5,
+            saturation_grow_px: 1,
+        }
+    }
 }
 
 impl Default for DetectionConfig {
@@ -483,12 +547,15 @@ impl Default for DetectionConfig {
             detect_snr: 5.0,
             star_min_snr: 20.0,
             target_min_snr: 5.0,
+            target_detection: TargetDetection::Matched,
             isolation_peak_fraction: 0.01,
             isolation_fwhm: 3.0,
             target_exclusion_fwhm: 5.0,
             fwhm_outlier_factor: 1.5,
             max_stars: 30,
             max_pixels: 1 << 26,
+            min_star_fwhm_px: 1.5,
+            max_local_sky_sigma: 3.0,
         }
     }
 }
@@ -664,6 +731,20 @@ impl Config {
         if d.max_pixels == 0 {
             return Err(bad("detection.max_pixels", 0, "must be ≥ 1"));
         }
+        pos("detection.min_star_fwhm_px", d.min_star_fwhm_px)?;
+        pos("detection.max_local_sky_sigma", d.max_local_sky_sigma)?;
+        let f = &self.defects;
+        if f.fill_run_px < 2 {
+            return Err(bad("defects.fill_run_px", f.fill_run_px, "must be ≥ 2"));
+        }
+        if f.fill_min_pixels < f.fill_run_px {
+            return Err(bad(
+                "defects.fill_min_pixels",
+                f.fill_min_pixels,
+                "must be ≥ defects.fill_run_px",
+            ));
+        }
+        unit("defects.bleed_fraction", f.bleed_fraction)?;
         Ok(())
     }
 

@@ -2,7 +2,7 @@
 //! numbers, WCS and metadata is plain, testable Rust that never touches cfitsio.
 //!
 //! cfitsio cannot list a header's cards through the safe `fitsio` API, so the reader asks for
-//! every keyword binast uses ([`WANTED`], the WCS and mask families); ESO `HIERARCH` keywords
+//! every keyword binast uses ([`WANTED`], the WCS distortion and mask families); ESO `HIERARCH` keywords
 //! such as PS1's `FPA.ZP` are found by cfitsio under their short name.
 
 use std::collections::BTreeMap;
@@ -32,6 +32,7 @@ pub const WANTED: &[&str] = &[
     "SATURATE",
     "CELL.SATURATION",
     "SATURATA",
+    "DATAMAX",
     "FPA.ZP",
     "MAGZERO",
     "MAGZPT",
@@ -73,6 +74,9 @@ pub const WANTED: &[&str] = &[
     "PV1_0",
     "PV2_0",
 ];
+
+/// TPV coefficients per axis (`PVi_0` … `PVi_39`).
+pub const TPV_TERMS: usize = 40;
 
 /// Most mask-bit names read (`MSKNAM00`…`MSKNAM63`): PS1 uses 18.
 pub const MAX_MASK_BITS: usize = 64;
@@ -190,6 +194,24 @@ pub(crate) fn read_header(f: &mut fitsio::FitsFile, hdu: &fitsio::hdu::FitsHdu) 
     };
     for key in WANTED {
         get(&mut h, key);
+    }
+    // The distortion families, only where the projection uses them (a missing keyword
+    // costs cfitsio a scan of the header).
+    let ctype = h.text("CTYPE1").unwrap_or("").to_ascii_uppercase();
+    if ctype.ends_with("TPV") || h.contains("PV1_1") || h.contains("PV2_1") {
+        for axis in 1..=2 {
+            for k in 0..TPV_TERMS {
+                get(&mut h, &format!("PV{axis}_{k}"));
+            }
+        }
+    }
+    for (family, order_key) in [("A", "A_ORDER"), ("B", "B_ORDER")] {
+        let order = h.real(order_key).unwrap_or(0.0).clamp(0.0, 9.0) as usize;
+        for p in 0..=order {
+            for q in 0..=order - p {
+                get(&mut h, &format!("{family}_{p}_{q}"));
+            }
+        }
     }
     for i in 0..MAX_MASK_BITS {
         let name = format!("MSKNAM{i:02}");

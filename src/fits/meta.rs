@@ -10,7 +10,7 @@ pub const FILTER_KEYS: &[&str] = &["FILTER", "FPA.FILTERID", "FPA.FILTER"];
 /// Gain keywords, e⁻/DN (PS1 `CELL.GAIN`, DECam amplifier A `GAINA`).
 pub const GAIN_KEYS: &[&str] = &["GAIN", "CELL.GAIN", "GAINA"];
 /// Saturation keywords, DN.
-pub const SATURATE_KEYS: &[&str] = &["SATURATE", "CELL.SATURATION", "SATURATA"];
+pub const SATURATE_KEYS: &[&str] = &["SATURATE", "CELL.SATURATION", "SATURATA", "DATAMAX"];
 /// Photometric zero-point keywords, mag.
 pub const ZP_KEYS: &[&str] = &["FPA.ZP", "MAGZERO", "MAGZPT", "ZPT"];
 

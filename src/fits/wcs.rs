@@ -11,10 +11,23 @@
 //! ```
 //!
 //! The linear part may be given as `CDi_j`, as `PCi_j` × `CDELTi`, as the old `PC00i00j` ×
-//! `CDELTi` (PS1 warps and stacks), or as `CDELTi` with `CROTA2` (AIPS). Distortion terms are
-//! *not applied*: TPV (`PVi_j`, DECam) and SIP (`A_`/`B_`) are reported in [`Wcs::ignored`].
-//! Over a cutout their effect on a *direction* is the local change of the linear terms (a few
-//! 10⁻³ rad at most for DECam's TPV), and on positions a fraction of a pixel near CRPIX.
+//! `CDELTi` (PS1 warps and stacks), or as `CDELTi` with `CROTA2` (AIPS).
+//!
+//! Distortions are applied, as [`Distortion`] says: **TPV** (`RA---TPV`, DECam, SCAMP; the
+//! FITS registry's draft by Calabretta et al.), a polynomial of degree ≤ 7 in the intermediate
+//! world coordinates (ξ, η) (degrees) and r = √(ξ² + η²), applied between the linear part and
+//! the projection,
+//!
+//! ```text
+//! ξ' = Σₖ PV1_k · tₖ(ξ, η),   η' = Σₖ PV2_k · tₖ(η, ξ)   (k = 0 … 39; PVi_1 defaults to 1)
+//! ```
+//!
+//! with the terms 1, ξ, η, r, ξ², ξη, η², ξ³, ξ²η, ξη², η³, r³, … (r^odd at k = 3, 11, 23,
+//! 39); and **SIP** (`RA---TAN-SIP`, Shupe et al. 2005), polynomials `A_p_q`, `B_p_q` in the
+//! pixel offsets (u, v) from CRPIX added before the linear part. Sky → pixel inverts either by
+//! Newton's method on the forward polynomial (to 10⁻⁹ px; SIP's `AP_`/`BP_` are not needed).
+//! Stamps cut far from CRPIX, as DECam's are (CRPIX1 ≈ 12 800 on a 77-px cutout), are
+//! misplaced by ~10 px without them.
 //!
 //! Coordinates returned are 0-based pixels (FITS pixel 1 ↦ 0).
 
@@ -83,8 +96,157 @@ pub struct Wcs {
     inv: [[f64; 2]; 2],
     /// Which header form gave `cd` (`CD`, `PC+CDELT`, `PC00i00j+CDELT`, `CDELT+CROTA2`).
     pub form: &'static str,
+    /// The distortion applied (identity for plain TAN).
+    pub distortion: Distortion,
     /// Distortion terms present in the header and not applied, if any.
     pub ignored: Option<String>,
+}
+
+/// A distortion of the linear WCS (see the module docs).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Distortion {
+    /// Plain TAN.
+    None,
+    /// TPV: `PV1_k` and `PV2_k`, k = 0 … 39, on (ξ, η) in degrees.
+    Tpv(Box<[[f64; TPV_TERMS]; 2]>),
+    /// SIP: the terms (p, q, A_p_q) and (p, q, B_p_q) on pixel offsets.
+    Sip(Vec<(i32, i32, f64)>, Vec<(i32, i32, f64)>),
+}
+
+pub use super::header::TPV_TERMS;
+
+impl Distortion {
+    /// The note written to `images.wcs_note`.
+    fn note(&self) -> Option<String> {
+        match self {
+            Distortion::None => None,
+            Distortion::Tpv(_) => Some("TPV distortion applied".into()),
+            Distortion::Sip(..) => Some("SIP distortion applied".into()),
+        }
+    }
+
+    /// Forward: TPV maps (ξ, η) deg → (ξ', η'); SIP maps (u, v) px → (u + f, v + g).
+    fn forward(&self, a: f64, b: f64) -> (f64, f64) {
+        match self {
+            Distortion::None => (a, b),
+            Distortion::Tpv(pv) => (tpv_poly(&pv[0], a, b), tpv_poly(&pv[1], b, a)),
+            Distortion::Sip(ca, cb) => (a + sip_poly(ca, a, b), b + sip_poly(cb, a, b)),
+        }
+    }
+
+    /// Inverse of [`Distortion::forward`] by Newton's method from the undistorted point,
+    /// with a central-difference Jacobian; `None` when it does not converge.
+    fn inverse(&self, a: f64, b: f64) -> Option<(f64, f64)> {
+        if matches!(self, Distortion::None) {
+            return Some((a, b));
+        }
+        let (tol, h) = match self {
+            Distortion::Tpv(_) => (1e-13, 1e-7),
+            _ => (1e-10, 1e-3),
+        };
+        let (mut x, mut y) = (a, b);
+        for _ in 0..50 {
+            let (fx, fy) = self.forward(x, y);
+            let (rx, ry) = (fx - a, fy - b);
+            if rx.abs().max(ry.abs()) < tol {
+                return Some((x, y));
+            }
+            let (p, m) = (self.forward(x + h, y), self.forward(x - h, y));
+            let (q, n) = (self.forward(x, y + h), self.forward(x, y - h));
+            let j = [
+                [(p.0 - m.0) / (2.0 * h), (q.0 - n.0) / (2.0 * h)],
+                [(p.1 - m.1) / (2.0 * h), (q.1 - n.1) / (2.0 * h)],
+            ];
+            let det = j[0][0] * j[1][1] - j[0][1] * j[1][0];
+            if !(det.abs() > 1e-12) {
+                return None;
+            }
+            x -= (j[1][1] * rx - j[0][1] * ry) / det;
+            y -= (-j[1][0] * rx + j[0][0] * ry) / det;
+            if !(x.is_finite() && y.is_finite()) {
+                return None;
+            }
+        }
+        None
+    }
+}
+
+/// Σₖ c_k tₖ(x, y) with TPV's term order (see the module docs).
+fn tpv_poly(c: &[f64; TPV_TERMS], x: f64, y: f64) -> f64 {
+    let r = x.hypot(y);
+    let mut sum = c[0];
+    let mut k = 1;
+    for n in 1..=7i32 {
+        // Degree n: xⁿ, xⁿ⁻¹y, …, yⁿ, then rⁿ for odd n.
+        for j in 0..=n {
+            sum += c[k] * x.powi(n - j) * y.powi(j);
+            k += 1;
+            if n == 1 && j == 1 {
+                // r follows the linear terms (k = 3).
+                sum += c[k] * r;
+                k += 1;
+            }
+        }
+        if n % 2 == 1 && n > 1 {
+            sum += c[k] * r.powi(n);
+            k += 1;
+        }
+    }
+    debug_assert_eq!(k, TPV_TERMS);
+    sum
+}
+
+fn sip_poly(c: &[(i32, i32, f64)], u: f64, v: f64) -> f64 {
+    c.iter().map(|&(p, q, a)| a * u.powi(p) * v.powi(q)).sum()
+}
+
+/// The TPV coefficients of a header (`PVi_1` defaults to 1, the others to 0).
+fn tpv_terms(h: &Header) -> Result<Box<[[f64; TPV_TERMS]; 2]>, WcsError> {
+    let mut pv = Box::new([[0.0; TPV_TERMS]; 2]);
+    pv[0][1] = 1.0;
+    pv[1][1] = 1.0;
+    for (axis, row) in pv.iter_mut().enumerate() {
+        for (k, c) in row.iter_mut().enumerate() {
+            let key = format!("PV{}_{k}", axis + 1);
+            if let Some(v) = opt_owned(h, &key)? {
+                *c = v;
+            }
+        }
+    }
+    Ok(pv)
+}
+
+/// The SIP terms `A_p_q` (or `B_p_q`) of a header, up to `A_ORDER`.
+fn sip_terms(h: &Header, name: &str) -> Result<Vec<(i32, i32, f64)>, WcsError> {
+    let order = opt_owned(h, &format!("{name}_ORDER"))?.unwrap_or(0.0);
+    if !(0.0..=9.0).contains(&order) {
+        return Err(WcsError::Invalid {
+            key: if name == "A" { "A_ORDER" } else { "B_ORDER" },
+            reason: format!("{order} is not a SIP order (0–9)"),
+        });
+    }
+    let order = order as i32;
+    let mut out = Vec::new();
+    for p in 0..=order {
+        for q in 0..=order - p {
+            if let Some(v) = opt_owned(h, &format!("{name}_{p}_{q}"))? {
+                out.push((p, q, v));
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// [`opt`] for a keyword built at run time (the error names the keyword family).
+fn opt_owned(h: &Header, key: &str) -> Result<Option<f64>, WcsError> {
+    h.real_checked(key).map_err(|e| WcsError::Invalid {
+        key: if key.starts_with("PV") {
+            "PVi_j"
+        } else {
+            "A_p_q/B_p_q"
+        },
+        reason: format!("{key}: {e}"),
+    })
 }
 
 fn need(h: &Header, key: &'static str) -> Result<f64, WcsError> {
@@ -109,8 +271,13 @@ impl Wcs {
     /// Builds the WCS from a header. Errors name the keyword; an image without `CTYPE1/2` has
     /// no celestial WCS ([`WcsError::Missing`]).
     pub fn from_header(h: &Header) -> Result<Wcs, WcsError> {
-        let c1 = h.text("CTYPE1").ok_or(WcsError::Missing("CTYPE1"))?;
-        let c2 = h.text("CTYPE2").ok_or(WcsError::Missing("CTYPE2"))?;
+        // A blank CTYPE is a linear (pixel) axis: no celestial WCS, as when it is absent.
+        let ctype = |k: &'static str| {
+            h.text(k)
+                .filter(|c| !c.trim().is_empty())
+                .ok_or(WcsError::Missing(k))
+        };
+        let (c1, c2) = (ctype("CTYPE1")?, ctype("CTYPE2")?);
         let (p1, p2) = (projection(c1, "RA")?, projection(c2, "DEC")?);
         if p1 != p2 {
             return Err(WcsError::Unsupported(format!(
@@ -160,16 +327,19 @@ impl Wcs {
             [cd[1][1] / det, -cd[0][1] / det],
             [-cd[1][0] / det, cd[0][0] / det],
         ];
+        let distortion = match p1 {
+            Projection::Tpv => Distortion::Tpv(tpv_terms(h)?),
+            Projection::TanSip => Distortion::Sip(sip_terms(h, "A")?, sip_terms(h, "B")?),
+            Projection::Tan => Distortion::None,
+        };
         let ignored = match p1 {
-            Projection::Tpv => Some("TPV distortion (PVi_j) not applied".to_string()),
-            Projection::TanSip => Some("SIP distortion (A_/B_) not applied".to_string()),
             Projection::Tan if h.contains("A_ORDER") || h.contains("B_ORDER") => {
-                Some("SIP distortion (A_/B_) not applied".to_string())
+                Some("SIP terms (A_/B_) with plain TAN not applied".to_string())
             }
             Projection::Tan if h.contains("PV1_1") || h.contains("PV2_1") => {
-                Some("PVi_j terms with TAN (SCAMP TPV convention) not applied".to_string())
+                Some("PVi_j terms with plain TAN (SCAMP's TPV convention) not applied".to_string())
             }
-            Projection::Tan => None,
+            _ => distortion.note(),
         };
         Ok(Wcs {
             crpix,
@@ -177,6 +347,7 @@ impl Wcs {
             cd,
             inv,
             form,
+            distortion,
             ignored,
         })
     }
@@ -201,18 +372,34 @@ impl Wcs {
         }
         let xi = cd * sda / den / D2R;
         let eta = (sd * cd0 - cd * sd0 * cda) / den / D2R;
+        let (xi, eta) = match &self.distortion {
+            Distortion::Tpv(_) => self.distortion.inverse(xi, eta)?,
+            _ => (xi, eta),
+        };
         let i = &self.inv;
-        let x = self.crpix[0] + i[0][0] * xi + i[0][1] * eta - 1.0;
-        let y = self.crpix[1] + i[1][0] * xi + i[1][1] * eta - 1.0;
+        let (u, v) = (i[0][0] * xi + i[0][1] * eta, i[1][0] * xi + i[1][1] * eta);
+        let (u, v) = match &self.distortion {
+            Distortion::Sip(..) => self.distortion.inverse(u, v)?,
+            _ => (u, v),
+        };
+        let (x, y) = (self.crpix[0] + u - 1.0, self.crpix[1] + v - 1.0);
         (x.is_finite() && y.is_finite()).then_some((x, y))
     }
 
     /// 0-based pixel (x, y) → sky (RA in [0, 360), Dec), degrees.
     pub fn pixel_to_world(&self, x: f64, y: f64) -> (f64, f64) {
         let (dx, dy) = (x + 1.0 - self.crpix[0], y + 1.0 - self.crpix[1]);
+        let (dx, dy) = match &self.distortion {
+            Distortion::Sip(..) => self.distortion.forward(dx, dy),
+            _ => (dx, dy),
+        };
         let c = &self.cd;
-        let xi = (c[0][0] * dx + c[0][1] * dy) * D2R;
-        let eta = (c[1][0] * dx + c[1][1] * dy) * D2R;
+        let (xi, eta) = (c[0][0] * dx + c[0][1] * dy, c[1][0] * dx + c[1][1] * dy);
+        let (xi, eta) = match &self.distortion {
+            Distortion::Tpv(_) => self.distortion.forward(xi, eta),
+            _ => (xi, eta),
+        };
+        let (xi, eta) = (xi * D2R, eta * D2R);
         let (a0, d0) = (self.crval[0] * D2R, self.crval[1] * D2R);
         let (sd0, cd0) = d0.sin_cos();
         let den = cd0 - eta * sd0;
@@ -423,6 +610,8 @@ mod tests {
                 .unwrap()
                 .contains("TPV")
         );
+        h.set("PV1_4", "'x'");
+        assert_eq!(Wcs::from_header(&h).unwrap_err().code(), "bad_wcs");
     }
 
     #[test]

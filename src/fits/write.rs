@@ -29,6 +29,9 @@ pub enum PixelType {
     Float32,
     /// BITPIX 32 (masks).
     Int32,
+    /// BITPIX 16 with BZERO = 32768: unsigned 16-bit counts, as raw CCD frames and many
+    /// archives (CFHT, older stacks) store them; values are rounded and clamped to 0–65535.
+    UInt16,
 }
 
 /// Writes `data` (rows = y) as the primary image of a new file `path`, with `keys` in the
@@ -52,6 +55,7 @@ pub fn write_image(
             data_type: match pixel {
                 PixelType::Float32 => ImageType::Float,
                 PixelType::Int32 => ImageType::Long,
+                PixelType::UInt16 => ImageType::UnsignedShort,
             },
             dimensions: &[ny, nx],
         };
@@ -76,6 +80,13 @@ pub fn write_image(
             }
             PixelType::Int32 => {
                 let v: Vec<i32> = flat.iter().map(|&x| x as i32).collect();
+                hdu.write_image(&mut f, &v)
+            }
+            PixelType::UInt16 => {
+                let v: Vec<u16> = flat
+                    .iter()
+                    .map(|&x| x.round().clamp(0.0, 65535.0) as u16)
+                    .collect();
                 hdu.write_image(&mut f, &v)
             }
         }

@@ -7,7 +7,8 @@
 //! 1.4826 × MAD) until the kept set stops changing (at most 8 passes). The cell's level is
 //! SExtractor's mode estimate `2.5·median − 1.5·mean` when the clipped distribution is nearly
 //! symmetric (|mean − median| < 0.3σ) and the median otherwise (crowded cells). Cells with
-//! fewer than half their pixels usable take the median of the usable cells' values.
+//! fewer than half their pixels usable take the median of their usable neighbours, ring after
+//! ring (SExtractor's rule), so an off-chip corner takes the sky beside it.
 //!
 //! Units are those of the image (DN); σ is per pixel.
 
@@ -119,6 +120,36 @@ fn median_filter(m: &Array2<f64>, k: usize) -> Array2<f64> {
     out
 }
 
+/// Replaces each non-finite cell by the median of the finite cells among its 8 neighbours,
+/// ring after ring (cells filled in one pass serve the next), as SExtractor replaces cells
+/// dominated by bad pixels from their neighbours: an off-chip corner takes the sky next to
+/// it, not the image's median. Needs at least one finite cell.
+fn fill_from_neighbours(m: &mut Array2<f64>) {
+    let (ny, nx) = m.dim();
+    let mut buf = Vec::with_capacity(8);
+    while m.iter().any(|v| !v.is_finite()) {
+        let prev = m.clone();
+        for i in 0..ny {
+            for j in 0..nx {
+                if prev[[i, j]].is_finite() {
+                    continue;
+                }
+                buf.clear();
+                for a in i.saturating_sub(1)..=(i + 1).min(ny - 1) {
+                    for b in j.saturating_sub(1)..=(j + 1).min(nx - 1) {
+                        if prev[[a, b]].is_finite() {
+                            buf.push(prev[[a, b]]);
+                        }
+                    }
+                }
+                if !buf.is_empty() {
+                    m[[i, j]] = median_mut(&mut buf);
+                }
+            }
+        }
+    }
+}
+
 /// Estimates the background of `image`, ignoring pixels where `bad` is true or the value is
 /// not finite (see the module docs).
 ///
@@ -175,14 +206,11 @@ pub fn estimate_background(
     }
     let finite =
         |m: &Array2<f64>| -> Vec<f64> { m.iter().copied().filter(|v| v.is_finite()).collect() };
-    let mut lv = finite(&level);
-    if lv.is_empty() {
+    if !level.iter().any(|v| v.is_finite()) || !rms.iter().any(|v| v.is_finite()) {
         return Err(KernelError::NonFinitePixels { count: ny * nx });
     }
-    let fill_level = median_mut(&mut lv);
-    let fill_rms = median_mut(&mut finite(&rms));
-    level.mapv_inplace(|v| if v.is_finite() { v } else { fill_level });
-    rms.mapv_inplace(|v| if v.is_finite() { v } else { fill_rms });
+    fill_from_neighbours(&mut level);
+    fill_from_neighbours(&mut rms);
     let level = median_filter(&level, filter);
     let rms = median_filter(&rms, filter);
     let global_level = median_mut(&mut finite(&level));
@@ -324,5 +352,26 @@ mod tests {
         let all_nan = Array2::from_elem((8, 8), f64::NAN);
         let none = Array2::from_elem((8, 8), false);
         assert!(estimate_background(all_nan.view(), none.view(), 8, 1, 3.0).is_err());
+    }
+
+    #[test]
+    fn cells_off_the_chip_take_the_sky_beside_them() {
+        // A gradient of 2 DN/px along x; the left third is no-data (bad). Its cells must take
+        // the level of the nearest good cells, not the image's median.
+        let img = Array2::from_shape_fn((128, 192), |(_, x)| 1000.0 + 2.0 * x as f64);
+        let bad = Array2::from_shape_fn(img.dim(), |(_, x)| x < 64);
+        let bg = estimate_background(img.view(), bad.view(), 32, 1, 3.0).unwrap();
+        let first_good = 1000.0 + 2.0 * (64.0 + 15.5);
+        assert!(
+            (bg.mesh_level[[2, 0]] - first_good).abs() < 1e-6,
+            "{}",
+            bg.mesh_level
+        );
+        assert!(
+            (bg.mesh_level[[2, 1]] - first_good).abs() < 1e-6,
+            "{}",
+            bg.mesh_level
+        );
+        assert!(bg.global_level > first_good);
     }
 }

@@ -77,6 +77,83 @@ pub fn isolated(peaks: &[Peak], radius: f64, fraction: f64) -> Vec<bool> {
     out
 }
 
+/// Where a faint source near a predicted place is found, and how significant it is.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MatchedDetection {
+    /// PSF-matched signal-to-noise ratio at the best pixel.
+    pub snr: f64,
+    /// Column of the best pixel, px.
+    pub x: usize,
+    /// Row of the best pixel, px.
+    pub y: usize,
+}
+
+/// The PSF-matched signal-to-noise ratio of a point source, maximised over the pixels within
+/// `search_px` of (`x`, `y`): at each centre c, with w the circular Gaussian of the seeing
+/// `fwhm` over a box of ±1.5 FWHM,
+///
+/// S/N(c) = Σ w·d / (σ·√Σ w²)   (good pixels of the box only),
+///
+/// the optimal linear detection statistic for a Gaussian PSF on white noise of σ = `rms`
+/// (SExtractor's filtered detection; for a point source of flux F it is F·√Σψ²/σ, ≈ √(π)σ_psf
+/// times the peak pixel's S/N). The maximum over the search area is biased upwards by the
+/// look-elsewhere effect (≈ 3 for pure noise over one FWHM's radius), so thresholds near 3
+/// mean nothing. Photon noise of the source is left out (faint sources are the ones whose
+/// detection is in question). `None` when no centre has a good pixel, or for a
+/// non-positive `fwhm` or `rms`. `sub` is background-subtracted; pixels are 0-based, x =
+/// column.
+pub fn matched_snr(
+    sub: ArrayView2<f64>,
+    bad: ArrayView2<bool>,
+    (x, y): (f64, f64),
+    fwhm: f64,
+    rms: f64,
+    search_px: f64,
+) -> Option<MatchedDetection> {
+    if !(fwhm > 0.0 && rms > 0.0 && x.is_finite() && y.is_finite()) || bad.dim() != sub.dim() {
+        return None;
+    }
+    let (ny, nx) = sub.dim();
+    let s2 = (fwhm / (8.0 * std::f64::consts::LN_2).sqrt()).powi(2);
+    let h = (1.5 * fwhm).ceil() as isize;
+    let r = search_px.max(0.0).ceil() as isize;
+    let (x0, y0) = (x.round() as isize, y.round() as isize);
+    let mut best: Option<MatchedDetection> = None;
+    for cy in y0 - r..=y0 + r {
+        for cx in x0 - r..=x0 + r {
+            let inside = cx >= 0 && cy >= 0 && (cx as usize) < nx && (cy as usize) < ny;
+            if !inside || ((cx as f64 - x).hypot(cy as f64 - y) > search_px) {
+                continue;
+            }
+            let (mut sw, mut sww) = (0.0, 0.0);
+            for i in (cy - h).max(0)..=(cy + h).min(ny as isize - 1) {
+                for j in (cx - h).max(0)..=(cx + h).min(nx as isize - 1) {
+                    let (iu, ju) = (i as usize, j as usize);
+                    let d = sub[[iu, ju]];
+                    if bad[[iu, ju]] || !d.is_finite() {
+                        continue;
+                    }
+                    let r2 = ((j - cx).pow(2) + (i - cy).pow(2)) as f64;
+                    let w = (-0.5 * r2 / s2).exp();
+                    sw += w * d;
+                    sww += w * w;
+                }
+            }
+            if sww > 0.0 {
+                let snr = sw / (rms * sww.sqrt());
+                if best.is_none_or(|b| snr > b.snr) {
+                    best = Some(MatchedDetection {
+                        snr,
+                        x: cx as usize,
+                        y: cy as usize,
+                    });
+                }
+            }
+        }
+    }
+    best
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -114,5 +191,27 @@ mod tests {
         let iso = isolated(&peaks, 5.0, 0.6);
         // 0.5 < 0.6·100: the first is isolated; the faint one has a bright neighbour.
         assert_eq!(iso, vec![true, false, true, false]);
+    }
+
+    #[test]
+    fn matched_snr_of_a_gaussian_is_its_closed_form_and_finds_it() {
+        // F·√Σψ²/σ with Σψ² = 1/(4πσ_psf²) for a well-sampled Gaussian.
+        let (fwhm, flux, rms) = (4.7, 400.0, 5.0);
+        let s2 = (fwhm / (8.0f64 * std::f64::consts::LN_2).sqrt()).powi(2);
+        let (cx, cy) = (31.0, 28.0);
+        let img = ndarray::Array2::from_shape_fn((60, 64), |(i, j)| {
+            let r2 = (j as f64 - cx).powi(2) + (i as f64 - cy).powi(2);
+            flux / (2.0 * std::f64::consts::PI * s2) * (-0.5 * r2 / s2).exp()
+        });
+        let bad = ndarray::Array2::from_elem(img.dim(), false);
+        let d = matched_snr(img.view(), bad.view(), (29.6, 29.2), fwhm, rms, fwhm).unwrap();
+        let want = flux / (4.0 * std::f64::consts::PI * s2).sqrt() / rms;
+        assert_eq!((d.x, d.y), (31, 28));
+        assert!((d.snr / want - 1.0).abs() < 0.01, "{} vs {want}", d.snr);
+        // Its peak pixel is √(π)·σ_psf times less significant.
+        let peak = flux / (2.0 * std::f64::consts::PI * s2) / rms;
+        assert!((d.snr / peak - (std::f64::consts::PI * s2).sqrt()).abs() < 0.05);
+        let all_bad = ndarray::Array2::from_elem(img.dim(), true);
+        assert!(matched_snr(img.view(), all_bad.view(), (30.0, 30.0), fwhm, rms, 3.0).is_none());
     }
 }

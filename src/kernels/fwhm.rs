@@ -46,6 +46,33 @@ pub fn star_fwhm(image: ArrayView2<f64>, row: usize, col: usize) -> Option<f64> 
     Some(0.5 * (half_max_width(&r, col)? + half_max_width(&c, row)?))
 }
 
+/// The stellar locus of a set of widths: the width w with the most others within ±`tol`
+/// (relative) of it — ties to the narrower, since blends and galaxies are only ever wider —
+/// and then the median of those within ±`tol` of w. Among point sources the widths cluster
+/// at the seeing; a median would be pulled by a galaxy nucleus or a blend when the stars are
+/// few (two stars and a galaxy give the galaxy's width as the median of three). `None` for no
+/// finite width. O(n²), for the tens of stars an image has.
+pub fn locus_width(widths: &[f64], tol: f64) -> Option<f64> {
+    let w: Vec<f64> = widths
+        .iter()
+        .copied()
+        .filter(|v| v.is_finite() && *v > 0.0)
+        .collect();
+    let near = |c: f64| w.iter().filter(|&&v| (v / c - 1.0).abs() <= tol).count();
+    let centre = w
+        .iter()
+        .copied()
+        .map(|c| (near(c), c))
+        .max_by(|a, b| a.0.cmp(&b.0).then(b.1.total_cmp(&a.1)))?
+        .1;
+    let mut members: Vec<f64> = w
+        .iter()
+        .copied()
+        .filter(|&v| (v / centre - 1.0).abs() <= tol)
+        .collect();
+    Some(crate::kernels::stats::median_finite(&mut members))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -90,5 +117,14 @@ mod tests {
         let f = star_fwhm(img.view(), 20, 20).unwrap();
         // Coarse sampling (σ = 2 px) with linear interpolation: within 3 %.
         assert!((f / sigma_to_fwhm(sigma) - 1.0).abs() < 0.03, "{f}");
+    }
+
+    #[test]
+    fn the_locus_ignores_a_galaxy_among_few_stars() {
+        assert_eq!(locus_width(&[2.41, 3.9], 0.15), Some(2.41));
+        let w = [4.0, 4.1, 3.9, 4.05, 6.5, 7.0, 1.1];
+        assert!((locus_width(&w, 0.15).unwrap() - 4.025).abs() < 1e-9);
+        assert_eq!(locus_width(&[f64::NAN], 0.15), None);
+        assert_eq!(locus_width(&[], 0.15), None);
     }
 }

@@ -9,6 +9,7 @@ pub mod background;
 pub mod baseline;
 pub mod binary_fit;
 pub mod crosstrack;
+pub mod defects;
 pub mod detect;
 pub mod epsf;
 pub mod fwhm;

@@ -98,6 +98,8 @@ pub struct ImageRow {
     pub trail_angle_rad: Option<f64>,
     /// Seeing FWHM, px (median half-maximum width of the field stars).
     pub fwhm_px: Option<f64>,
+    /// What the seeing rests on: `stars`, `peaks` or `nominal`.
+    pub fwhm_source: Option<String>,
     /// FWHM keyword of the header, px.
     pub header_fwhm_px: Option<f64>,
     /// Target peak above the background, DN.
@@ -108,6 +110,12 @@ pub struct ImageRow {
     pub sky_dn: Option<f64>,
     /// Background noise, DN/px.
     pub sky_rms_dn: Option<f64>,
+    /// The sky around the target after the mesh background, DN/px.
+    pub local_sky_dn: Option<f64>,
+    /// PSF-matched S/N of the target near its ephemeris position.
+    pub target_snr: Option<f64>,
+    /// Distance of that detection's pixel from the ephemeris position, px.
+    pub target_offset_px: Option<f64>,
     /// Gain, e⁻/DN.
     pub gain: Option<f64>,
     /// Saturation, DN.
@@ -118,6 +126,12 @@ pub struct ImageRow {
     pub mask_kind: Option<String>,
     /// Bad pixels (mask, weight, NaN).
     pub n_bad_px: Option<i64>,
+    /// Of those, constant no-data fill found in the pixels.
+    pub n_fill_px: Option<i64>,
+    /// Of those, saturated pixels and their bleed found from the saturation level.
+    pub n_saturated_px: Option<i64>,
+    /// Of those, cosmic rays and hot pixels found after the background.
+    pub n_cosmic_px: Option<i64>,
     /// Detections above the detection threshold.
     pub n_detections: Option<i32>,
     /// Qualifying field stars measured.
@@ -425,6 +439,14 @@ pub fn images() -> TableDef<ImageRow> {
                 |r| r.fwhm_px
             ),
             col!(
+                "fwhm_source",
+                str,
+                true,
+                "",
+                "stars (qualifying field stars), peaks (none qualified: brightest detections) or nominal (survey seeing)",
+                |r| r.fwhm_source.as_deref()
+            ),
+            col!(
                 "header_fwhm_px",
                 f64,
                 true,
@@ -457,6 +479,30 @@ pub fn images() -> TableDef<ImageRow> {
                 "background noise per pixel",
                 |r| r.sky_rms_dn
             ),
+            col!(
+                "local_sky_dn",
+                f64,
+                true,
+                "DN",
+                "clipped sky in an annulus around the target after the mesh background (≈ 0)",
+                |r| r.local_sky_dn
+            ),
+            col!(
+                "target_snr",
+                f64,
+                true,
+                "",
+                "PSF-matched S/N of the target within one FWHM of its ephemeris position",
+                |r| r.target_snr
+            ),
+            col!(
+                "target_offset_px",
+                f64,
+                true,
+                "px",
+                "distance of that detection's pixel from the ephemeris position",
+                |r| r.target_offset_px
+            ),
             col!("gain", f64, true, "e-/DN", "gain (header)", |r| r.gain),
             col!("saturate_dn", f64, true, "DN", "saturation (header)", |r| r
                 .saturate_dn),
@@ -475,8 +521,32 @@ pub fn images() -> TableDef<ImageRow> {
                 i64,
                 true,
                 "",
-                "pixels masked, zero-weight or not finite",
+                "pixels masked, zero-weight, not finite, saturated or no-data fill",
                 |r| r.n_bad_px
+            ),
+            col!(
+                "n_fill_px",
+                i64,
+                true,
+                "",
+                "of n_bad_px: constant no-data fill found in the pixels",
+                |r| r.n_fill_px
+            ),
+            col!(
+                "n_saturated_px",
+                i64,
+                true,
+                "",
+                "of n_bad_px: saturated pixels and their bleed (not already masked)",
+                |r| r.n_saturated_px
+            ),
+            col!(
+                "n_cosmic_px",
+                i64,
+                true,
+                "",
+                "of n_bad_px: cosmic rays and hot pixels, sharper than any PSF (not already masked)",
+                |r| r.n_cosmic_px
             ),
             col!(
                 "n_detections",

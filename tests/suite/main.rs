@@ -17,6 +17,7 @@ mod moments;
 mod paper;
 mod pipeline;
 mod psf_galsim;
+mod real_archive;
 mod real_data;
 mod real_fits;
 mod recovery;

@@ -285,3 +285,71 @@ fn integer_blank_pixels_read_as_nan() {
     assert_eq!(e.code(), "bad_shape");
     assert!(e.to_string().contains("exceeds the limit"), "{e}");
 }
+
+/// TPV (DECam's CCD N2 and the stamps of 2013 RR163, cut ≈ 12 800 px from CRPIX) and SIP
+/// against astropy's WCS (wcslib), `tests/data/wcs_golden.json` made by
+/// `tests/data/make_wcs_golden.py`: every grid point within 1 mas, and sky → pixel inverts
+/// pixel → sky to 10⁻⁶ px. Without the distortion the stamps' points are ~10 px off.
+#[test]
+fn tpv_and_sip_distortions_match_astropy() {
+    let golden: serde_json::Value =
+        serde_json::from_str(include_str!("../data/wcs_golden.json")).unwrap();
+    let cases = golden["cases"].as_array().unwrap();
+    assert!(
+        cases.len() >= 2,
+        "the golden file holds at least N2 and the SIP header"
+    );
+    for case in cases {
+        let name = case["name"].as_str().unwrap();
+        let mut h = binast::fits::header::Header::new();
+        for (k, v) in case["header"].as_object().unwrap() {
+            let text = match v {
+                serde_json::Value::String(s) => format!("'{s}'"),
+                other => other.to_string(),
+            };
+            h.set(k, &text);
+        }
+        let wcs = Wcs::from_header(&h).unwrap();
+        if name == "decam_N2" {
+            // The header as read from the file (the distortion families included).
+            let img = read_image(&data(DECAM), &HduSelector::Auto, 1 << 20).unwrap();
+            assert_eq!(Wcs::from_header(&img.header).unwrap(), wcs);
+        }
+        let mut plain = wcs.clone();
+        plain.distortion = binast::fits::wcs::Distortion::None;
+        let mut worst_plain = 0.0f64;
+        for p in case["points"].as_array().unwrap() {
+            let v: Vec<f64> = p
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_f64().unwrap())
+                .collect();
+            let (ra, dec) = wcs.pixel_to_world(v[0], v[1]);
+            let sep = binast::core::angle::separation_arcsec(ra, dec, v[2], v[3]);
+            assert!(
+                sep < 1e-3,
+                "{name} at ({}, {}): {sep}″ from astropy",
+                v[0],
+                v[1]
+            );
+            let (x, y) = wcs.world_to_pixel(v[2], v[3]).unwrap();
+            assert!(
+                (x - v[0]).abs() < 1e-6 && (y - v[1]).abs() < 1e-6,
+                "{name}: ({x}, {y}) vs ({}, {})",
+                v[0],
+                v[1]
+            );
+            let (px, py) = plain.world_to_pixel(v[2], v[3]).unwrap();
+            worst_plain = worst_plain.max((px - v[0]).hypot(py - v[1]));
+        }
+        println!("{name}: without the distortion, up to {worst_plain:.2} px off");
+        if name.starts_with("rr163") {
+            assert!(
+                worst_plain > 5.0,
+                "{name}: the stamp needs its TPV ({worst_plain} px)"
+            );
+        }
+        assert!(wcs.ignored.as_deref().unwrap_or("").contains("applied"));
+    }
+}

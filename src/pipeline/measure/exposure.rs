@@ -9,6 +9,7 @@ use super::{Context, Rejection};
 use crate::fits::mask::{apply_mask, apply_variance, apply_weight, mask_kind};
 use crate::fits::wcs::WcsError;
 use crate::fits::{FitsError, FitsImage, HduSelector, ImageMeta, Wcs, read_image};
+use crate::kernels::defects::{constant_fill, cosmic_rays, saturated};
 use crate::pipeline::manifest::ManifestRow;
 use crate::table::Status;
 use crate::table::status::{Companion, CompanionProblem};
@@ -56,9 +57,39 @@ pub struct BadPixels {
     pub variance: Option<Array2<f64>>,
     /// Number of bad pixels.
     pub n_bad: usize,
+    /// Of those, pixels of a constant no-data fill (found in the pixels, not the mask).
+    pub n_fill: usize,
+    /// The fill values found.
+    pub fill_values: Vec<f64>,
+    /// Of those, saturated pixels and their bleed (found from the saturation level).
+    pub n_saturated: usize,
+    /// The saturation level used, DN, when one is known.
+    pub saturate_dn: Option<f64>,
+    /// Of those, cosmic rays and hot pixels found after the background (sharper than a PSF).
+    pub n_cosmic: usize,
 }
 
 impl BadPixels {
+    /// Stage *cosmic rays*: marks the detections sharper than any PSF, and the streaks they
+    /// seed, as bad (`kernels::defects::cosmic_rays`), on the background-subtracted image.
+    pub fn add_cosmic_rays(&mut self, sky: &super::Sky, cfg: &crate::core::Config) {
+        let (cr, _) = cosmic_rays(
+            sky.sub.view(),
+            self.map.view(),
+            sky.rms,
+            cfg.detection.min_star_fwhm_px,
+        );
+        let mut n = 0;
+        self.map.zip_mut_with(&cr, |b, &c| {
+            if c && !*b {
+                n += 1;
+                *b = true;
+            }
+        });
+        self.n_cosmic = n;
+        self.n_bad += n;
+    }
+
     /// Rejects an image without a single usable pixel.
     pub fn require_valid(&self, path: &Path) -> Result<(), Rejection> {
         if self.n_bad == self.map.len() {
@@ -184,7 +215,8 @@ fn companion(
     Ok(img)
 }
 
-/// Stage *bad pixels*: non-finite pixels, the mask, zero weight, non-positive variance.
+/// Stage *bad pixels*: non-finite pixels, the mask, zero weight, non-positive variance,
+/// saturation with its bleed and constant no-data fill (`kernels::defects`).
 pub fn bad_pixels(m: &ManifestRow, ctx: &Context, l: &Loaded) -> Result<BadPixels, Rejection> {
     let cfg = ctx.config;
     let shape = l.img.data.dim();
@@ -205,11 +237,45 @@ pub fn bad_pixels(m: &ManifestRow, ctx: &Context, l: &Loaded) -> Result<BadPixel
     if let Some(p) = &m.weight_path {
         apply_weight(&mut map, &companion(Companion::Weight, p, ctx, shape)?.data);
     }
+    let (n_saturated, saturate_dn) = add_saturation(&mut map, l, cfg);
+    let (fill, n_fill, fill_values) = constant_fill(l.img.data.view(), map.view(), &cfg.defects);
+    map.zip_mut_with(&fill, |b, &f| *b |= f);
     let n_bad = map.iter().filter(|&&b| b).count();
     Ok(BadPixels {
         map,
         mask_kind: label,
         variance,
         n_bad,
+        n_fill,
+        fill_values,
+        n_saturated,
+        saturate_dn,
+        n_cosmic: 0,
     })
+}
+
+/// Marks saturated pixels and their bleed (the header's level, else the survey's full well
+/// over its gain); returns how many were not bad already, and the level.
+fn add_saturation(
+    map: &mut Array2<bool>,
+    l: &Loaded,
+    cfg: &crate::core::Config,
+) -> (usize, Option<f64>) {
+    let s = &cfg.survey;
+    let level = l.meta.saturate_dn.or_else(|| {
+        s.full_well_e
+            .map(|w| w / l.meta.gain.unwrap_or(s.gain_e_per_dn))
+    });
+    let Some(level) = level.filter(|v| v.is_finite() && *v > 0.0) else {
+        return (0, None);
+    };
+    let (sat, _) = saturated(l.img.data.view(), level, &cfg.defects);
+    let mut n = 0;
+    map.zip_mut_with(&sat, |b, &s| {
+        if s && !*b {
+            n += 1;
+            *b = true;
+        }
+    });
+    (n, Some(level))
 }

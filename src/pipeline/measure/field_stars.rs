@@ -1,5 +1,5 @@
 //! Stage *field stars* (paper §3.2): bright, linear, isolated point sources near the target,
-//! their half-maximum widths (the image's seeing is their median) and their windowed moments
+//! their half-maximum widths (the image's seeing is their median, paper §3.2) and their windowed moments
 //! (the ellipticity filter of paper §6 and the cross-track star model of §5).
 
 use ndarray::{Array2, s};
@@ -9,7 +9,7 @@ use crate::core::Config;
 use crate::fits::Wcs;
 use crate::kernels::crosstrack::aperture_side;
 use crate::kernels::detect::{Peak, isolated, local_maxima};
-use crate::kernels::fwhm::star_fwhm;
+use crate::kernels::fwhm::{locus_width, star_fwhm};
 use crate::kernels::moments::{Moments, weighted_moments};
 use crate::kernels::stats::median_finite;
 use crate::table::Status;
@@ -35,8 +35,13 @@ pub struct FieldStar {
 pub struct FieldStars {
     /// Qualifying stars, nearest the target first (at most `detection.max_stars`).
     pub stars: Vec<FieldStar>,
-    /// Seeing FWHM, px: the median half-maximum width of `stars`.
+    /// Seeing FWHM, px: the stellar locus (`kernels::fwhm::locus_width`) of the half-maximum
+    /// widths of `stars`.
     pub fwhm: f64,
+    /// What the seeing rests on: `stars` (the qualifying stars), `peaks` (no star
+    /// qualified: the brightest detections, galaxies and blends among them) or `nominal`
+    /// (no detection had a width: the survey's seeing).
+    pub fwhm_source: &'static str,
     /// Peaks above the detection threshold.
     pub n_detections: usize,
     /// Every detection (the target's and its companion's peaks among them).
@@ -81,14 +86,14 @@ fn cutout_half(fwhm: f64, factor: f64) -> isize {
     (side as f64 * 0.5 * std::f64::consts::SQRT_2).ceil() as isize + 2
 }
 
-/// The median of the widths, or `fallback` when there are none.
-fn median_or(widths: impl Iterator<Item = f64>, fallback: f64) -> f64 {
-    let mut w: Vec<f64> = widths.collect();
-    if w.is_empty() {
-        fallback
-    } else {
-        median_finite(&mut w)
-    }
+/// Relative half-width of the stellar locus in half-maximum width.
+const LOCUS_TOLERANCE: f64 = 0.15;
+
+/// The stellar locus of the widths (`kernels::fwhm::locus_width`), or `fallback` when there
+/// are none.
+fn locus_or(widths: impl Iterator<Item = f64>, fallback: f64) -> f64 {
+    let w: Vec<f64> = widths.collect();
+    locus_width(&w, LOCUS_TOLERANCE).unwrap_or(fallback)
 }
 
 /// A candidate star before its moments: peak, own FWHM, distance to the target.
@@ -106,7 +111,7 @@ pub fn select(
     let det = &cfg.detection;
     let peaks = local_maxima(sky.sub.view(), bad.map.view(), det.detect_snr * sky.rms, 2);
     let nominal = cfg.survey.seeing_fwhm_arcsec / wcs.pixel_scale_arcsec();
-    let (cands, fwhm) = candidates(sky, bad, l, &peaks, place, nominal, cfg);
+    let (cands, fwhm, fwhm_source) = candidates(sky, bad, l, &peaks, place, nominal, cfg);
     let stars = cands
         .into_iter()
         .map(|(peak, fwhm_px, dist_target_px)| {
@@ -130,6 +135,7 @@ pub fn select(
     Ok(FieldStars {
         stars,
         fwhm,
+        fwhm_source,
         n_detections: peaks.len(),
         peaks,
     })
@@ -138,10 +144,12 @@ pub fn select(
 /// Bright, linear, isolated peaks with a measurable width, away from the target, of about
 /// the seeing's width and with a clean cutout, nearest the target first; and the seeing.
 ///
-/// The seeing is found in three steps so that neither the target nor blends set it: the
-/// median width of the brightest [`FIRST_SEEING_STARS`] (isolation and target exclusion are
-/// scaled by it), then of the isolated ones, then of those within `fwhm_outlier_factor` of
-/// it that are kept.
+/// Peaks narrower than `detection.min_star_fwhm_px` (cosmic rays, hot pixels) are never
+/// stars. The seeing is found in three steps so that neither the target nor blends set it: the
+/// stellar locus (`kernels::fwhm::locus_width`, the densest cluster of widths, so a galaxy
+/// nucleus among few stars cannot move it) of the brightest [`FIRST_SEEING_STARS`]
+/// (isolation and target exclusion are scaled by it), then of the isolated ones, then the
+/// paper's median width of those within `fwhm_outlier_factor` of it that are kept.
 fn candidates(
     sky: &Sky,
     bad: &BadPixels,
@@ -150,7 +158,7 @@ fn candidates(
     place: &Placement,
     nominal_fwhm: f64,
     cfg: &Config,
-) -> (Vec<Candidate>, f64) {
+) -> (Vec<Candidate>, f64, &'static str) {
     let det = &cfg.detection;
     let linear_limit = cfg
         .linearity_dn()
@@ -164,11 +172,14 @@ fn candidates(
                 && p.value + sky.background.level_at(p.x as f64, p.y as f64) < linear_limit
         })
         .filter_map(|(i, p)| star_fwhm(sky.sub.view(), p.y, p.x).map(|f| (i, f)))
+        // Cosmic rays and hot pixels are sharper than any PSF; a handful of them must not
+        // set the seeing.
+        .filter(|&(_, f)| f >= det.min_star_fwhm_px)
         .collect();
     let mut by_brightness: Vec<(f64, f64)> =
         bright.iter().map(|&(i, f)| (peaks[i].value, f)).collect();
     by_brightness.sort_by(|a, b| b.0.total_cmp(&a.0));
-    let fwhm0 = median_or(
+    let fwhm0 = locus_or(
         by_brightness.iter().take(FIRST_SEEING_STARS).map(|x| x.1),
         nominal_fwhm,
     );
@@ -187,7 +198,7 @@ fn candidates(
             (d >= excl).then_some((p, f, d))
         })
         .collect();
-    let fwhm = median_or(cands.iter().map(|c| c.1), fwhm0);
+    let fwhm = locus_or(cands.iter().map(|c| c.1), fwhm0);
     let k = det.fwhm_outlier_factor;
     let h = cutout_half(fwhm, cfg.crosstrack.aperture_fwhm_factor);
     cands.retain(|(p, f, _)| {
@@ -199,6 +210,17 @@ fn candidates(
             .then(a.0.x.cmp(&b.0.x))
     });
     cands.truncate(det.max_stars);
-    let fwhm = median_or(cands.iter().map(|c| c.1), fwhm);
-    (cands, fwhm)
+    let source = match (cands.is_empty(), by_brightness.is_empty()) {
+        (false, _) => "stars",
+        (true, false) => "peaks",
+        (true, true) => "nominal",
+    };
+    // The paper's seeing: the median width of the field stars kept.
+    let mut kept: Vec<f64> = cands.iter().map(|c| c.1).collect();
+    let fwhm = if kept.is_empty() {
+        fwhm
+    } else {
+        median_finite(&mut kept)
+    };
+    (cands, fwhm, source)
 }

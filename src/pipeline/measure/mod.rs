@@ -2,7 +2,7 @@
 //!
 //! ```text
 //! load ─► exposure ─► wcs ─► bad pixels ─► target placement ─► motion ─► background
-//!   ─► field stars ─► target aperture ─► viability ─► contamination
+//!   ─► cosmic rays ─► field stars ─► target aperture ─► viability ─► contamination
 //!   ─► technique (i) ─► technique (ii) ─► rows
 //! ```
 //!
@@ -139,7 +139,7 @@ fn run_stages(m: &ManifestRow, ctx: &Context, out: &mut ImageResult) -> Result<(
     rows::record_exposure(&mut out.image, &exp);
     let wcs = exposure::wcs(&loaded)?;
     rows::record_wcs(&mut out.image, &wcs);
-    let bad = exposure::bad_pixels(m, ctx, &loaded)?;
+    let mut bad = exposure::bad_pixels(m, ctx, &loaded)?;
     rows::record_bad_pixels(&mut out.image, &bad);
     bad.require_valid(&loaded.path)?;
 
@@ -150,6 +150,8 @@ fn run_stages(m: &ManifestRow, ctx: &Context, out: &mut ImageResult) -> Result<(
     let bg = sky::estimate(&loaded, &bad, &cfg.detection)?;
     rows::record_background(&mut out.image, &bg);
     let sky = Sky::subtract(&loaded, bg)?;
+    bad.add_cosmic_rays(&sky, cfg);
+    rows::record_bad_pixels(&mut out.image, &bad);
 
     let stars = field_stars::select(&sky, &bad, &loaded, &wcs, &place, cfg)?;
     rows::record_field_stars(&mut out.image, &stars, &cfg.star_filter);

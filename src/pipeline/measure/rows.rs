@@ -75,6 +75,9 @@ pub fn record_wcs(row: &mut ImageRow, wcs: &Wcs) {
 pub fn record_bad_pixels(row: &mut ImageRow, b: &BadPixels) {
     row.mask_kind = Some(b.mask_kind.clone());
     row.n_bad_px = Some(b.n_bad as i64);
+    row.n_fill_px = Some(b.n_fill as i64);
+    row.n_saturated_px = Some(b.n_saturated as i64);
+    row.n_cosmic_px = Some(b.n_cosmic as i64);
 }
 
 /// Stage *target placement*.
@@ -99,6 +102,7 @@ pub fn record_background(row: &mut ImageRow, bg: &Background) {
 pub fn record_field_stars(row: &mut ImageRow, s: &FieldStars, sf: &StarFilterConfig) {
     row.n_detections = Some(s.n_detections as i32);
     row.fwhm_px = Some(s.fwhm);
+    row.fwhm_source = Some(s.fwhm_source.to_string());
     row.n_stars = Some(s.len() as i32);
     let mut es = s.ellipticities();
     let strict = es.iter().filter(|&&e| e < sf.ellipticity_strict).count();
@@ -115,6 +119,15 @@ pub fn record_field_stars(row: &mut ImageRow, s: &FieldStars, sf: &StarFilterCon
 pub fn record_aperture(row: &mut ImageRow, a: &Aperture) {
     row.aperture_max_dn = a.raw_max.is_finite().then_some(a.raw_max);
     row.peak_dn = a.peak.is_finite().then_some(a.peak);
+    row.local_sky_dn = a.local_sky.map(|(level, _)| level);
+    row.target_snr = a.matched.map(|m| m.snr);
+    row.target_offset_px = a.matched.map(|m| {
+        let (x, y) = (
+            row.target_x.unwrap_or(f64::NAN),
+            row.target_y.unwrap_or(f64::NAN),
+        );
+        (m.x as f64 - x).hypot(m.y as f64 - y)
+    });
 }
 
 /// Stage *contamination*.

@@ -8,8 +8,10 @@ use ndarray::s;
 use super::{BadPixels, Loaded, Rejection, Sky};
 use crate::core::Config;
 use crate::core::angle::wrap_half_pi;
+use crate::core::config::TargetDetection;
 use crate::fits::Wcs;
 use crate::kernels::crosstrack::aperture_side;
+use crate::kernels::detect::{MatchedDetection, matched_snr};
 use crate::pipeline::manifest::ManifestRow;
 use crate::pipeline::static_sources::Source;
 use crate::table::Status;
@@ -43,6 +45,53 @@ pub struct Aperture {
     pub raw_max: f64,
     /// Highest background-subtracted pixel within ½ FWHM of the centre, DN.
     pub peak: f64,
+    /// The sky around the target after the mesh background: clipped level (DN), and the
+    /// good pixels of the annulus it rests on; `None` with too few of them.
+    pub local_sky: Option<(f64, usize)>,
+    /// That annulus's inner and outer radius, px.
+    pub annulus_px: (f64, f64),
+    /// The PSF-matched detection within one FWHM of the prediction.
+    pub matched: Option<MatchedDetection>,
+}
+
+/// Inner and outer radius of the annulus whose sky checks the mesh background, px: from one
+/// FWHM outside the aperture's corner, three FWHM wide.
+fn sky_annulus(side: usize, fwhm: f64) -> (f64, f64) {
+    let r1 = 0.5 * side as f64 * std::f64::consts::SQRT_2 + fwhm;
+    (r1, r1 + 3.0 * fwhm)
+}
+
+/// The clipped level of the good pixels of `sky.sub` between `r.0` and `r.1` from (x, y).
+fn local_sky(
+    sky: &Sky,
+    bad: &BadPixels,
+    (x, y): (f64, f64),
+    r: (f64, f64),
+    clip: f64,
+) -> Option<(f64, usize)> {
+    let (ny, nx) = sky.sub.dim();
+    let (i0, i1) = (
+        (y - r.1).floor().max(0.0) as usize,
+        ((y + r.1).ceil() as usize).min(ny - 1),
+    );
+    let (j0, j1) = (
+        (x - r.1).floor().max(0.0) as usize,
+        ((x + r.1).ceil() as usize).min(nx - 1),
+    );
+    let mut v = Vec::new();
+    for i in i0..=i1 {
+        for j in j0..=j1 {
+            let d = (j as f64 - x).hypot(i as f64 - y);
+            let p = sky.sub[[i, j]];
+            if d >= r.0 && d <= r.1 && !bad.map[[i, j]] && p.is_finite() {
+                v.push(p);
+            }
+        }
+    }
+    let n = v.len();
+    crate::kernels::background::clipped_stats(&mut v, clip)
+        .filter(|_| n >= 20)
+        .map(|(level, _)| (level, n))
 }
 
 /// Stage *target placement*: the target's RA/Dec through the WCS; off the image is a rejection.
@@ -127,11 +176,28 @@ pub fn aperture(
         .copied()
         .filter(|v| v.is_finite())
         .fold(f64::NEG_INFINITY, f64::max);
+    let annulus = sky_annulus(side, fwhm);
     Ok(Aperture {
         side,
         n_masked,
         raw_max,
         peak,
+        local_sky: local_sky(
+            sky,
+            bad,
+            (place.x, place.y),
+            annulus,
+            cfg.detection.clip_sigma,
+        ),
+        annulus_px: annulus,
+        matched: matched_snr(
+            sky.sub.view(),
+            bad.map.view(),
+            (place.x, place.y),
+            fwhm,
+            sky.rms,
+            fwhm,
+        ),
     })
 }
 
@@ -163,12 +229,32 @@ pub fn check_viability(
         ));
     }
     let (snr, rms) = (cfg.detection.target_min_snr, sky.rms);
-    if !(a.peak >= snr * rms) {
+    let tol = cfg.detection.max_local_sky_sigma;
+    if let Some((level, n)) = a.local_sky.filter(|(level, _)| !(level.abs() <= tol * rms)) {
+        let (r1, r2) = a.annulus_px;
+        return Err(Rejection::new(
+            Status::BackgroundFailed,
+            format!(
+                "the sky around the target ({n} good pixels {r1:.0}–{r2:.0} px away) is {level:+.1} DN ({:+.1}σ) from the mesh background, beyond {tol}σ of the noise {rms:.2} DN (no-data taken as sky, extended light around the target, or a gradient the {} px mesh cannot follow); target peak {:.1} DN",
+                level / rms,
+                cfg.detection.back_size_px,
+                a.peak
+            ),
+        ));
+    }
+    let matched = a.matched.map_or(f64::NAN, |m| m.snr);
+    let detected = match cfg.detection.target_detection {
+        TargetDetection::Matched => matched >= snr,
+        TargetDetection::Peak => a.peak >= snr * rms,
+    };
+    if !detected {
         return Err(Rejection::new(
             Status::TargetNotDetected,
             format!(
-                "target peak {:.1} DN is below {snr} × the background noise {rms:.2} DN",
-                a.peak
+                "target S/N {matched:.1} (PSF-matched, within one FWHM of the ephemeris) and peak {:.1} DN ({:.1} × the background noise {rms:.2} DN); {snr} needed by the {} rule",
+                a.peak,
+                a.peak / rms,
+                cfg.detection.target_detection.name()
             ),
         ));
     }

@@ -1,0 +1,416 @@
+//! Pixels no measurement may use although no mask says so: constant no-data fill and
+//! saturation with its bleed.
+//!
+//! Real archives fill the parts of a stamp that fall off the detector with one constant
+//! (raw 0 under `BZERO = 32768`, 0 in a sky-subtracted coadd, an integer extreme) and leave
+//! saturated stars and their bleed trails unmasked when the mask is not given. Both look like
+//! data to a background mesh and a detector: a fill read as sky puts the background thousands
+//! of DN off, a saturated plateau reads as a star with a flat top.
+//!
+//! Units are those of the image (DN); pixels are (row, column), 0-based.
+
+use std::collections::HashMap;
+
+use ndarray::{Array2, ArrayView2};
+
+use super::fwhm::half_max_width;
+
+pub use crate::core::config::DefectParams;
+
+/// Pixels at or above the saturation `level` (DN, raw image values), the pixels connected to
+/// them (8-neighbours) that stay at or above `bleed_fraction × level`, all grown by
+/// `saturation_grow_px`. Non-finite pixels are never saturated (they are bad already).
+/// Returns the map and the number of pixels in it.
+pub fn saturated(image: ArrayView2<f64>, level: f64, p: &DefectParams) -> (Array2<bool>, usize) {
+    let (ny, nx) = image.dim();
+    let mut map = Array2::from_elem((ny, nx), false);
+    if !(level.is_finite() && level > 0.0) {
+        return (map, 0);
+    }
+    let low = p.bleed_fraction.clamp(0.0, 1.0) * level;
+    let mut stack: Vec<(usize, usize)> = image
+        .indexed_iter()
+        .filter(|(_, v)| **v >= level)
+        .map(|(ij, _)| ij)
+        .collect();
+    for &(i, j) in &stack {
+        map[[i, j]] = true;
+    }
+    // Flood fill from the saturated pixels over pixels still above `low`.
+    while let Some((i, j)) = stack.pop() {
+        for (a, b) in neighbours8(i, j, ny, nx) {
+            if !map[[a, b]] && image[[a, b]] >= low {
+                map[[a, b]] = true;
+                stack.push((a, b));
+            }
+        }
+    }
+    let map = grow(&map, p.saturation_grow_px);
+    let n = map.iter().filter(|&&b| b).count();
+    (map, n)
+}
+
+/// Constant no-data fill: a value `v` held by at least `fill_min_pixels` pixels in runs of
+/// ≥ `fill_run_px` identical values along rows, where the other values within ±3σ of `v`
+/// (σ: 1.4826 × MAD of the good pixels) hold fewer than a tenth as many run pixels, and
+/// outside its runs `v` holds under 0.5 % of the good pixels — noise never repeats a value
+/// that often, while a quantised sky of σ ≲ 1 DN repeats its level everywhere, and is so
+/// told apart. The fill's pixels are its runs and every pixel
+/// of the same value 4-connected to them (the region's ragged edge). Pixels already `bad`
+/// are ignored. Returns the map, the number of pixels in it and the fill values found.
+pub fn constant_fill(
+    image: ArrayView2<f64>,
+    bad: ArrayView2<bool>,
+    p: &DefectParams,
+) -> (Array2<bool>, usize, Vec<f64>) {
+    let (ny, nx) = image.dim();
+    let mut map = Array2::from_elem((ny, nx), false);
+    let run_px = p.fill_run_px.max(2);
+    let good = |i: usize, j: usize| !bad[[i, j]] && image[[i, j]].is_finite();
+    // Run pixels per value (by bit pattern; −0 and +0 are folded together).
+    let key = |v: f64| if v == 0.0 { 0u64 } else { v.to_bits() };
+    let mut runs: HashMap<u64, usize> = HashMap::new();
+    for_each_run(image, &good, run_px, |v, _, _, len| {
+        *runs.entry(key(v)).or_default() += len;
+    });
+    let sigma = robust_sigma(image, &good);
+    let n_good = (0..ny * nx).filter(|&k| good(k / nx, k % nx)).count();
+    let fills: Vec<f64> = runs
+        .iter()
+        .filter(|&(_, &n)| n >= p.fill_min_pixels)
+        .map(|(&k, &n)| (f64::from_bits(k), n))
+        .filter(|&(v, n)| {
+            let near: usize = runs
+                .iter()
+                .filter(|&(&k2, _)| k2 != key(v))
+                .filter(|&(&k2, _)| (f64::from_bits(k2) - v).abs() <= 3.0 * sigma)
+                .map(|(_, &m)| m)
+                .sum();
+            // Outside its runs a fill value is rare; a quantised sky's level is everywhere.
+            let elsewhere = image
+                .indexed_iter()
+                .filter(|&((i, j), &x)| key(x) == key(v) && good(i, j))
+                .count()
+                - n;
+            10 * near < n && 200 * elsewhere < n_good.saturating_sub(n).max(1)
+        })
+        .map(|(v, _)| v)
+        .collect();
+    if fills.is_empty() {
+        return (map, 0, fills);
+    }
+    let is_fill = |v: f64| fills.iter().any(|&f| key(f) == key(v));
+    let mut stack = Vec::new();
+    for_each_run(image, &good, run_px, |v, i, j0, len| {
+        if is_fill(v) {
+            for j in j0..j0 + len {
+                map[[i, j]] = true;
+                stack.push((i, j));
+            }
+        }
+    });
+    while let Some((i, j)) = stack.pop() {
+        let v = image[[i, j]];
+        for (a, b) in neighbours4(i, j, ny, nx) {
+            if !map[[a, b]] && good(a, b) && key(image[[a, b]]) == key(v) {
+                map[[a, b]] = true;
+                stack.push((a, b));
+            }
+        }
+    }
+    let n = map.iter().filter(|&&b| b).count();
+    if n == n_good {
+        // One value everywhere is a flat image, which the background stage names as such.
+        return (Array2::from_elem((ny, nx), false), 0, Vec::new());
+    }
+    let mut fills = fills;
+    fills.sort_by(f64::total_cmp);
+    (map, n, fills)
+}
+
+/// Cosmic rays and hot pixels: local maxima above `5·rms` whose half-maximum width along the
+/// row or the column through them (the paper's FWHM measure, `kernels::fwhm`; the narrower of
+/// the two, so a streak along a row counts) is below `min_fwhm` — sharper than any PSF — grown over the 8-connected pixels within 10 px whose excess over the median of their
+/// 5 × 5 neighbourhood exceeds both 5·rms and a fifth of the seed's excess (so a streak is
+/// followed along its length and a star's wing under it is not taken). A detection-level
+/// version of L.A.Cosmic's idea (van Dokkum 2001): a cosmic ray is sharper than the PSF.
+/// `sub` is background-subtracted; `bad` pixels are never seeds nor grown into. Returns the
+/// map and its number of pixels.
+pub fn cosmic_rays(
+    sub: ArrayView2<f64>,
+    bad: ArrayView2<bool>,
+    rms: f64,
+    min_fwhm: f64,
+) -> (Array2<bool>, usize) {
+    let (ny, nx) = sub.dim();
+    let mut map = Array2::from_elem((ny, nx), false);
+    if !(rms > 0.0) || bad.dim() != sub.dim() {
+        return (map, 0);
+    }
+    let good = |i: usize, j: usize| !bad[[i, j]] && sub[[i, j]].is_finite();
+    let excess = |i: usize, j: usize| {
+        let mut v: Vec<f64> = (i.saturating_sub(2)..=(i + 2).min(ny - 1))
+            .flat_map(|a| (j.saturating_sub(2)..=(j + 2).min(nx - 1)).map(move |b| (a, b)))
+            .filter(|&(a, b)| good(a, b))
+            .map(|(a, b)| sub[[a, b]])
+            .collect();
+        if v.is_empty() {
+            return 0.0;
+        }
+        let mid = v.len() / 2;
+        sub[[i, j]] - *v.select_nth_unstable_by(mid, f64::total_cmp).1
+    };
+    let seeds: Vec<(usize, usize)> = super::detect::local_maxima(sub, bad, 5.0 * rms, 1)
+        .into_iter()
+        .filter(|p| narrowest_width(sub, p.y, p.x).is_some_and(|w| w < min_fwhm))
+        .map(|p| (p.y, p.x))
+        .collect();
+    for (si, sj) in seeds {
+        let floor = (5.0 * rms).max(0.2 * excess(si, sj));
+        map[[si, sj]] = true;
+        let mut stack = vec![(si, sj)];
+        while let Some((i, j)) = stack.pop() {
+            for (a, b) in neighbours8(i, j, ny, nx) {
+                let near = a.abs_diff(si).max(b.abs_diff(sj)) <= 10;
+                if near && !map[[a, b]] && good(a, b) && excess(a, b) > floor {
+                    map[[a, b]] = true;
+                    stack.push((a, b));
+                }
+            }
+        }
+    }
+    let n = map.iter().filter(|&&b| b).count();
+    (map, n)
+}
+
+/// The narrower of the half-maximum widths along the row and the column through (row, col).
+fn narrowest_width(sub: ArrayView2<f64>, row: usize, col: usize) -> Option<f64> {
+    // ±16 px is wider than any half maximum a cosmic ray could have.
+    let (ny, nx) = sub.dim();
+    let (c0, r0) = (col.saturating_sub(16), row.saturating_sub(16));
+    let r: Vec<f64> = sub.slice(ndarray::s![row, c0..(col + 17).min(nx)]).to_vec();
+    let c: Vec<f64> = sub.slice(ndarray::s![r0..(row + 17).min(ny), col]).to_vec();
+    let (a, b) = (half_max_width(&r, col - c0), half_max_width(&c, row - r0));
+    match (a, b) {
+        (Some(a), Some(b)) => Some(a.min(b)),
+        (a, b) => a.or(b),
+    }
+}
+
+/// Calls `f(value, row, first column, length)` for every run of ≥ `min_len` identical good
+/// values along a row.
+fn for_each_run(
+    image: ArrayView2<f64>,
+    good: &impl Fn(usize, usize) -> bool,
+    min_len: usize,
+    mut f: impl FnMut(f64, usize, usize, usize),
+) {
+    let (ny, nx) = image.dim();
+    for i in 0..ny {
+        let mut j = 0;
+        while j < nx {
+            if !good(i, j) {
+                j += 1;
+                continue;
+            }
+            let v = image[[i, j]];
+            let mut k = j + 1;
+            while k < nx && good(i, k) && image[[i, k]] == v {
+                k += 1;
+            }
+            if k - j >= min_len {
+                f(v, i, j, k - j);
+            }
+            j = k;
+        }
+    }
+}
+
+/// 1.4826 × MAD (or the scaled mean absolute deviation when the MAD is 0) of (a regular subsample of at most ≈ 40 000) good pixels; 0 when none.
+fn robust_sigma(image: ArrayView2<f64>, good: &impl Fn(usize, usize) -> bool) -> f64 {
+    let (ny, nx) = image.dim();
+    let step = ((ny * nx) / 40_000).max(1);
+    let mut v: Vec<f64> = (0..ny * nx)
+        .step_by(step)
+        .map(|k| (k / nx, k % nx))
+        .filter(|&(i, j)| good(i, j))
+        .map(|(i, j)| image[[i, j]])
+        .collect();
+    if v.is_empty() {
+        return 0.0;
+    }
+    let mid = v.len() / 2;
+    let med = *v.select_nth_unstable_by(mid, f64::total_cmp).1;
+    let mut d: Vec<f64> = v.iter().map(|x| (x - med).abs()).collect();
+    let mad = *d.select_nth_unstable_by(mid, f64::total_cmp).1;
+    if mad > 0.0 {
+        1.4826 * mad
+    } else {
+        // A sky quantised to fewer than two levels per σ has MAD 0; the mean absolute
+        // deviation (× √(π/2) for a Gaussian) still sees its spread.
+        1.2533 * d.iter().sum::<f64>() / d.len() as f64
+    }
+}
+
+fn neighbours4(i: usize, j: usize, ny: usize, nx: usize) -> impl Iterator<Item = (usize, usize)> {
+    [(-1isize, 0isize), (1, 0), (0, -1), (0, 1)]
+        .into_iter()
+        .filter_map(move |(di, dj)| offset(i, j, di, dj, ny, nx))
+}
+
+fn neighbours8(i: usize, j: usize, ny: usize, nx: usize) -> impl Iterator<Item = (usize, usize)> {
+    (-1isize..=1)
+        .flat_map(|di| (-1isize..=1).map(move |dj| (di, dj)))
+        .filter(|&d| d != (0, 0))
+        .filter_map(move |(di, dj)| offset(i, j, di, dj, ny, nx))
+}
+
+fn offset(
+    i: usize,
+    j: usize,
+    di: isize,
+    dj: isize,
+    ny: usize,
+    nx: usize,
+) -> Option<(usize, usize)> {
+    let (a, b) = (i.checked_add_signed(di)?, j.checked_add_signed(dj)?);
+    (a < ny && b < nx).then_some((a, b))
+}
+
+/// `map` grown by `r` pixels (a (2r+1)² square), as a separable maximum filter.
+fn grow(map: &Array2<bool>, r: usize) -> Array2<bool> {
+    if r == 0 {
+        return map.clone();
+    }
+    let (ny, nx) = map.dim();
+    let mut rows = Array2::from_elem((ny, nx), false);
+    for i in 0..ny {
+        for j in 0..nx {
+            rows[[i, j]] = (j.saturating_sub(r)..=(j + r).min(nx - 1)).any(|b| map[[i, b]]);
+        }
+    }
+    let mut out = Array2::from_elem((ny, nx), false);
+    for i in 0..ny {
+        for j in 0..nx {
+            out[[i, j]] = (i.saturating_sub(r)..=(i + r).min(ny - 1)).any(|a| rows[[a, j]]);
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_distr::{Distribution, Normal};
+
+    fn params() -> DefectParams {
+        DefectParams {
+            fill_run_px: 8,
+            fill_min_pixels: 64,
+            bleed_fraction: 0.5,
+            saturation_grow_px: 1,
+        }
+    }
+
+    fn sky(n: usize, level: f64, sigma: f64, integer: bool, seed: u64) -> Array2<f64> {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+        let g = Normal::new(level, sigma).unwrap();
+        Array2::from_shape_fn((n, n), |_| {
+            let v: f64 = g.sample(&mut rng);
+            if integer { v.round() } else { v }
+        })
+    }
+
+    #[test]
+    fn a_constant_edge_is_fill_and_noise_is_not() {
+        for (integer, fill) in [(true, 32768.0), (false, 0.0), (true, 0.0)] {
+            let mut img = sky(120, 1200.0, 25.0, integer, 3);
+            let clean = img.clone();
+            // A ragged off-chip region: 20 % of the stamp on the left.
+            for i in 0..120 {
+                for j in 0..(20 + i % 7) {
+                    img[[i, j]] = fill;
+                }
+            }
+            let want = img.iter().filter(|&&v| v == fill).count();
+            let bad = Array2::from_elem(img.dim(), false);
+            let (map, n, values) = constant_fill(img.view(), bad.view(), &params());
+            assert_eq!(values, vec![fill], "integer {integer}");
+            assert_eq!(n, want);
+            assert!(
+                map.indexed_iter()
+                    .all(|((i, j), &b)| b == (img[[i, j]] == fill))
+            );
+            let (_, n0, v0) = constant_fill(clean.view(), bad.view(), &params());
+            assert_eq!(
+                (n0, v0.len()),
+                (0, 0),
+                "noise taken as fill (integer {integer})"
+            );
+        }
+    }
+
+    #[test]
+    fn a_quantised_low_noise_sky_is_not_fill() {
+        // σ = 0.4 DN: runs of 8 equal values are common at the sky level and its neighbours.
+        let img = sky(200, 100.0, 0.4, true, 9);
+        let bad = Array2::from_elem(img.dim(), false);
+        let (_, n, values) = constant_fill(img.view(), bad.view(), &params());
+        assert_eq!((n, values), (0, vec![]));
+    }
+
+    #[test]
+    fn saturation_takes_the_plateau_its_bleed_and_one_pixel_around() {
+        let mut img = sky(60, 1000.0, 10.0, false, 4);
+        let level = 60000.0;
+        // A saturated core 3×3 at (30, 30) with a bleed column fading upwards.
+        for i in 29..=31 {
+            for j in 29..=31 {
+                img[[i, j]] = level;
+            }
+        }
+        for (k, i) in (10..29).rev().enumerate() {
+            img[[i, 30]] = level * (1.0 - 0.03 * k as f64);
+        }
+        let (map, n) = saturated(img.view(), level, &params());
+        // The bleed stays above half the level for 17 pixels (1 − 0.03k ≥ 0.5).
+        let top = 28 - 16;
+        assert!(map[[top, 30]] && map[[top - 1, 30]] && !map[[top - 2, 30]]);
+        assert!(map[[32, 32]] && !map[[33, 33]]);
+        assert!(map[[30, 28]] && !map[[30, 27]]);
+        let want = 5 * 5 + (29 - top) * 3;
+        assert_eq!(n, want);
+        let mut rng = rand::rngs::StdRng::seed_from_u64(1);
+        let quiet = Array2::from_shape_fn((30, 30), |_| rng.random_range(0.0..100.0));
+        assert_eq!(saturated(quiet.view(), level, &params()).1, 0);
+        assert_eq!(saturated(img.view(), f64::NAN, &params()).1, 0);
+    }
+
+    #[test]
+    fn cosmic_rays_are_sharper_than_the_psf_and_stars_are_not() {
+        let n = 80;
+        let mut img = sky(n, 0.0, 5.0, false, 11);
+        let s2 = (3.7f64 / 2.3548).powi(2);
+        let star = (40.0, 40.0);
+        for ((i, j), v) in img.indexed_iter_mut() {
+            let r2 = (j as f64 - star.0).powi(2) + (i as f64 - star.1).powi(2);
+            *v += 3000.0 * (-0.5 * r2 / s2).exp();
+        }
+        // A hot pixel, a 5-pixel streak, and a hit on the star's wing.
+        img[[10, 10]] += 900.0;
+        for k in 0..5 {
+            img[[60, 20 + k]] += 1200.0;
+        }
+        img[[40, 45]] += 2500.0;
+        let bad = Array2::from_elem(img.dim(), false);
+        let (map, count) = cosmic_rays(img.view(), bad.view(), 5.0, 1.5);
+        assert!(map[[10, 10]] && (20..25).all(|j| map[[60, j]]) && map[[40, 45]]);
+        // The star itself (its core and wing) is untouched.
+        assert!(
+            !map[[40, 40]] && !map[[40, 43]] && !map[[38, 40]],
+            "{count}"
+        );
+        assert!(count <= 1 + 5 + 3, "{count} pixels taken");
+    }
+}
