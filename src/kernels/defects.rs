@@ -130,7 +130,9 @@ pub fn constant_fill(
 
 /// Cosmic rays and hot pixels: local maxima above `5·rms` whose half-maximum width along the
 /// row or the column through them (the paper's FWHM measure, `kernels::fwhm`; the narrower of
-/// the two, so a streak along a row counts) is below `min_fwhm` — sharper than any PSF — grown over the 8-connected pixels within 10 px whose excess over the median of their
+/// the two, so a streak along a row counts) is below `min_fwhm` and which stand above the
+/// median of their 8 neighbours by more than [`MIN_SHARPNESS`] of their height — sharper
+/// than any PSF, even a faint star's with noise — grown over the 8-connected pixels within 10 px whose excess over the median of their
 /// 5 × 5 neighbourhood exceeds both 5·rms and a fifth of the seed's excess (so a streak is
 /// followed along its length and a star's wing under it is not taken). A detection-level
 /// version of L.A.Cosmic's idea (van Dokkum 2001): a cosmic ray is sharper than the PSF.
@@ -162,7 +164,10 @@ pub fn cosmic_rays(
     };
     let seeds: Vec<(usize, usize)> = super::detect::local_maxima(sub, bad, 5.0 * rms, 1)
         .into_iter()
-        .filter(|p| narrowest_width(sub, p.y, p.x).is_some_and(|w| w < min_fwhm))
+        .filter(|p| {
+            narrowest_width(sub, p.y, p.x).is_some_and(|w| w < min_fwhm)
+                && sharpness(sub, bad, p.y, p.x) > MIN_SHARPNESS
+        })
         .map(|p| (p.y, p.x))
         .collect();
     for (si, sj) in seeds {
@@ -181,6 +186,27 @@ pub fn cosmic_rays(
     }
     let n = map.iter().filter(|&&b| b).count();
     (map, n)
+}
+
+/// Least sharpness of a cosmic ray: (peak − median of its 8 neighbours) / peak. A PSF of
+/// 1.5 px FWHM, the narrowest a sampled image has, gives 0.81 (its neighbours hold 0.29 and
+/// 0.085 of the peak); wider ones less, and noise on a faint star's neighbours does not lift
+/// it that far, while a hit of one to three pixels, whose other neighbours are sky, gives ≈ 1.
+const MIN_SHARPNESS: f64 = 0.8;
+
+/// DAOFIND's sharpness idea with a median: (v − median of the good 8 neighbours) / v.
+fn sharpness(sub: ArrayView2<f64>, bad: ArrayView2<bool>, row: usize, col: usize) -> f64 {
+    let (ny, nx) = sub.dim();
+    let mut v: Vec<f64> = neighbours8(row, col, ny, nx)
+        .filter(|&(a, b)| !bad[[a, b]] && sub[[a, b]].is_finite())
+        .map(|(a, b)| sub[[a, b]])
+        .collect();
+    let peak = sub[[row, col]];
+    if v.len() < 4 || !(peak > 0.0) {
+        return 0.0;
+    }
+    let mid = v.len() / 2;
+    (peak - *v.select_nth_unstable_by(mid, f64::total_cmp).1) / peak
 }
 
 /// The narrower of the half-maximum widths along the row and the column through (row, col).
@@ -406,6 +432,19 @@ mod tests {
         let bad = Array2::from_elem(img.dim(), false);
         let (map, count) = cosmic_rays(img.view(), bad.view(), 5.0, 1.5);
         assert!(map[[10, 10]] && (20..25).all(|j| map[[60, j]]) && map[[40, 45]]);
+        // Faint stars near the detection threshold (peak 6σ) are never taken for cosmic rays.
+        let mut faint = sky(n, 0.0, 5.0, false, 12);
+        for k in 0..16 {
+            let (cx, cy) = (
+                10.0 + 18.0 * (k % 4) as f64 + 0.3 * k as f64 % 1.0,
+                10.0 + 18.0 * (k / 4) as f64,
+            );
+            for ((i, j), v) in faint.indexed_iter_mut() {
+                let r2 = (j as f64 - cx).powi(2) + (i as f64 - cy).powi(2);
+                *v += 30.0 * (-0.5 * r2 / s2).exp();
+            }
+        }
+        assert_eq!(cosmic_rays(faint.view(), bad.view(), 5.0, 1.5).1, 0);
         // The star itself (its core and wing) is untouched.
         assert!(
             !map[[40, 40]] && !map[[40, 43]] && !map[[38, 40]],
