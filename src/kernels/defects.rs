@@ -28,24 +28,29 @@ pub fn saturated(image: ArrayView2<f64>, level: f64, p: &DefectParams) -> (Array
         return (map, 0);
     }
     let low = p.bleed_fraction.clamp(0.0, 1.0) * level;
-    let mut stack: Vec<(usize, usize)> = image
-        .indexed_iter()
-        .filter(|(_, v)| **v >= level)
-        .map(|(ij, _)| ij)
-        .collect();
+    let mut stack: Vec<(usize, usize)> = Vec::new();
+    for (i, row) in image.rows().into_iter().enumerate() {
+        for (j, &v) in row.iter().enumerate() {
+            if v >= level {
+                stack.push((i, j));
+            }
+        }
+    }
     for &(i, j) in &stack {
         map[[i, j]] = true;
     }
+    let mut marked = stack.clone();
     // Flood fill from the saturated pixels over pixels still above `low`.
     while let Some((i, j)) = stack.pop() {
         for (a, b) in neighbours8(i, j, ny, nx) {
             if !map[[a, b]] && image[[a, b]] >= low {
                 map[[a, b]] = true;
                 stack.push((a, b));
+                marked.push((a, b));
             }
         }
     }
-    let map = grow(&map, p.saturation_grow_px);
+    grow(&mut map, &marked, p.saturation_grow_px);
     let n = map.iter().filter(|&&b| b).count();
     (map, n)
 }
@@ -70,11 +75,16 @@ pub fn constant_fill(
     // Run pixels per value (by bit pattern; −0 and +0 are folded together).
     let key = |v: f64| if v == 0.0 { 0u64 } else { v.to_bits() };
     let mut runs: HashMap<u64, usize> = HashMap::new();
-    for_each_run(image, &good, run_px, |v, _, _, len| {
+    for_each_run(image, bad, run_px, |v, _, _, len| {
         *runs.entry(key(v)).or_default() += len;
     });
+    if runs.values().all(|&n| n < p.fill_min_pixels) {
+        return (map, 0, Vec::new());
+    }
     let sigma = robust_sigma(image, &good);
-    let n_good = (0..ny * nx).filter(|&k| good(k / nx, k % nx)).count();
+    let n_good = ndarray::Zip::from(&image)
+        .and(&bad)
+        .fold(0usize, |n, v, b| n + usize::from(!*b && v.is_finite()));
     let fills: Vec<f64> = runs
         .iter()
         .filter(|&(_, &n)| n >= p.fill_min_pixels)
@@ -101,7 +111,7 @@ pub fn constant_fill(
     }
     let is_fill = |v: f64| fills.iter().any(|&f| key(f) == key(v));
     let mut stack = Vec::new();
-    for_each_run(image, &good, run_px, |v, i, j0, len| {
+    for_each_run(image, bad, run_px, |v, i, j0, len| {
         if is_fill(v) {
             for j in j0..j0 + len {
                 map[[i, j]] = true;
@@ -224,24 +234,25 @@ fn narrowest_width(sub: ArrayView2<f64>, row: usize, col: usize) -> Option<f64> 
 }
 
 /// Calls `f(value, row, first column, length)` for every run of ≥ `min_len` identical good
-/// values along a row.
+/// (not bad, finite) values along a row.
 fn for_each_run(
     image: ArrayView2<f64>,
-    good: &impl Fn(usize, usize) -> bool,
+    bad: ArrayView2<bool>,
     min_len: usize,
     mut f: impl FnMut(f64, usize, usize, usize),
 ) {
-    let (ny, nx) = image.dim();
-    for i in 0..ny {
+    for (i, (row, brow)) in image.rows().into_iter().zip(bad.rows()).enumerate() {
+        let nx = row.len();
+        let good = |j: usize| !brow[j] && row[j].is_finite();
         let mut j = 0;
         while j < nx {
-            if !good(i, j) {
+            if !good(j) {
                 j += 1;
                 continue;
             }
-            let v = image[[i, j]];
+            let v = row[j];
             let mut k = j + 1;
-            while k < nx && good(i, k) && image[[i, k]] == v {
+            while k < nx && !brow[k] && row[k] == v {
                 k += 1;
             }
             if k - j >= min_len {
@@ -303,25 +314,17 @@ fn offset(
     (a < ny && b < nx).then_some((a, b))
 }
 
-/// `map` grown by `r` pixels (a (2r+1)² square), as a separable maximum filter.
-fn grow(map: &Array2<bool>, r: usize) -> Array2<bool> {
-    if r == 0 {
-        return map.clone();
-    }
+/// The pixels `marked` grown by `r` pixels (a (2r+1)² square) into `map`; sparse, since
+/// saturated regions are a small part of an image.
+fn grow(map: &mut Array2<bool>, marked: &[(usize, usize)], r: usize) {
     let (ny, nx) = map.dim();
-    let mut rows = Array2::from_elem((ny, nx), false);
-    for i in 0..ny {
-        for j in 0..nx {
-            rows[[i, j]] = (j.saturating_sub(r)..=(j + r).min(nx - 1)).any(|b| map[[i, b]]);
+    for &(i, j) in marked {
+        for a in i.saturating_sub(r)..=(i + r).min(ny - 1) {
+            for b in j.saturating_sub(r)..=(j + r).min(nx - 1) {
+                map[[a, b]] = true;
+            }
         }
     }
-    let mut out = Array2::from_elem((ny, nx), false);
-    for i in 0..ny {
-        for j in 0..nx {
-            out[[i, j]] = (i.saturating_sub(r)..=(i + r).min(ny - 1)).any(|a| rows[[a, j]]);
-        }
-    }
-    out
 }
 
 #[cfg(test)]

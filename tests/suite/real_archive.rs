@@ -560,7 +560,7 @@ fn archive_defects_are_measured_as_without_or_rejected_by_name() {
     );
     assert_eq!(status[6], "background_failed", "{}", reason[6]);
     assert!(
-        reason[6].contains("DN from the mesh background"),
+        reason[6].contains("σ) from the mesh background"),
         "{}",
         reason[6]
     );
