@@ -25,20 +25,35 @@ const N2: &str = "decam/c4d_170316_062107_ooi_z_ls9.N2.fits.gz";
 const N2_MASK: &str = "decam/c4d_170316_062107_ood_z_ls9.N2.fits.gz";
 const N2_WEIGHT: &str = "decam/c4d_170316_062107_oow_z_ls9.N2.fits.gz";
 
-/// One manifest row: image, target position, rates, optional mask and weight.
+/// One manifest row: image, target position, rates, optional mask, weight and variance.
 struct Row {
     image: PathBuf,
     radec: (f64, f64),
     rates: (f64, f64),
     mask: Option<PathBuf>,
     weight: Option<PathBuf>,
+    variance: Option<PathBuf>,
+}
+
+impl Row {
+    /// An image alone, its target at `radec` moving 30″/h east and 10″/h north.
+    fn plain(image: PathBuf, radec: (f64, f64)) -> Row {
+        Row {
+            image,
+            radec,
+            rates: (30.0, 10.0),
+            mask: None,
+            weight: None,
+            variance: None,
+        }
+    }
 }
 
 /// Measures `rows` (absolute paths) with `cfg`; returns the `images` and `stars` tables.
 fn measure(name: &str, rows: &[Row], cfg: &Config) -> [Vec<RecordBatch>; 3] {
     let dir = scratch(name);
     let mut text = String::from(
-        "image_path,target_id,ra_deg,dec_deg,dra_cosdec_arcsec_per_hr,ddec_arcsec_per_hr,mask_path,weight_path\n",
+        "image_path,target_id,ra_deg,dec_deg,dra_cosdec_arcsec_per_hr,ddec_arcsec_per_hr,mask_path,weight_path,variance_path\n",
     );
     let p = |o: &Option<PathBuf>| {
         o.as_ref()
@@ -46,14 +61,15 @@ fn measure(name: &str, rows: &[Row], cfg: &Config) -> [Vec<RecordBatch>; 3] {
     };
     for (i, r) in rows.iter().enumerate() {
         text += &format!(
-            "{},T{i},{},{},{},{},{},{}\n",
+            "{},T{i},{},{},{},{},{},{},{}\n",
             r.image.display(),
             r.radec.0,
             r.radec.1,
             r.rates.0,
             r.rates.1,
             p(&r.mask),
-            p(&r.weight)
+            p(&r.weight),
+            p(&r.variance)
         );
     }
     std::fs::write(dir.join("m.csv"), text).unwrap();
@@ -126,11 +142,9 @@ fn every_real_image_is_measured_or_rejected_by_name() {
         add(
             img.file_name().unwrap().to_string_lossy().into(),
             Row {
-                image: img,
-                radec,
-                rates: (30.0, 10.0),
                 mask: Some(dq),
                 weight: Some(wt),
+                ..Row::plain(img, radec)
             },
             Expect {
                 statuses: &["target_not_detected", "too_few_stars"],
@@ -145,13 +159,7 @@ fn every_real_image_is_measured_or_rejected_by_name() {
         let radec = radec_of(&img, 25.0, 25.0);
         add(
             f.into(),
-            Row {
-                image: img,
-                radec,
-                rates: (30.0, 10.0),
-                mask: None,
-                weight: None,
-            },
+            Row::plain(img, radec),
             Expect {
                 statuses: &["target_not_detected", "too_few_stars", "background_failed"],
                 fwhm: independent_fwhm(&rel),
@@ -170,14 +178,12 @@ fn every_real_image_is_measured_or_rejected_by_name() {
     assert_eq!(sci.len(), 3);
     for img in sci {
         let radec = radec_of(&img, 24.0, 24.0);
+        let variance = PathBuf::from(img.to_string_lossy().replace("_sci", "_var"));
         add(
             img.file_name().unwrap().to_string_lossy().into(),
             Row {
-                image: img,
-                radec,
-                rates: (30.0, 10.0),
-                mask: None,
-                weight: None,
+                variance: Some(variance),
+                ..Row::plain(img, radec)
             },
             Expect {
                 statuses: &[
@@ -193,13 +199,7 @@ fn every_real_image_is_measured_or_rejected_by_name() {
     // SEP's ESO/EMMI frame has no celestial WCS; the CFHT MegaPrime cutout is nearly empty.
     add(
         "sep_eso_emmi".into(),
-        Row {
-            image: real.join("sep_eso_emmi_image/image.fits"),
-            radec: (10.0, 10.0),
-            rates: (30.0, 10.0),
-            mask: None,
-            weight: None,
-        },
+        Row::plain(real.join("sep_eso_emmi_image/image.fits"), (10.0, 10.0)),
         Expect {
             statuses: &["no_wcs"],
             fwhm: None,
@@ -209,13 +209,7 @@ fn every_real_image_is_measured_or_rejected_by_name() {
     let radec = radec_of(&cfht, 50.0, 50.0);
     add(
         "cfht_sa110".into(),
-        Row {
-            image: cfht,
-            radec,
-            rates: (30.0, 10.0),
-            mask: None,
-            weight: None,
-        },
+        Row::plain(cfht, radec),
         Expect {
             statuses: &["target_not_detected"],
             fwhm: None,
@@ -256,11 +250,8 @@ fn every_real_image_is_measured_or_rejected_by_name() {
         add(
             name,
             Row {
-                image: img,
-                radec: (num(12), num(13)),
                 rates: (num(14) * 150.0, num(15) * 150.0),
-                mask: None,
-                weight: None,
+                ..Row::plain(img, (num(12), num(13)))
             },
             Expect {
                 statuses: &["too_few_stars"],
@@ -462,11 +453,9 @@ fn archive_defects_are_measured_as_without_or_rejected_by_name() {
     let rows: Vec<Row> = variants
         .iter()
         .map(|(_, p)| Row {
-            image: p.clone(),
-            radec,
-            rates: (30.0, 10.0),
             mask: Some(test_data(N2_MASK)),
             weight: Some(test_data(N2_WEIGHT)),
+            ..Row::plain(p.clone(), radec)
         })
         .collect();
     let mut cfg = Config::default();
