@@ -13,7 +13,7 @@ use std::collections::HashMap;
 
 use ndarray::{Array2, ArrayView2};
 
-use super::fwhm::half_max_width;
+use super::fwhm::row_column_widths;
 
 pub use crate::core::config::DefectParams;
 
@@ -219,15 +219,10 @@ fn sharpness(sub: ArrayView2<f64>, bad: ArrayView2<bool>, row: usize, col: usize
     (peak - *v.select_nth_unstable_by(mid, f64::total_cmp).1) / peak
 }
 
-/// The narrower of the half-maximum widths along the row and the column through (row, col).
+/// The narrower of the half-maximum widths along the row and the column through (row, col),
+/// read within ±16 px (wider than any half maximum a cosmic ray could have).
 fn narrowest_width(sub: ArrayView2<f64>, row: usize, col: usize) -> Option<f64> {
-    // ±16 px is wider than any half maximum a cosmic ray could have.
-    let (ny, nx) = sub.dim();
-    let (c0, r0) = (col.saturating_sub(16), row.saturating_sub(16));
-    let r: Vec<f64> = sub.slice(ndarray::s![row, c0..(col + 17).min(nx)]).to_vec();
-    let c: Vec<f64> = sub.slice(ndarray::s![r0..(row + 17).min(ny), col]).to_vec();
-    let (a, b) = (half_max_width(&r, col - c0), half_max_width(&c, row - r0));
-    match (a, b) {
+    match row_column_widths(sub, row, col, 16)? {
         (Some(a), Some(b)) => Some(a.min(b)),
         (a, b) => a.or(b),
     }

@@ -37,13 +37,34 @@ pub fn half_max_width(values: &[f64], peak: usize) -> Option<f64> {
 /// the mean of the half-maximum widths of the row and the column through that pixel, px.
 /// `None` when either width is undefined.
 pub fn star_fwhm(image: ArrayView2<f64>, row: usize, col: usize) -> Option<f64> {
+    let (r, c) = row_column_widths(image, row, col, usize::MAX)?;
+    Some(0.5 * (r? + c?))
+}
+
+/// The half-maximum widths ([`half_max_width`]) of the row and of the column through (`row`,
+/// `col`), each read within `half_window` px of it (a width whose crossing lies farther is
+/// `None`); `None` when the pixel is outside the image.
+pub fn row_column_widths(
+    image: ArrayView2<f64>,
+    row: usize,
+    col: usize,
+    half_window: usize,
+) -> Option<(Option<f64>, Option<f64>)> {
     let (ny, nx) = image.dim();
     if row >= ny || col >= nx {
         return None;
     }
-    let r: Vec<f64> = image.row(row).to_vec();
-    let c: Vec<f64> = image.column(col).to_vec();
-    Some(0.5 * (half_max_width(&r, col)? + half_max_width(&c, row)?))
+    let (c0, r0) = (
+        col.saturating_sub(half_window),
+        row.saturating_sub(half_window),
+    );
+    let (c1, r1) = (
+        col.saturating_add(half_window).saturating_add(1).min(nx),
+        row.saturating_add(half_window).saturating_add(1).min(ny),
+    );
+    let r: Vec<f64> = image.slice(ndarray::s![row, c0..c1]).to_vec();
+    let c: Vec<f64> = image.slice(ndarray::s![r0..r1, col]).to_vec();
+    Some((half_max_width(&r, col - c0), half_max_width(&c, row - r0)))
 }
 
 /// The stellar locus of a set of widths: the width w with the most others within ±`tol`

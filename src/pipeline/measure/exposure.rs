@@ -79,13 +79,7 @@ impl BadPixels {
             sky.rms,
             cfg.detection.min_star_fwhm_px,
         );
-        let mut n = 0;
-        self.map.zip_mut_with(&cr, |b, &c| {
-            if c && !*b {
-                n += 1;
-                *b = true;
-            }
-        });
+        let n = merge_into(&mut self.map, &cr);
         self.n_cosmic = n;
         self.n_bad += n;
     }
@@ -239,7 +233,7 @@ pub fn bad_pixels(m: &ManifestRow, ctx: &Context, l: &Loaded) -> Result<BadPixel
     }
     let (n_saturated, saturate_dn) = add_saturation(&mut map, l, cfg);
     let (fill, n_fill, fill_values) = constant_fill(l.img.data.view(), map.view(), &cfg.defects);
-    map.zip_mut_with(&fill, |b, &f| *b |= f);
+    merge_into(&mut map, &fill);
     let n_bad = map.iter().filter(|&&b| b).count();
     Ok(BadPixels {
         map,
@@ -270,12 +264,17 @@ fn add_saturation(
         return (0, None);
     };
     let (sat, _) = saturated(l.img.data.view(), level, &cfg.defects);
+    (merge_into(map, &sat), Some(level))
+}
+
+/// Marks `extra`'s pixels bad in `map`; returns how many were not bad already.
+fn merge_into(map: &mut Array2<bool>, extra: &Array2<bool>) -> usize {
     let mut n = 0;
-    map.zip_mut_with(&sat, |b, &s| {
-        if s && !*b {
+    map.zip_mut_with(extra, |b, &e| {
+        if e && !*b {
             n += 1;
             *b = true;
         }
     });
-    (n, Some(level))
+    n
 }
