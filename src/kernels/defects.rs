@@ -175,7 +175,7 @@ pub fn cosmic_rays(
     let seeds: Vec<(usize, usize)> = super::detect::local_maxima(sub, bad, 5.0 * rms, 1)
         .into_iter()
         .filter(|p| {
-            narrowest_width(sub, p.y, p.x).is_some_and(|w| w < min_fwhm)
+            thinnest_width(sub, p.y, p.x).is_some_and(|w| w < min_fwhm)
                 && sharpness(sub, bad, p.y, p.x) > MIN_SHARPNESS
         })
         .map(|p| (p.y, p.x))
@@ -221,7 +221,7 @@ fn sharpness(sub: ArrayView2<f64>, bad: ArrayView2<bool>, row: usize, col: usize
 
 /// The narrower of the half-maximum widths along the row and the column through (row, col),
 /// read within ±16 px (wider than any half maximum a cosmic ray could have).
-fn narrowest_width(sub: ArrayView2<f64>, row: usize, col: usize) -> Option<f64> {
+fn thinnest_width(sub: ArrayView2<f64>, row: usize, col: usize) -> Option<f64> {
     match row_column_widths(sub, row, col, 16)? {
         (Some(a), Some(b)) => Some(a.min(b)),
         (a, b) => a.or(b),
