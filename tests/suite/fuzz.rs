@@ -353,8 +353,17 @@ fn check_wcs_and_meta(h: &Header) -> Result<(), String> {
         let near = xi.hypot(eta) < 60.0;
         if sane && near && x0.abs() < 1e7 && y0.abs() < 1e7 {
             let tol = 1e-6 * (1.0 + x0.abs().max(y0.abs()));
+            // A fuzzed TPV/SIP polynomial need not be one to one: there, a pixel found must
+            // map to the same sky point, and none found is allowed.
+            let plain = matches!(w.distortion, binast::fits::wcs::Distortion::None);
+            let maps_back = |x: f64, y: f64| {
+                let (r2, d2) = w.pixel_to_world(x, y);
+                binast::core::angle::separation_arcsec(ra, dec, r2, d2) < 1e-3
+            };
             match back {
                 Some((x, y)) if (x - x0 - dx).abs() < tol && (y - y0 - dy).abs() < tol => {}
+                Some((x, y)) if !plain && maps_back(x, y) => {}
+                None if !plain => {}
                 other => {
                     return Err(format!(
                         "pixel ({}, {}) → ({ra}, {dec}) → {other:?}",
