@@ -169,8 +169,7 @@ pub fn cosmic_rays(
         if v.is_empty() {
             return 0.0;
         }
-        let mid = v.len() / 2;
-        sub[[i, j]] - *v.select_nth_unstable_by(mid, f64::total_cmp).1
+        sub[[i, j]] - upper_median(&mut v)
     };
     let seeds: Vec<(usize, usize)> = super::detect::local_maxima(sub, bad, 5.0 * rms, 1)
         .into_iter()
@@ -215,8 +214,7 @@ fn sharpness(sub: ArrayView2<f64>, bad: ArrayView2<bool>, row: usize, col: usize
     if v.len() < 4 || !(peak > 0.0) {
         return 0.0;
     }
-    let mid = v.len() / 2;
-    (peak - *v.select_nth_unstable_by(mid, f64::total_cmp).1) / peak
+    (peak - upper_median(&mut v)) / peak
 }
 
 /// The narrower of the half-maximum widths along the row and the column through (row, col),
@@ -258,6 +256,14 @@ fn for_each_run(
     }
 }
 
+/// The element of rank ⌊n/2⌋ (the upper of the two middles for even n), in O(n); reorders
+/// `v`, which must not be empty. Unlike `stats::median_finite` it does not average the two
+/// middles: these tests need a value of the sample, and one pass.
+fn upper_median(v: &mut [f64]) -> f64 {
+    let mid = v.len() / 2;
+    *v.select_nth_unstable_by(mid, f64::total_cmp).1
+}
+
 /// 1.4826 × MAD (or the scaled mean absolute deviation when the MAD is 0) of (a regular subsample of at most ≈ 40 000) good pixels; 0 when none.
 fn robust_sigma(image: ArrayView2<f64>, good: &impl Fn(usize, usize) -> bool) -> f64 {
     let (ny, nx) = image.dim();
@@ -271,10 +277,9 @@ fn robust_sigma(image: ArrayView2<f64>, good: &impl Fn(usize, usize) -> bool) ->
     if v.is_empty() {
         return 0.0;
     }
-    let mid = v.len() / 2;
-    let med = *v.select_nth_unstable_by(mid, f64::total_cmp).1;
+    let med = upper_median(&mut v);
     let mut d: Vec<f64> = v.iter().map(|x| (x - med).abs()).collect();
-    let mad = *d.select_nth_unstable_by(mid, f64::total_cmp).1;
+    let mad = upper_median(&mut d);
     if mad > 0.0 {
         1.4826 * mad
     } else {
