@@ -508,6 +508,10 @@ pub struct DetectionConfig {
     /// background failed there (no-data read as sky, a gradient the mesh cannot follow) and
     /// the image is rejected `background_failed` with the numbers.
     pub max_local_sky_sigma: f64,
+    /// The seeing (the qualifying stars' median width) may differ from their stellar locus
+    /// (the densest cluster of widths) by at most this fraction; beyond, most "stars" are not
+    /// at the PSF's width and the image is rejected `seeing_off_locus` with the numbers.
+    pub max_seeing_locus_offset: f64,
 }
 
 /// Pixels no measurement may use although no mask says so (`kernels::defects`).
@@ -556,6 +560,7 @@ impl Default for DetectionConfig {
             max_pixels: 1 << 26,
             min_star_fwhm_px: 1.5,
             max_local_sky_sigma: 3.0,
+            max_seeing_locus_offset: 0.2,
         }
     }
 }
@@ -733,6 +738,10 @@ impl Config {
         }
         pos("detection.min_star_fwhm_px", d.min_star_fwhm_px)?;
         pos("detection.max_local_sky_sigma", d.max_local_sky_sigma)?;
+        unit(
+            "detection.max_seeing_locus_offset",
+            d.max_seeing_locus_offset,
+        )?;
         let f = &self.defects;
         if f.fill_run_px < 2 {
             return Err(bad("defects.fill_run_px", f.fill_run_px, "must be ≥ 2"));

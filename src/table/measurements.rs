@@ -100,6 +100,8 @@ pub struct ImageRow {
     pub fwhm_px: Option<f64>,
     /// What the seeing rests on: `stars`, `peaks` or `nominal`.
     pub fwhm_source: Option<String>,
+    /// Stellar locus of the brightest detections' widths, px.
+    pub fwhm_locus_px: Option<f64>,
     /// FWHM keyword of the header, px.
     pub header_fwhm_px: Option<f64>,
     /// Target peak above the background, DN.
@@ -126,6 +128,10 @@ pub struct ImageRow {
     pub mask_kind: Option<String>,
     /// Bad pixels (mask, weight, NaN).
     pub n_bad_px: Option<i64>,
+    /// Of those, pixels not finite in the image.
+    pub n_nonfinite_px: Option<i64>,
+    /// Of those, finite pixels excluded by the mask, a zero weight or a bad variance.
+    pub n_masked_px: Option<i64>,
     /// Of those, constant no-data fill found in the pixels.
     pub n_fill_px: Option<i64>,
     /// Of those, saturated pixels and their bleed found from the saturation level.
@@ -447,6 +453,14 @@ pub fn images() -> TableDef<ImageRow> {
                 |r| r.fwhm_source.as_deref()
             ),
             col!(
+                "fwhm_locus_px",
+                f64,
+                true,
+                "px",
+                "stellar locus (densest cluster, ±15 %) of the widths of the 50 brightest detections; the seeing must lie within detection.max_seeing_locus_offset of it",
+                |r| r.fwhm_locus_px
+            ),
+            col!(
                 "header_fwhm_px",
                 f64,
                 true,
@@ -523,6 +537,22 @@ pub fn images() -> TableDef<ImageRow> {
                 "",
                 "pixels masked, zero-weight, not finite, saturated or no-data fill",
                 |r| r.n_bad_px
+            ),
+            col!(
+                "n_nonfinite_px",
+                i64,
+                true,
+                "",
+                "of n_bad_px: pixels not finite in the image (NaN, ±inf)",
+                |r| r.n_nonfinite_px
+            ),
+            col!(
+                "n_masked_px",
+                i64,
+                true,
+                "",
+                "of n_bad_px: finite pixels the mask, a zero weight or a non-positive variance excludes",
+                |r| r.n_masked_px
             ),
             col!(
                 "n_fill_px",

@@ -115,6 +115,8 @@ pub enum Status {
     TargetNotDetected,
     /// Fewer qualifying field stars than the viability rule asks.
     TooFewStars,
+    /// The stars' median width (the seeing) is far from their stellar locus.
+    SeeingOffLocus,
     /// A catalogue source contaminates the target.
     Contaminated,
     /// A kernel refused its parameters (a configuration out of a kernel's range).
@@ -153,7 +155,7 @@ const COMPANION_CODES: [[&str; 6]; 3] = [
 
 impl Status {
     /// The statuses without a companion, in the README's order.
-    const SIMPLE: [Status; 26] = [
+    const SIMPLE: [Status; 27] = [
         Status::Ok,
         Status::BadManifestRow,
         Status::PathOutsideManifest,
@@ -177,6 +179,7 @@ impl Status {
         Status::TargetNonlinear,
         Status::TargetNotDetected,
         Status::TooFewStars,
+        Status::SeeingOffLocus,
         Status::Contaminated,
         Status::MeasurementFailed,
         Status::InternalError,
@@ -218,6 +221,7 @@ impl Status {
             Status::TargetNonlinear => "target_nonlinear",
             Status::TargetNotDetected => "target_not_detected",
             Status::TooFewStars => "too_few_stars",
+            Status::SeeingOffLocus => "seeing_off_locus",
             Status::Contaminated => "contaminated",
             Status::MeasurementFailed => "measurement_failed",
             Status::InternalError => "internal_error",
@@ -248,7 +252,7 @@ mod tests {
     #[test]
     fn codes_are_unique_and_round_trip() {
         let all = Status::all();
-        assert_eq!(all.len(), 26 + 18);
+        assert_eq!(all.len(), 27 + 18);
         let mut codes: Vec<&str> = all.iter().map(|s| s.code()).collect();
         codes.sort_unstable();
         codes.dedup();

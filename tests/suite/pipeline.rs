@@ -538,3 +538,40 @@ fn parquet_manifests_read_like_csv() {
         ("row 1", "dec_deg")
     );
 }
+
+/// The seeing (the qualifying stars' median width) is checked against the stellar locus of
+/// the brightest detections: a warp passes with the default tolerance, and with a tolerance
+/// half its own offset it is rejected `seeing_off_locus`, naming both widths.
+#[test]
+fn a_seeing_off_the_stellar_locus_is_a_named_rejection() {
+    let dir = scratch("locus");
+    let w = warp(0.2, false, 5);
+    w.write(&dir.join("w0.fits"), 2, 0).unwrap();
+    let line = manifest_line("w0.fits", w.target.as_ref().unwrap());
+    std::fs::write(dir.join("manifest.csv"), format!("{HEADER}\n{line}\n")).unwrap();
+    let m = Manifest::read(&dir.join("manifest.csv")).unwrap();
+    let measure = |cfg: &Config, name: &str| {
+        let out = dir.join(name);
+        run(&m, cfg, &RunInputs::default(), &opts(&out), &|_| {}).unwrap();
+        read_table(&out.join("images"))
+    };
+    let images = measure(&Config::default(), "defaults");
+    assert_eq!(strings(&images, "status"), ["ok"]);
+    let (fwhm, locus) = (
+        floats(&images, "fwhm_px")[0].unwrap(),
+        floats(&images, "fwhm_locus_px")[0].unwrap(),
+    );
+    let offset = (fwhm / locus - 1.0).abs();
+    assert!(offset > 0.0 && offset < 0.05, "{fwhm} vs {locus}");
+    let mut cfg = Config::default();
+    cfg.detection.max_seeing_locus_offset = offset / 2.0;
+    let images = measure(&cfg, "strict");
+    assert_eq!(strings(&images, "status"), ["seeing_off_locus"]);
+    let reason = &strings(&images, "reason")[0];
+    for part in [
+        format!("seeing {fwhm:.2} px"),
+        format!("locus {locus:.2} px"),
+    ] {
+        assert!(reason.contains(&part), "{part}: {reason}");
+    }
+}

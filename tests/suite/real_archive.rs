@@ -315,6 +315,32 @@ fn every_real_image_is_measured_or_rejected_by_name() {
             offset[i]
         );
     }
+    // Each bad pixel is counted under one kind: not finite, masked, saturated, fill, cosmic.
+    let kinds = [
+        "n_nonfinite_px",
+        "n_masked_px",
+        "n_saturated_px",
+        "n_fill_px",
+        "n_cosmic_px",
+    ]
+    .map(|c| ints(&images, c));
+    let n_bad = ints(&images, "n_bad_px");
+    for i in (0..rows.len()).filter(|&i| n_bad[i].is_some()) {
+        let parts: Vec<i64> = kinds.iter().map(|k| k[i].unwrap_or(0)).collect();
+        assert_eq!(
+            parts.iter().sum::<i64>(),
+            n_bad[i].unwrap(),
+            "{}: {parts:?}",
+            names[i]
+        );
+        if names[i].contains("55377.34051_z_sci") {
+            assert!(parts[0] > 0, "{}: this warp has a NaN edge", names[i]);
+        }
+        if names[i].contains("ooi_z_ls9.N2") {
+            assert!(parts[1] > 0, "{}: N2's mask flags pixels", names[i]);
+        }
+        println!("{:<48} bad pixels by kind {parts:?}", names[i]);
+    }
     // No selected star is sharper than a PSF can be.
     let star_fwhm = floats(&stars, "fwhm_px");
     assert!(

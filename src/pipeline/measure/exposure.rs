@@ -57,6 +57,10 @@ pub struct BadPixels {
     pub variance: Option<Array2<f64>>,
     /// Number of bad pixels.
     pub n_bad: usize,
+    /// Of those, pixels whose value is not finite (NaN, ±∞: PS1's off-chip edges).
+    pub n_nonfinite: usize,
+    /// Of those, finite pixels the mask, a zero weight or a non-positive variance excludes.
+    pub n_masked: usize,
     /// Of those, pixels of a constant no-data fill (found in the pixels, not the mask).
     pub n_fill: usize,
     /// The fill values found.
@@ -215,6 +219,7 @@ pub fn bad_pixels(m: &ManifestRow, ctx: &Context, l: &Loaded) -> Result<BadPixel
     let cfg = ctx.config;
     let shape = l.img.data.dim();
     let mut map = l.img.data.mapv(|v| !v.is_finite());
+    let n_nonfinite = count(&map);
     let mut label = "none".to_string();
     if let Some(p) = &m.mask_path {
         let mk = companion(Companion::Mask, p, ctx, shape)?;
@@ -231,21 +236,29 @@ pub fn bad_pixels(m: &ManifestRow, ctx: &Context, l: &Loaded) -> Result<BadPixel
     if let Some(p) = &m.weight_path {
         apply_weight(&mut map, &companion(Companion::Weight, p, ctx, shape)?.data);
     }
+    let n_masked = count(&map) - n_nonfinite;
     let (n_saturated, saturate_dn) = add_saturation(&mut map, l, cfg);
     let (fill, n_fill, fill_values) = constant_fill(l.img.data.view(), map.view(), &cfg.defects);
     merge_into(&mut map, &fill);
-    let n_bad = map.iter().filter(|&&b| b).count();
+    let n_bad = count(&map);
     Ok(BadPixels {
         map,
         mask_kind: label,
         variance,
         n_bad,
+        n_nonfinite,
+        n_masked,
         n_fill,
         fill_values,
         n_saturated,
         saturate_dn,
         n_cosmic: 0,
     })
+}
+
+/// Number of `true` pixels of a map.
+fn count(map: &Array2<bool>) -> usize {
+    map.iter().filter(|&&b| b).count()
 }
 
 /// Marks saturated pixels and their bleed (the header's level, else the survey's full well

@@ -42,6 +42,10 @@ pub struct FieldStars {
     /// qualified: the brightest detections, galaxies and blends among them) or `nominal`
     /// (no detection had a width: the survey's seeing).
     pub fwhm_source: &'static str,
+    /// The stellar locus of the brightest detections' widths (px) and how many of them lie
+    /// within its tolerance: the seeing of the qualifying stars must agree with it
+    /// (`check_viability`). `None` when no detection had a width.
+    pub locus: Option<(f64, usize)>,
     /// Peaks above the detection threshold.
     pub n_detections: usize,
     /// Every detection (the target's and its companion's peaks among them).
@@ -87,7 +91,7 @@ fn cutout_half(fwhm: f64, factor: f64) -> isize {
 }
 
 /// Relative half-width of the stellar locus in half-maximum width.
-const LOCUS_TOLERANCE: f64 = 0.15;
+pub const LOCUS_TOLERANCE: f64 = 0.15;
 
 /// The stellar locus of the widths (`kernels::fwhm::locus_width`), or `fallback` when there
 /// are none.
@@ -96,8 +100,21 @@ fn locus_or(widths: impl Iterator<Item = f64>, fallback: f64) -> f64 {
     locus_width(&w, LOCUS_TOLERANCE).unwrap_or(fallback)
 }
 
+/// The stellar locus of the widths and how many lie within its tolerance.
+fn locus_count(widths: &[f64]) -> Option<(f64, usize)> {
+    let w = locus_width(widths, LOCUS_TOLERANCE)?;
+    let on = widths
+        .iter()
+        .filter(|&&f| (f / w - 1.0).abs() <= LOCUS_TOLERANCE)
+        .count();
+    Some((w, on))
+}
+
 /// A candidate star before its moments: peak, own FWHM, distance to the target.
 type Candidate = (Peak, f64, f64);
+
+/// The candidates, the seeing, what it rests on, and the brightest detections' locus.
+type Candidates = (Vec<Candidate>, f64, &'static str, Option<(f64, usize)>);
 
 /// Stage *field stars*: detection, the seeing, the qualifying stars and their moments.
 pub fn select(
@@ -111,7 +128,7 @@ pub fn select(
     let det = &cfg.detection;
     let peaks = local_maxima(sky.sub.view(), bad.map.view(), det.detect_snr * sky.rms, 2);
     let nominal = cfg.survey.seeing_fwhm_arcsec / wcs.pixel_scale_arcsec();
-    let (cands, fwhm, fwhm_source) = candidates(sky, bad, l, &peaks, place, nominal, cfg);
+    let (cands, fwhm, fwhm_source, locus) = candidates(sky, bad, l, &peaks, place, nominal, cfg);
     let stars = cands
         .into_iter()
         .map(|(peak, fwhm_px, dist_target_px)| {
@@ -136,6 +153,7 @@ pub fn select(
         stars,
         fwhm,
         fwhm_source,
+        locus,
         n_detections: peaks.len(),
         peaks,
     })
@@ -158,7 +176,7 @@ fn candidates(
     place: &Placement,
     nominal_fwhm: f64,
     cfg: &Config,
-) -> (Vec<Candidate>, f64, &'static str) {
+) -> Candidates {
     let det = &cfg.detection;
     let linear_limit = cfg
         .linearity_dn()
@@ -179,10 +197,13 @@ fn candidates(
     let mut by_brightness: Vec<(f64, f64)> =
         bright.iter().map(|&(i, f)| (peaks[i].value, f)).collect();
     by_brightness.sort_by(|a, b| b.0.total_cmp(&a.0));
-    let fwhm0 = locus_or(
-        by_brightness.iter().take(FIRST_SEEING_STARS).map(|x| x.1),
-        nominal_fwhm,
-    );
+    let brightest: Vec<f64> = by_brightness
+        .iter()
+        .take(FIRST_SEEING_STARS)
+        .map(|x| x.1)
+        .collect();
+    let locus0 = locus_count(&brightest);
+    let fwhm0 = locus0.map_or(nominal_fwhm, |l| l.0);
     let iso = isolated(
         peaks,
         det.isolation_fwhm * fwhm0,
@@ -222,5 +243,5 @@ fn candidates(
     } else {
         median_finite(&mut kept)
     };
-    (cands, fwhm, source)
+    (cands, fwhm, source, locus0)
 }

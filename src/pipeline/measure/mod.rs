@@ -159,7 +159,7 @@ fn run_stages(m: &ManifestRow, ctx: &Context, out: &mut ImageResult) -> Result<(
 
     let aperture = target::aperture(&loaded, &sky, &bad, &place, stars.fwhm, cfg)?;
     rows::record_aperture(&mut out.image, &aperture);
-    target::check_viability(&aperture, &sky, stars.len(), cfg)?;
+    target::check_viability(&aperture, &sky, &stars, cfg)?;
     if let Some(cat) = ctx.catalog {
         let hits = cat.contaminants(m.ra_deg, m.dec_deg, m.vmag, &cfg.contamination);
         rows::record_contaminants(&mut out.image, hits.len());

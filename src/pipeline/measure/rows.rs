@@ -75,6 +75,8 @@ pub fn record_wcs(row: &mut ImageRow, wcs: &Wcs) {
 pub fn record_bad_pixels(row: &mut ImageRow, b: &BadPixels) {
     row.mask_kind = Some(b.mask_kind.clone());
     row.n_bad_px = Some(b.n_bad as i64);
+    row.n_nonfinite_px = Some(b.n_nonfinite as i64);
+    row.n_masked_px = Some(b.n_masked as i64);
     row.n_fill_px = Some(b.n_fill as i64);
     row.n_saturated_px = Some(b.n_saturated as i64);
     row.n_cosmic_px = Some(b.n_cosmic as i64);
@@ -103,6 +105,7 @@ pub fn record_field_stars(row: &mut ImageRow, s: &FieldStars, sf: &StarFilterCon
     row.n_detections = Some(s.n_detections as i32);
     row.fwhm_px = Some(s.fwhm);
     row.fwhm_source = Some(s.fwhm_source.to_string());
+    row.fwhm_locus_px = s.locus.map(|l| l.0);
     row.n_stars = Some(s.len() as i32);
     let mut es = s.ellipticities();
     let strict = es.iter().filter(|&&e| e < sf.ellipticity_strict).count();

@@ -5,6 +5,7 @@ use std::path::Path;
 
 use ndarray::s;
 
+use super::field_stars::{FieldStars, LOCUS_TOLERANCE};
 use super::{BadPixels, Loaded, Rejection, Sky};
 use crate::core::Config;
 use crate::core::angle::wrap_half_pi;
@@ -205,9 +206,10 @@ pub fn aperture(
 pub fn check_viability(
     a: &Aperture,
     sky: &Sky,
-    n_stars: usize,
+    stars: &FieldStars,
     cfg: &Config,
 ) -> Result<(), Rejection> {
+    let n_stars = stars.len();
     let side = a.side;
     if a.n_masked > 0 {
         return Err(Rejection::new(
@@ -267,7 +269,41 @@ pub fn check_viability(
             ),
         ));
     }
-    Ok(())
+    check_seeing_on_locus(
+        stars.fwhm,
+        n_stars,
+        stars.locus,
+        cfg.detection.max_seeing_locus_offset,
+    )
+}
+
+/// The seeing (the qualifying stars' median width, paper §3.2) must lie within `max_offset`
+/// (relative) of the stellar locus of the image's brightest detections, `locus` = (width px,
+/// how many within ±[`LOCUS_TOLERANCE`]): when it does not, the few isolated stars chosen are
+/// not at the PSF's width the image's point sources show (blends, galaxies, defects) and no
+/// seeing can be trusted. No locus (no detection had a width): nothing to compare.
+pub fn check_seeing_on_locus(
+    fwhm: f64,
+    n_stars: usize,
+    locus: Option<(f64, usize)>,
+    max_offset: f64,
+) -> Result<(), Rejection> {
+    let Some((locus, on)) = locus else {
+        return Ok(());
+    };
+    let off = fwhm / locus - 1.0;
+    if off.abs() <= max_offset {
+        return Ok(());
+    }
+    Err(Rejection::new(
+        Status::SeeingOffLocus,
+        format!(
+            "seeing {fwhm:.2} px (median of {n_stars} field stars) is {:+.0} % from the stellar locus {locus:.2} px of the brightest detections ({on} within ±{:.0} %), {:.0} % allowed",
+            100.0 * off,
+            100.0 * LOCUS_TOLERANCE,
+            100.0 * max_offset
+        ),
+    ))
 }
 
 /// Stage *contamination* (paper §6): the nearest contaminating catalogue source rejects.
@@ -289,4 +325,30 @@ pub fn check_contamination(
             s.mag, cfg.contamination.radius_arcsec
         ),
     ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_seeing_off_the_locus_is_rejected_with_its_numbers() {
+        assert!(check_seeing_on_locus(4.4, 12, Some((4.0, 30)), 0.2).is_ok());
+        assert!(check_seeing_on_locus(3.3, 12, Some((4.0, 30)), 0.2).is_ok());
+        assert!(check_seeing_on_locus(9.0, 12, None, 0.2).is_ok());
+        let r = check_seeing_on_locus(5.0, 12, Some((4.0, 30)), 0.2).unwrap_err();
+        assert_eq!(r.status, Status::SeeingOffLocus);
+        for part in [
+            "5.00 px",
+            "12 field stars",
+            "+25 %",
+            "4.00 px",
+            "30 within",
+            "20 %",
+        ] {
+            assert!(r.reason.contains(part), "{part}: {}", r.reason);
+        }
+        let r = check_seeing_on_locus(3.0, 12, Some((4.0, 30)), 0.2).unwrap_err();
+        assert!(r.reason.contains("-25 %"), "{}", r.reason);
+    }
 }
