@@ -385,6 +385,8 @@ pub struct CalibrationConfig {
     pub null_draws: usize,
     /// Where the null singles' noise comes from.
     pub method: NullMethod,
+    /// Which PSF each injected single is drawn from (`injection` only).
+    pub psf_replicate: PsfReplicate,
 }
 
 impl Default for CalibrationConfig {
@@ -392,6 +394,31 @@ impl Default for CalibrationConfig {
         CalibrationConfig {
             null_draws: 24,
             method: NullMethod::Injection,
+            psf_replicate: PsfReplicate::Star,
+        }
+    }
+}
+
+/// The PSF an injected null single is drawn from (`kernels::epsf`); it is then fitted with
+/// the image's model, as the target is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PsfReplicate {
+    /// As one more star of the field would show it (`Epsf::star_replicate`): the model's
+    /// error at a place of its own, the PSF's variation across the field included.
+    #[default]
+    Star,
+    /// A bootstrap replicate of the model (`Epsf::bootstrap`): the mean's sampling error
+    /// only, as if the PSF were the same everywhere.
+    Bootstrap,
+}
+
+impl PsfReplicate {
+    /// The name in the configuration.
+    pub fn name(self) -> &'static str {
+        match self {
+            PsfReplicate::Star => "star",
+            PsfReplicate::Bootstrap => "bootstrap",
         }
     }
 }

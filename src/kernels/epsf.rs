@@ -37,8 +37,10 @@
 //! left after 8 iterations, 24 % after 30). Off by default: on the synthetic survey it did
 //! not lower technique (iii)'s false-alarm rate (see `ARCHITECTURE.md`, decision 43).
 //!
-//! **Bootstrap.** [`Epsf::bootstrap`] gives replicates with the model's own sampling error,
-//! for technique (iii)'s null draws.
+//! **Replicates** for technique (iii)'s null draws: [`Epsf::bootstrap`] gives the model's own
+//! sampling error (the mean's); [`Epsf::star_replicate`] the PSF as one more star of the
+//! field would show it (the spread of the stars about the mean: the PSF's variation across
+//! the field and each star's noise), which is what the target's PSF is to the model.
 //!
 //! Fails (typed [`KernelError`]) with fewer than `min_stars` usable stars or bad parameters.
 
@@ -87,6 +89,8 @@ pub struct Epsf {
     /// The correction those sums give with every star counted once (what a replicate's is
     /// compared with; kept so a replicate pools the stars once, not twice).
     base_correction: Array2<f64>,
+    /// Each kept star's scaled deviation gₛ·(r̄ₛ − r̄) (for [`Epsf::star_replicate`]).
+    star_deviations: Vec<Array2<f64>>,
     /// Whether the stars were pooled by the local-linear fit.
     linear: bool,
     /// Spline coefficients of the padded value grid.
@@ -124,6 +128,7 @@ impl Epsf {
             stars: Vec::new(),
             residuals: Vec::new(),
             base_correction: Array2::zeros((0, 0)),
+            star_deviations: Vec::new(),
             linear: false,
             coef: Array2::zeros((1, 1)),
         };
@@ -199,13 +204,37 @@ impl Epsf {
         }
         let os = self.oversampling;
         let moved = correction(&self.residuals, &counts, os, self.linear).a - &self.base_correction;
-        let mut values = &self.values + &moved;
+        Some(self.moved_by(&moved, 1.0))
+    }
+
+    /// The PSF as one more star of the field would show it: ψ + gₛ·(r̄ₛ − r̄) for one kept
+    /// star s drawn uniformly, r̄ₛ its smoothed residual (as the build smooths them), r̄ the
+    /// stars' mean. Per node, the stars' scatter about their mean has variance
+    /// (τ² + nₛ)(1 − 1/k) for k stars, τ² the PSF's own variation across the field and nₛ the
+    /// star's noise (from its weights, `star_deviations`); a new place (the target) differs
+    /// from the k-star mean by τ² + (τ² + n̄)/k, hence
+    /// gₛ² = (τ² + (τ² + n̄)/k) / ((τ² + nₛ)(1 − 1/k)), with τ² = max(0, V − n̄) from the
+    /// scatter V. The replicate so has the target's prediction error, with the star's noise
+    /// taken out and the variation's shape (smooth, correlated between nodes) kept; where the
+    /// stars agree within their noise it reduces to the mean's sampling error, as
+    /// [`Epsf::bootstrap`]. Pixels the build clipped (> `pixel_clip` σ) are not in r̄ₛ, so
+    /// for stars at very high S/N part of a strong variation is lost. `None` for fewer than
+    /// two kept stars or a model not built from stars.
+    pub fn star_replicate<R: rand::Rng>(&self, rng: &mut R) -> Option<Epsf> {
+        let k = self.star_deviations.len();
+        if k < 2 {
+            return None;
+        }
+        let moved = &self.star_deviations[rng.random_range(0..k)];
+        Some(self.moved_by(moved, 1.0))
+    }
+
+    /// The model with `f`·`moved` added to its nodes (non-finite sums taken as 0).
+    fn moved_by(&self, moved: &Array2<f64>, f: f64) -> Epsf {
+        let mut values = self.values.clone();
+        values.scaled_add(f, moved);
         values.mapv_inplace(|v| if v.is_finite() { v } else { 0.0 });
-        Some(Epsf::from_nodes(
-            values,
-            self.sigma.clone(),
-            self.oversampling,
-        ))
+        Epsf::from_nodes(values, self.sigma.clone(), self.oversampling)
     }
 }
 
@@ -433,6 +462,7 @@ pub fn build_epsf(
     psf.residuals = star_residuals(&models, &stamps, &stars, place, p.pixel_clip);
     let ones = vec![1.0; psf.residuals.len()];
     psf.base_correction = correction(&psf.residuals, &ones, os, linear).a;
+    psf.star_deviations = star_deviations(&psf.residuals, &psf.base_correction, os, linear);
     psf.linear = linear;
     psf.stars = stars;
     Ok(psf)
@@ -498,6 +528,64 @@ fn star_residuals(
             Some(acc)
         })
         .collect()
+}
+
+/// Each star's smoothed residual minus the stars' mean `base`, scaled per node by gₛ so that it
+/// has the variance of the model's error at a new place (see [`Epsf::star_replicate`]); zero
+/// where the star has no samples. Empty for fewer than two stars.
+fn star_deviations(
+    sums: &[NodeSums],
+    base: &Array2<f64>,
+    os: usize,
+    linear: bool,
+) -> Vec<Array2<f64>> {
+    let k = sums.len();
+    if k < 2 {
+        return Vec::new();
+    }
+    let t = taps(os);
+    let t2: Vec<f64> = t.iter().map(|v| v * v).collect();
+    let mut devs = Vec::with_capacity(k);
+    let mut noise = Vec::with_capacity(k);
+    for i in 0..k {
+        let mut one = vec![0.0; k];
+        one[i] = 1.0;
+        let own = correction(sums, &one, os, linear).a;
+        let (num, den) = (convolve(&sums[i].w, &t2), convolve(&sums[i].w, &t));
+        // The smoothed residual's noise variance: Σ t²·W / (Σ t·W)² with W the inverse
+        // variances; infinite (no information) where the star has no samples.
+        let n = ndarray::Zip::from(&num)
+            .and(&den)
+            .map_collect(|&a, &d| if d > 0.0 { a / (d * d) } else { f64::INFINITY });
+        devs.push(
+            ndarray::Zip::from(&own)
+                .and(base)
+                .and(&n)
+                .map_collect(|&o, &b, &v| if v.is_finite() { o - b } else { 0.0 }),
+        );
+        noise.push(n);
+    }
+    let kf = k as f64;
+    let shape = base.dim();
+    let mut out = vec![Array2::zeros(shape); k];
+    for j in 0..shape.0 {
+        for i in 0..shape.1 {
+            let with: Vec<usize> = (0..k).filter(|&s| noise[s][[j, i]].is_finite()).collect();
+            if with.len() < 2 {
+                continue;
+            }
+            let m = with.len() as f64;
+            let v = with.iter().map(|&s| devs[s][[j, i]].powi(2)).sum::<f64>() / (m - 1.0);
+            let n_mean = with.iter().map(|&s| noise[s][[j, i]]).sum::<f64>() / m;
+            let tau2 = (v - n_mean).max(0.0);
+            let want = tau2 + (tau2 + n_mean) / kf;
+            for &s in &with {
+                let g2 = want / ((tau2 + noise[s][[j, i]]) * (1.0 - 1.0 / kf));
+                out[s][[j, i]] = g2.sqrt() * devs[s][[j, i]];
+            }
+        }
+    }
+    out
 }
 
 /// The correction of every node from the stars' residual sums, each star counted `counts`

@@ -30,6 +30,7 @@ use super::binary_fit::{
 };
 use super::epsf::Epsf;
 use super::noise::PixelVariance;
+pub use crate::core::config::PsfReplicate;
 
 /// Most bad pixels a site's box may hold, as a fraction.
 pub const MAX_BAD_FRACTION: f64 = 0.1;
@@ -122,9 +123,10 @@ fn site_is_sky(
 /// Δχ² of the target's fitted single (`fit.single`, trailed as `model`) injected at each of
 /// `sites` into `frame` with its photon noise at `gain_e_per_dn`, each fitted with `model`
 /// exactly as the target was (see the module docs). Each injection is drawn from its own
-/// bootstrap replicate of `epsf` ([`Epsf::bootstrap`]), so the null also holds the PSF
-/// model's error as the target meets it: a smooth pattern the companion search can partly
-/// absorb. Sites whose fit fails are left out. Draws come from `rng` in site order, so the
+/// replicate of `epsf` (`replicate`: [`Epsf::star_replicate`] or [`Epsf::bootstrap`]; the
+/// model itself when it has none), so the null also holds the PSF model's error as the
+/// target meets it: a smooth pattern the companion search can partly absorb. Sites whose
+/// fit fails are left out. Draws come from `rng` in site order, so the
 /// result depends only on the seed.
 #[allow(clippy::too_many_arguments)]
 pub fn injected_null<R: rand::Rng>(
@@ -136,6 +138,7 @@ pub fn injected_null<R: rand::Rng>(
     gain_e_per_dn: f64,
     fwhm_px: f64,
     p: &FitParams,
+    replicate: PsfReplicate,
     rng: &mut R,
 ) -> Vec<f64> {
     let (ny, nx) = frame.bad.dim();
@@ -146,7 +149,11 @@ pub fn injected_null<R: rand::Rng>(
     let nodes = trail_nodes(model.trail_px, model.angle_rad);
     let mut out = Vec::with_capacity(sites.len());
     for &(xs, ys) in sites {
-        let truth = epsf.bootstrap(rng).unwrap_or_else(|| epsf.clone());
+        let truth = match replicate {
+            PsfReplicate::Star => epsf.star_replicate(rng),
+            PsfReplicate::Bootstrap => epsf.bootstrap(rng),
+        }
+        .unwrap_or_else(|| epsf.clone());
         let (cx, cy) = (xs.round().max(0.0) as usize, ys.round().max(0.0) as usize);
         let (i0, j0) = (cx.saturating_sub(r), cy.saturating_sub(r));
         let (i1, j1) = ((cx + r + 1).min(nx), (cy + r + 1).min(ny));

@@ -10,11 +10,22 @@
 //! function; its precision is the jackknife standard error over the draws. The rank-based
 //! p = (1 + #{draws ≥ Δχ²}) / (n + 1) is reported beside it.
 //!
+//! **The scale is at least 1.** The tail of a·χ²_k decays as e^{−x/2a}; the tail of a maximum
+//! of Δχ² over companion positions decays no faster than that of one position's Δχ², a χ²
+//! with at least one degree of freedom, e^{−x/2}. A moment match from a few tens of draws
+//! with a < 1 (a sample whose spread came out small) would promise a lighter tail than any
+//! such maximum can have, so a is floored at [`MIN_SCALE`] and k = μ/a keeps the mean.
+//! Measured on 121 Moffat singles of the synthetic survey: 3 below p 0.01 without the
+//! floor, 2 with it (1.2 expected), the bulk unchanged (KS p 0.35 and 0.29).
+//!
 //! **Fisher's method** (Fisher 1932): for n independent p-values, X = −2 Σ ln pᵢ is χ²_{2n}
 //! under the null, so the combined p = Q(n, −Σ ln pᵢ).
 
 /// Smallest p-value kept (ln 0 would be −∞).
 const P_FLOOR: f64 = 1e-300;
+
+/// Smallest scale a of the fitted a·χ²_k (see the module docs).
+pub const MIN_SCALE: f64 = 1.0;
 
 /// Q(a, x), the regularised upper incomplete gamma function; NaN outside a > 0, x ≥ 0.
 pub fn gamma_q(a: f64, x: f64) -> f64 {
@@ -34,7 +45,7 @@ pub struct NullFit {
     pub n_draws: usize,
     /// Mean of the draws.
     pub mean: f64,
-    /// Scale a of a·χ²_k.
+    /// Scale a of a·χ²_k (v / 2μ, at least [`MIN_SCALE`]).
     pub scale: f64,
     /// Degrees of freedom k of a·χ²_k.
     pub dof: f64,
@@ -53,12 +64,13 @@ fn moments(d: &[f64]) -> Option<(f64, f64, f64)> {
     if !(mean > 0.0 && var > 0.0) {
         return None;
     }
-    let scale = var / (2.0 * mean);
+    let scale = (var / (2.0 * mean)).max(MIN_SCALE);
     Some((mean, scale, mean / scale))
 }
 
-/// Fits a·χ²_k to the null `draws` (at least 5 finite, positive spread) and evaluates the
-/// tail at `observed`; `None` when the draws cannot define it.
+/// Fits a·χ²_k to the null `draws` (at least 5 finite, positive spread) by their mean and
+/// variance, the scale floored at [`MIN_SCALE`], and evaluates the tail at `observed`; `None`
+/// when the draws cannot define it.
 pub fn scaled_chi2_fit(draws: &[f64], observed: f64) -> Option<NullFit> {
     let d: Vec<f64> = draws.iter().copied().filter(|x| x.is_finite()).collect();
     if d.len() < 5 || !observed.is_finite() {
@@ -157,5 +169,21 @@ mod tests {
             "{} vs {want}",
             f.p_single
         );
+    }
+
+    #[test]
+    fn a_narrow_null_is_given_the_tail_of_one_chi2_at_least() {
+        // Draws of mean 4 and variance 2 (a = 0.25, k = 16 by moments): the floor keeps the
+        // mean with a = 1, k = 4, and the tail at 14 is χ²_4's, not 0.25·χ²_16's.
+        let draws: Vec<f64> = (0..40)
+            .map(|i| 4.0 + if i % 2 == 0 { 1.0 } else { -1.0 } * 2f64.sqrt())
+            .collect();
+        let f = scaled_chi2_fit(&draws, 14.0).unwrap();
+        assert_eq!(f.scale, MIN_SCALE);
+        assert!((f.dof - 4.0).abs() < 1e-12, "{f:?}");
+        // χ²_4 survival at 14: e^{-7}(1 + 7).
+        let want = (-7.0f64).exp() * 8.0;
+        assert!((f.p_single - want).abs() < 1e-9 * want, "{}", f.p_single);
+        assert!(gamma_q(8.0, 14.0 / 0.5) < 1e-3 * want);
     }
 }

@@ -8,6 +8,7 @@ use binast::kernels::binary_fit::{
     BinaryFit, FitParams, Frame, TrailedPsf, fit_single_and_binary, null_delta_chi2,
 };
 use binast::kernels::epsf::{Epsf, EpsfParams, build_epsf};
+use binast::kernels::injection::PsfReplicate;
 use binast::kernels::noise::{PixelVariance, item_rng};
 use binast::kernels::tail::scaled_chi2_fit;
 use ndarray::Array2;
@@ -482,11 +483,19 @@ fn epsf_under_a_linear_psf_gradient_is_the_psf_at_the_target() {
     );
 }
 
-/// With the pipeline's calibration — the fitted single injected into the stamp's own sky at
-/// empty places, each from a bootstrap replicate of the ePSF — `p_single` of singles is
-/// uniform (KS at 5 %) and a binary at 2.5 px, Δm 0.75 gets p < 10⁻³.
+/// The calibration — the fitted single injected into the stamp's own sky at empty places,
+/// each from a replicate of the ePSF — under a PSF that is the same everywhere: with
+/// bootstrap replicates `p_single` of singles is uniform (KS at 5 %); with star replicates
+/// (the default, which also carry the stars' noise) it is not anti-conservative; either way a
+/// binary at 2.5 px, Δm 0.75 gets p < 10⁻³.
 #[test]
 fn injected_null_gives_uniform_p_single_for_singles() {
+    for replicate in [PsfReplicate::Bootstrap, PsfReplicate::Star] {
+        injected_null_for(replicate);
+    }
+}
+
+fn injected_null_for(replicate: PsfReplicate) {
     use binast::kernels::injection::{injected_null, injection_sites};
     let (l, phi) = (1.2, 0.3);
     let (img_stars, centres) = star_field(&psf(), 41);
@@ -513,7 +522,7 @@ fn injected_null_gives_uniform_p_single_for_singles() {
         assert_eq!(sites.len(), 24);
         let mut rng = item_rng(8, k);
         let draws = injected_null(
-            &frame, &epsf, &model, &f, &sites, GAIN, 4.6, &params, &mut rng,
+            &frame, &epsf, &model, &f, &sites, GAIN, 4.6, &params, replicate, &mut rng,
         );
         scaled_chi2_fit(&draws, f.delta_chi2).unwrap().p_single
     };
@@ -524,8 +533,79 @@ fn injected_null_gives_uniform_p_single_for_singles() {
             p_of(p, None, k)
         })
         .collect();
-    assert_uniform(ps);
+    match replicate {
+        PsfReplicate::Bootstrap => assert_uniform(ps),
+        PsfReplicate::Star => {
+            let low = ps.iter().filter(|&&p| p < 0.1).count();
+            // Binomial(40, 0.1): P(≥ 9) = 4 %.
+            assert!(low <= 8, "{low} of {n} singles below p 0.1: {ps:?}");
+        }
+    }
     let c = (100.0 + 2.5 * 1.1f64.cos(), 100.0 + 2.5 * 1.1f64.sin());
     let pb = p_of((100.0, 100.0), Some((c, 1.5e5 * 0.5)), 999);
-    assert!(pb < 1e-3, "binary p_single {pb}");
+    assert!(pb < 1e-3, "{replicate:?}: binary p_single {pb}");
+}
+
+/// Star replicates carry the PSF's variation across the field and not the stars' noise:
+/// under a PSF whose width differs from star to star (4 % rms), the replicates' second
+/// moments spread several times wider than bootstrap replicates (the mean's error only) and
+/// up to the stars' own spread (less: per node, variation below the noise is shrunk, which
+/// in the wings is most of it); under one PSF for all stars, faint ones, they spread as the
+/// bootstrap does — the stars' noise is not taken for variation.
+#[test]
+fn star_replicates_carry_the_psf_variation_not_the_stars_noise() {
+    let field = |rms: f64, flux: f64, seed: u64| {
+        let mut img = Array2::zeros((240, 240));
+        let mut rng = item_rng(seed, 0);
+        let n = Normal::new(0.0, 1.0).unwrap();
+        let (mut centres, mut truth) = (Vec::new(), Vec::new());
+        for k in 0..24 {
+            let (gx, gy) = (k % 6, k / 6);
+            let x = 25.0 + gx as f64 * 38.0 + rng.random_range(-0.5..0.5);
+            let y = 25.0 + gy as f64 * 50.0 + rng.random_range(-0.5..0.5);
+            let star = Moffat {
+                fwhm: 4.6 * (1.0 + rms * n.sample(&mut rng)),
+                ..psf()
+            };
+            truth.push(second_moment(
+                |dx, dy| star.pixel(0, 0, -dx, -dy, 0.0, 0.0),
+                10,
+            ));
+            add_source(&mut img, &star, (x, y), flux, (0.0, 0.0), 14);
+            centres.push((x, y));
+        }
+        add_noise(&mut img, seed, 1);
+        (epsf_of(&img, &centres), truth)
+    };
+    let sd = |v: &[f64]| {
+        let m = v.iter().sum::<f64>() / v.len() as f64;
+        (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len() - 1) as f64).sqrt()
+    };
+    let spread = |epsf: &Epsf, star: bool| {
+        let mut rng = item_rng(24, star as u64);
+        let m2: Vec<f64> = (0..200)
+            .map(|_| {
+                let r = if star {
+                    epsf.star_replicate(&mut rng)
+                } else {
+                    epsf.bootstrap(&mut rng)
+                }
+                .unwrap();
+                second_moment(|dx, dy| r.value(dx, dy), 10)
+            })
+            .collect();
+        sd(&m2)
+    };
+    let (varying, truth) = field(0.04, 3e5, 23);
+    let (s_star, s_boot, s_true) = (spread(&varying, true), spread(&varying, false), sd(&truth));
+    assert!(
+        s_star > 2.0 * s_boot && s_star > 0.4 * s_true && s_star < 1.3 * s_true,
+        "varying PSF: star replicates {s_star:.4} px², bootstrap {s_boot:.4}, stars {s_true:.4}"
+    );
+    let (same, _) = field(0.0, 3e4, 29);
+    let (s_star, s_boot) = (spread(&same, true), spread(&same, false));
+    assert!(
+        s_star < 2.0 * s_boot,
+        "one PSF, faint stars: star replicates {s_star:.4} px², bootstrap {s_boot:.4}"
+    );
 }

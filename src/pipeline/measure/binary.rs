@@ -148,7 +148,16 @@ fn null_draws(
             let sites = injection_sites(frame, &sources, target, radius, bc.max_reduced_chi2, n);
             let gain = l.meta.gain.unwrap_or(cfg.survey.gain_e_per_dn);
             injected_null(
-                frame, epsf, model, fit, &sites, gain, stars.fwhm, &bc.fit, &mut rng,
+                frame,
+                epsf,
+                model,
+                fit,
+                &sites,
+                gain,
+                stars.fwhm,
+                &bc.fit,
+                bc.calibration.psf_replicate,
+                &mut rng,
             )
         }
     }
