@@ -138,7 +138,7 @@ pub fn constant_fill(
     (map, n, fills)
 }
 
-/// Cosmic rays and hot pixels: local maxima above `5·rms` whose half-maximum width along the
+/// Cosmic rays and hot pixels: local maxima above `t·rms` whose half-maximum width along the
 /// row or the column through them (the paper's FWHM measure, `kernels::fwhm`; the narrower of
 /// the two, so a streak along a row counts) is below `min_fwhm` and which stand above the
 /// median of their 8 neighbours by more than [`MIN_SHARPNESS`] of their height — sharper
@@ -146,13 +146,29 @@ pub fn constant_fill(
 /// 5 × 5 neighbourhood exceeds both 5·rms and a fifth of the seed's excess (so a streak is
 /// followed along its length and a star's wing under it is not taken). A detection-level
 /// version of L.A.Cosmic's idea (van Dokkum 2001): a cosmic ray is sharper than the PSF.
-/// `sub` is background-subtracted; `bad` pixels are never seeds nor grown into. Returns the
-/// map and its number of pixels.
+/// `sub` is background-subtracted; `bad` pixels are never seeds nor grown into. The seed
+/// threshold t is 5, or more on large images: [`noise_free_threshold`] of the good pixels, so
+/// that Gaussian sky noise gives a seed in fewer than one image of a hundred (a lone 5σ noise
+/// pixel is as sharp as a hit, and 0.1–0.3 of them per 640² image were masked, one of them
+/// inside a target's aperture). Returns the map and its number of pixels.
 pub fn cosmic_rays(
     sub: ArrayView2<f64>,
     bad: ArrayView2<bool>,
     rms: f64,
     min_fwhm: f64,
+) -> (Array2<bool>, usize) {
+    let n_good = bad.iter().filter(|&&b| !b).count();
+    let t = noise_free_threshold(n_good).max(5.0);
+    cosmic_rays_above(sub, bad, rms, min_fwhm, t)
+}
+
+/// [`cosmic_rays`] with seeds above `t·rms`.
+fn cosmic_rays_above(
+    sub: ArrayView2<f64>,
+    bad: ArrayView2<bool>,
+    rms: f64,
+    min_fwhm: f64,
+    t: f64,
 ) -> (Array2<bool>, usize) {
     let (ny, nx) = sub.dim();
     let mut map = Array2::from_elem((ny, nx), false);
@@ -171,7 +187,7 @@ pub fn cosmic_rays(
         }
         sub[[i, j]] - upper_median(&mut v)
     };
-    let seeds: Vec<(usize, usize)> = super::detect::local_maxima(sub, bad, 5.0 * rms, 1)
+    let seeds: Vec<(usize, usize)> = super::detect::local_maxima(sub, bad, t * rms, 1)
         .into_iter()
         .filter(|p| {
             thinnest_width(sub, p.y, p.x).is_some_and(|w| w < min_fwhm)
@@ -195,6 +211,30 @@ pub fn cosmic_rays(
     }
     let n = map.iter().filter(|&&b| b).count();
     (map, n)
+}
+
+/// Expected number of pure-noise cosmic-ray seeds per image that [`noise_free_threshold`]
+/// allows.
+pub const NOISE_SEEDS_PER_IMAGE: f64 = 0.01;
+
+/// The z with P(N(0, 1) > z) = [`NOISE_SEEDS_PER_IMAGE`] / n: above it, n Gaussian noise
+/// pixels give a seed with that expectation (upper tail ½·erfc(z/√2), solved by bisection to
+/// 10⁻⁶ in z). 0 for n = 0.
+pub fn noise_free_threshold(n: usize) -> f64 {
+    if n == 0 {
+        return 0.0;
+    }
+    let p = NOISE_SEEDS_PER_IMAGE / n as f64;
+    let (mut lo, mut hi) = (0.0f64, 40.0f64);
+    while hi - lo > 1e-6 {
+        let mid = 0.5 * (lo + hi);
+        if 0.5 * libm::erfc(mid / std::f64::consts::SQRT_2) > p {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
 }
 
 /// Least sharpness of a cosmic ray: (peak − median of its 8 neighbours) / peak. A PSF of
@@ -332,6 +372,30 @@ mod tests {
     use super::*;
     use rand::{Rng, SeedableRng};
     use rand_distr::{Distribution, Normal};
+
+    #[test]
+    fn pure_noise_gives_no_cosmic_ray_and_the_threshold_follows_the_tail() {
+        // P(z > 5.612) = 1e-8 (tables: Φ(−5.612) = 1.0e−8), n = 10⁶ at 0.01 per image.
+        assert!((noise_free_threshold(1_000_000) - 5.612).abs() < 2e-3);
+        assert_eq!(noise_free_threshold(0), 0.0);
+        assert!(noise_free_threshold(100) < 5.0);
+        // 40 images of 500² Gaussian noise: a 5σ threshold finds ≈ 0.07 noise "hits" per
+        // image (2.9 expected in all), the tail threshold (5.37σ) none (0.4 expected).
+        let mut rng = rand::rngs::StdRng::seed_from_u64(17);
+        let n = Normal::new(0.0, 1.0).unwrap();
+        let bad = Array2::from_elem((500, 500), false);
+        let (mut at5, mut tail) = (0, 0);
+        for _ in 0..40 {
+            let img = Array2::from_shape_fn((500, 500), |_| n.sample(&mut rng));
+            at5 += cosmic_rays_above(img.view(), bad.view(), 1.0, 1.5, 5.0).1;
+            tail += cosmic_rays(img.view(), bad.view(), 1.0, 1.5).1;
+        }
+        assert!(
+            at5 > 0,
+            "the test needs noise that a 5σ rule takes for hits"
+        );
+        assert_eq!(tail, 0);
+    }
 
     fn params() -> DefectParams {
         DefectParams {
