@@ -45,6 +45,28 @@ fn crate_idents(line: &str) -> Vec<String> {
     out
 }
 
+/// Whether `line` holds `f` as a name of its own: not inside a longer identifier, so that
+/// `narrow` or `sparquet_like` is not the `arrow` or `parquet` crate.
+fn uses(line: &str, f: &str) -> bool {
+    let ident = |c: char| c.is_alphanumeric() || c == '_';
+    line.match_indices(f).any(|(k, _)| {
+        let before = line[..k].chars().next_back();
+        let after = line[k + f.len()..].chars().next();
+        !(f.starts_with(ident) && before.is_some_and(ident))
+            && !(f.ends_with(ident) && after.is_some_and(ident))
+    })
+}
+
+#[test]
+fn forbidden_names_are_matched_as_names() {
+    assert!(uses("use arrow::array;", "arrow"));
+    assert!(uses("datafusion::arrow::x", "arrow"));
+    assert!(!uses("fn a_narrow_null() {}", "arrow"));
+    assert!(!uses("let narrowest = 1;", "arrow"));
+    assert!(uses("std::fs::read(p)", "std::fs"));
+    assert!(uses("println!(\"x\")", "println!"));
+}
+
 /// Violations of the kernel rules in one file's text.
 fn kernel_violations(name: &str, lines: &[(usize, String)]) -> Vec<String> {
     const FORBIDDEN: [&str; 12] = [
@@ -64,7 +86,7 @@ fn kernel_violations(name: &str, lines: &[(usize, String)]) -> Vec<String> {
     let mut bad = Vec::new();
     for (n, line) in lines {
         for f in FORBIDDEN {
-            if line.contains(f) {
+            if uses(line, f) {
                 bad.push(format!("{name}:{n}: uses `{f}`"));
             }
         }
