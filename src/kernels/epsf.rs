@@ -548,9 +548,7 @@ fn star_deviations(
     let mut devs = Vec::with_capacity(k);
     let mut noise = Vec::with_capacity(k);
     for i in 0..k {
-        let mut one = vec![0.0; k];
-        one[i] = 1.0;
-        let own = correction(sums, &one, os, linear).a;
+        let own = correction(&sums[i..=i], &[1.0], os, linear).a;
         let (num, den) = (convolve(&sums[i].w, &t2), convolve(&sums[i].w, &t));
         // The smoothed residual's noise variance: Σ t²·W / (Σ t·W)² with W the inverse
         // variances; infinite (no information) where the star has no samples.
