@@ -52,8 +52,9 @@ fn uses(line: &str, f: &str) -> bool {
     line.match_indices(f).any(|(k, _)| {
         let before = line[..k].chars().next_back();
         let after = line[k + f.len()..].chars().next();
-        !(f.starts_with(ident) && before.is_some_and(ident))
-            && !(f.ends_with(ident) && after.is_some_and(ident))
+        let joined_before = f.starts_with(ident) && before.is_some_and(ident);
+        let joined_after = f.ends_with(ident) && after.is_some_and(ident);
+        !(joined_before || joined_after)
     })
 }
 
