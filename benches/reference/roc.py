@@ -117,6 +117,18 @@ def slope(pts):
     return sxy / sxx, sxy / math.sqrt(sxx * syy)
 
 
+def ks_uniform(ps):
+    """Kolmogorov–Smirnov D of ps against U(0, 1) and its asymptotic p (Stephens' correction)."""
+    ps = sorted(ps)
+    n = len(ps)
+    if n == 0:
+        return float("nan"), float("nan")
+    d = max(max((i + 1) / n - p, p - i / n) for i, p in enumerate(ps))
+    lam = (math.sqrt(n) + 0.12 + 0.11 / math.sqrt(n)) * d
+    q = 2 * sum((-1) ** (k - 1) * math.exp(-2 * k * k * lam * lam) for k in range(1, 101))
+    return d, min(max(q, 0.0), 1.0)
+
+
 def auc_of(rows, key):
     pos = [r[key] for r in rows if r["binary"] and r[key] is not None]
     neg = [r[key] for r in rows if not r["binary"] and r[key] is not None]
@@ -128,6 +140,7 @@ def main():
     root = pathlib.Path(__file__).resolve().parents[2]
     ap.add_argument("--binary", default=root / "target" / "release" / "binast")
     ap.add_argument("--seeds", type=int, default=1)
+    ap.add_argument("--first-seed", type=int, default=1)
     ap.add_argument("--targets", type=int, default=40)
     ap.add_argument("--images-per-target", type=int, default=8)
     ap.add_argument("--size", type=int, default=800)
@@ -140,7 +153,7 @@ def main():
     rows, targets = [], []
     cand = (root / "sql" / "binary_fit_candidates.sql").read_text()
     cand = "\n".join(l for l in cand.splitlines() if not l.startswith("--")).rstrip().rstrip(";")
-    for seed in range(1, a.seeds + 1):
+    for seed in range(a.first_seed, a.first_seed + a.seeds):
         d = work / f"seed{seed}"
         if not (d / "data" / "images").exists():
             sh([a.binary, "simulate", "survey", "--out", d, "--targets", a.targets, "--images-per-target",
@@ -178,6 +191,14 @@ def main():
                      ("false-positive rate, singles", singles)]:
         p, e, n = rate(f)
         print(f"  (iii) at p_single < 0.01: {label:36} {100 * p:5.1f} % ± {100 * e:.1f} %  (n = {n})")
+    easy_rows = [r for r in rows if not r["binary"] or (r["sep"] >= 2 and r["dm"] <= 1)]
+    lo, hi = bootstrap(easy_rows, lambda s: auc_of(s, "s_iii_p"))
+    print(f"  (iii) ROC AUC, sep >= 2 px and dm <= 1 against singles   {auc_of(easy_rows, 's_iii_p'):.3f}  [{lo:.3f}, {hi:.3f}]")
+    null = [r["p_single"] for r in cal if not r["binary"]]
+    d, q = ks_uniform(null)
+    below = sum(p < 0.1 for p in null) / max(len(null), 1)
+    med = sorted(null)[len(null) // 2] if null else float("nan")
+    print(f"  (iii) singles' p_single against U(0, 1): KS D {d:.3f}, p {q:.2f}; {100 * below:.0f} % below 0.1, median {med:.2f}  (n = {len(null)})")
     print("  (iii) completeness at p_single < 0.01 by separation (px):")
     for lo in [0.5 * k for k in range(1, 12)]:
         p, e, n = rate([r["p_single"] < 0.01 for r in cal if r["binary"] and lo <= r["sep"] < lo + 0.5])

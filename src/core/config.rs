@@ -327,6 +327,21 @@ pub struct FitParams {
     pub starts: usize,
     /// Nelder–Mead iterations per refinement.
     pub max_iterations: u64,
+    /// The residual background fitted with the fluxes.
+    pub background: FitBackground,
+}
+
+/// The residual background under the target in technique (iii)'s fit (after the image's
+/// own background was subtracted).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FitBackground {
+    /// A constant.
+    Constant,
+    /// A plane (a constant and slopes in x and y): the wing of a bright neighbour or an
+    /// unmodelled gradient would otherwise be explained by a companion.
+    #[default]
+    Plane,
 }
 
 impl Default for FitParams {
@@ -338,6 +353,7 @@ impl Default for FitParams {
             min_separation_px: 0.5,
             starts: 2,
             max_iterations: 200,
+            background: FitBackground::Plane,
         }
     }
 }

@@ -2,8 +2,13 @@
 //! image's own PSF ([`super::epsf`]) integrated along the ephemeris trail.
 //!
 //! **Models** (pixel (i, j) = (column, row), variance V_ij):
-//! - single: m = F·T(i − x, j − y) + b;
-//! - binary: m = F₁·T(i − x₁, j − y₁) + F₂·T(i − x₂, j − y₂) + b, F₁ ≥ F₂ ≥ 0;
+//! - single: m = F·T(i − x, j − y) + b(i, j);
+//! - binary: m = F₁·T(i − x₁, j − y₁) + F₂·T(i − x₂, j − y₂) + b(i, j), F₁ ≥ F₂ ≥ 0;
+//!
+//! with b the residual background: a constant or (the default, [`FitBackground::Plane`]) a
+//! plane b₀ + bₓ(i − ī) + b_y(j − j̄) about the fitted pixels' mean position — without the
+//! slopes, the wing of a bright neighbour or an unmodelled gradient across the box is better
+//! explained by a companion on its side than by a single.
 //!
 //! where T(Δx, Δy) = Σₖ wₖ ψ(Δx − tₖ cos φ, Δy − tₖ sin φ) is the ePSF ψ averaged over the
 //! trail of length L at angle φ (Gauss–Legendre nodes tₖ ∈ [−L/2, L/2], weights wₖ summing to 1,
@@ -18,8 +23,8 @@
 //! with the pair placed symmetrically about the photocentre, are refined by Nelder–Mead over
 //! all four coordinates. Statistic Δχ² = χ²_single − χ²_binary (≥ 0 up to the optimiser).
 //!
-//! **Uncertainties** come from the inverse Fisher matrix (JᵀV⁻¹J)⁻¹ of all seven binary
-//! parameters at the optimum, propagated to the separation d, position angle
+//! **Uncertainties** come from the inverse Fisher matrix (JᵀV⁻¹J)⁻¹ of all the binary's
+//! parameters at the optimum (positions, fluxes and background: 7 or 9), propagated to the separation d, position angle
 //! ψ = atan2(y₂ − y₁, x₂ − x₁) (image frame, rad in (−π, π]) and Δm = −2.5 log₁₀(F₂/F₁).
 //!
 //! The variance of each pixel is the caller's (variance map, or gain/sky model) plus the PSF
@@ -31,7 +36,7 @@ use argmin::solver::neldermead::NelderMead;
 use ndarray::{Array2, ArrayView2};
 
 use super::KernelError;
-use super::epsf::{Epsf, solve3};
+use super::epsf::Epsf;
 use super::noise::PixelVariance;
 use super::quadrature::gauss_legendre;
 
@@ -135,7 +140,7 @@ impl TrailedPsf {
     }
 }
 
-pub use crate::core::config::FitParams;
+pub use crate::core::config::{FitBackground, FitParams};
 
 /// One fitted source.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -153,16 +158,16 @@ pub struct Source {
 pub struct BinaryFit {
     /// The single-source fit.
     pub single: Source,
-    /// Background of the single fit, DN/px.
-    pub single_background: f64,
+    /// Residual background of the single fit.
+    pub single_background: Plane,
     /// χ² of the single fit.
     pub chi2_single: f64,
     /// The brighter component of the binary fit.
     pub primary: Source,
     /// The fainter component (flux 0 when the fit found none).
     pub companion: Source,
-    /// Background of the binary fit, DN/px.
-    pub binary_background: f64,
+    /// Residual background of the binary fit.
+    pub binary_background: Plane,
     /// χ² of the binary fit.
     pub chi2_binary: f64,
     /// Pixels fitted.
@@ -178,57 +183,144 @@ pub struct BinaryFit {
     pub delta_mag: (f64, f64),
 }
 
-/// The fitted pixels: offsets from the stamp origin, values, weights 1/V.
+/// A residual background: `level` at (`x0`, `y0`) and slopes per px in x and y (zero for a
+/// constant background).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Plane {
+    /// DN/px at (x0, y0).
+    pub level: f64,
+    /// ∂b/∂x, DN/px per px.
+    pub slope_x: f64,
+    /// ∂b/∂y, DN/px per px.
+    pub slope_y: f64,
+    /// Column of the reference point, px (the mean position of the fitted pixels).
+    pub x0: f64,
+    /// Row of the reference point, px.
+    pub y0: f64,
+}
+
+impl Plane {
+    /// b(x, y) = level + slope_x·(x − x0) + slope_y·(y − y0), DN/px.
+    pub fn at(&self, x: f64, y: f64) -> f64 {
+        self.level + self.slope_x * (x - self.x0) + self.slope_y * (y - self.y0)
+    }
+}
+
+/// The fitted pixels: offsets from the stamp origin, values, weights 1/V; the reference
+/// point of the background plane and whether its slopes are fitted.
 struct Pixels {
     x: Vec<f64>,
     y: Vec<f64>,
     v: Vec<f64>,
     w: Vec<f64>,
+    centre: (f64, f64),
+    plane: bool,
 }
 
 impl Pixels {
     fn len(&self) -> usize {
         self.v.len()
     }
+
+    /// The background's basis functions at pixel `p`: 1 and, for a plane, x − x̄, y − ȳ.
+    fn basis(&self, p: usize) -> [f64; 3] {
+        if self.plane {
+            [1.0, self.x[p] - self.centre.0, self.y[p] - self.centre.1]
+        } else {
+            [1.0, 0.0, 0.0]
+        }
+    }
+
+    /// Number of background parameters.
+    fn n_background(&self) -> usize {
+        if self.plane { 3 } else { 1 }
+    }
 }
 
-/// Weighted least squares of `v` on the columns `cols` (one or two templates, and the
-/// background): (coefficients, χ²), or `None` when singular.
-fn linear_fit(px: &Pixels, t1: &[f64], t2: Option<&[f64]>) -> Option<([f64; 3], f64)> {
-    let k = if t2.is_some() { 3 } else { 2 };
-    let mut a = [[0.0f64; 3]; 3];
-    let mut b = [0.0f64; 3];
+/// Fluxes and background of a linear fit.
+#[derive(Debug, Clone, Copy, Default)]
+struct Linear {
+    f1: f64,
+    f2: f64,
+    bg: Plane,
+}
+
+/// Weighted least squares of `v` on one or two templates and the background's basis
+/// ([`Pixels::basis`]): the coefficients and χ², or `None` when singular.
+fn linear_fit(px: &Pixels, t1: &[f64], t2: Option<&[f64]>) -> Option<(Linear, f64)> {
+    let nt = if t2.is_some() { 2 } else { 1 };
+    let k = nt + px.n_background();
+    let row = |p: usize| -> [f64; 5] {
+        let b = px.basis(p);
+        let mut r = [t1[p], t2.map_or(0.0, |t| t[p]), b[0], b[1], b[2]];
+        if nt == 1 {
+            r.copy_within(2..5, 1);
+        }
+        r
+    };
+    let mut a = [[0.0f64; 5]; 5];
+    let mut rhs = [0.0f64; 5];
     for p in 0..px.len() {
-        let row = [t1[p], t2.map_or(1.0, |t| t[p]), 1.0];
+        let r = row(p);
         let w = px.w[p];
-        for r in 0..k {
-            b[r] += w * row[r] * px.v[p];
-            for c in 0..k {
-                a[r][c] += w * row[r] * row[c];
+        for i in 0..k {
+            rhs[i] += w * r[i] * px.v[p];
+            for j in 0..k {
+                a[i][j] += w * r[i] * r[j];
             }
         }
     }
-    let coef = if k == 3 {
-        solve3(a, b)?
-    } else {
-        a[2][2] = 1.0;
-        let s = solve3(a, [b[0], b[1], 0.0])?;
-        [s[0], 0.0, s[1]]
-    };
+    let x = solve_leading(a, rhs, k)?;
     let chi2 = (0..px.len())
         .map(|p| {
-            let m = coef[0] * t1[p]
-                + if k == 3 {
-                    coef[1] * t2.map_or(0.0, |t| t[p])
-                } else {
-                    0.0
-                }
-                + coef[2];
-            let r = px.v[p] - m;
-            px.w[p] * r * r
+            let r = row(p);
+            let m: f64 = (0..k).map(|i| x[i] * r[i]).sum();
+            let d = px.v[p] - m;
+            px.w[p] * d * d
         })
         .sum();
-    Some((coef, chi2))
+    let (f2, b) = if nt == 2 {
+        (x[1], &x[2..])
+    } else {
+        (0.0, &x[1..])
+    };
+    let bg = Plane {
+        level: b[0],
+        slope_x: if px.plane { b[1] } else { 0.0 },
+        slope_y: if px.plane { b[2] } else { 0.0 },
+        x0: px.centre.0,
+        y0: px.centre.1,
+    };
+    Some((Linear { f1: x[0], f2, bg }, chi2))
+}
+
+/// Solves the leading `k` × `k` block of `a`·x = `b` (k ≤ 5) by Gaussian elimination with
+/// partial pivoting; `None` when singular. Written here because it runs for every trial
+/// position of the search: a fixed-size system on the stack, no allocation, no LAPACK.
+#[allow(clippy::needless_range_loop)] // rows r and c of one matrix, as the algebra reads
+fn solve_leading(mut a: [[f64; 5]; 5], mut b: [f64; 5], k: usize) -> Option<[f64; 5]> {
+    let scale = (0..k).map(|i| a[i][i].abs()).fold(0.0, f64::max);
+    for c in 0..k {
+        let piv = (c..k).max_by(|&i, &j| a[i][c].abs().total_cmp(&a[j][c].abs()))?;
+        if !(a[piv][c].abs() > 1e-14 * scale) {
+            return None;
+        }
+        a.swap(c, piv);
+        b.swap(c, piv);
+        for r in c + 1..k {
+            let f = a[r][c] / a[c][c];
+            for q in c..k {
+                a[r][q] -= f * a[c][q];
+            }
+            b[r] -= f * b[c];
+        }
+    }
+    let mut x = [0.0f64; 5];
+    for r in (0..k).rev() {
+        let s: f64 = (r + 1..k).map(|q| a[r][q] * x[q]).sum();
+        x[r] = (b[r] - s) / a[r][r];
+    }
+    x.iter().all(|v| v.is_finite()).then_some(x)
 }
 
 fn template(model: &TrailedPsf, px: &Pixels, x: f64, y: f64) -> Vec<f64> {
@@ -239,40 +331,41 @@ fn template(model: &TrailedPsf, px: &Pixels, x: f64, y: f64) -> Vec<f64> {
 }
 
 /// χ² and (F, b) of the single model at (x, y).
-fn single_at(model: &TrailedPsf, px: &Pixels, x: f64, y: f64) -> (f64, [f64; 3]) {
+fn single_at(model: &TrailedPsf, px: &Pixels, x: f64, y: f64) -> (f64, Linear) {
     match linear_fit(px, &template(model, px, x, y), None) {
-        Some((c, chi2)) if c[0] > 0.0 => (chi2, c),
-        _ => (f64::INFINITY, [0.0; 3]),
+        Some((c, chi2)) if c.f1 > 0.0 => (chi2, c),
+        _ => (f64::INFINITY, Linear::default()),
     }
 }
 
 /// χ² and (F₁, F₂, b) of the binary model at the two positions, both fluxes ≥ 0 (a
 /// component with a negative flux is dropped and the other refitted alone).
-fn binary_at(model: &TrailedPsf, px: &Pixels, p: &[f64]) -> (f64, [f64; 3]) {
+fn binary_at(model: &TrailedPsf, px: &Pixels, p: &[f64]) -> (f64, Linear) {
     let t1 = template(model, px, p[0], p[1]);
     binary_with(model, px, &t1, (p[2], p[3]))
 }
 
 /// [`binary_at`] with the primary's template `t1` already evaluated (the grid search holds
 /// the primary fixed).
-fn binary_with(
-    model: &TrailedPsf,
-    px: &Pixels,
-    t1: &[f64],
-    (x2, y2): (f64, f64),
-) -> (f64, [f64; 3]) {
+fn binary_with(model: &TrailedPsf, px: &Pixels, t1: &[f64], (x2, y2): (f64, f64)) -> (f64, Linear) {
     let t2 = template(model, px, x2, y2);
     if let Some((c, chi2)) = linear_fit(px, t1, Some(&t2)) {
-        if c[0] >= 0.0 && c[1] >= 0.0 {
+        if c.f1 >= 0.0 && c.f2 >= 0.0 {
             return (chi2, c);
         }
     }
-    let one = |t: &[f64]| linear_fit(px, t, None).filter(|(c, _)| c[0] > 0.0);
+    let one = |t: &[f64]| linear_fit(px, t, None).filter(|(c, _)| c.f1 > 0.0);
+    // The survivor's flux goes where its template sits.
+    let second = |c: Linear| Linear {
+        f1: 0.0,
+        f2: c.f1,
+        bg: c.bg,
+    };
     match (one(t1), one(&t2)) {
-        (Some((_, ca)), Some((b, cb))) if cb < ca => (cb, [0.0, b[0], b[2]]),
-        (Some((a, ca)), _) => (ca, [a[0], 0.0, a[2]]),
-        (None, Some((b, cb))) => (cb, [0.0, b[0], b[2]]),
-        (None, None) => (f64::INFINITY, [0.0; 3]),
+        (Some((_, ca)), Some((b, cb))) if cb < ca => (cb, second(b)),
+        (Some((a, ca)), _) => (ca, a),
+        (None, Some((b, cb))) => (cb, second(b)),
+        (None, None) => (f64::INFINITY, Linear::default()),
     }
 }
 
@@ -346,6 +439,7 @@ fn gather(
     (x0, y0): (f64, f64),
     radius: f64,
     exclude: &[(f64, f64, f64)],
+    plane: bool,
 ) -> Pixels {
     let (ny, nx) = image.dim();
     let r = radius.ceil() as isize;
@@ -355,6 +449,8 @@ fn gather(
         y: vec![],
         v: vec![],
         w: vec![],
+        centre: (0.0, 0.0),
+        plane,
     };
     for j in (cy - r).max(0)..=(cy + r).min(ny as isize - 1) {
         for i in (cx - r).max(0)..=(cx + r).min(nx as isize - 1) {
@@ -380,6 +476,8 @@ fn gather(
             }
         }
     }
+    let n = px.len().max(1) as f64;
+    px.centre = (px.x.iter().sum::<f64>() / n, px.y.iter().sum::<f64>() / n);
     px
 }
 
@@ -424,6 +522,7 @@ pub fn fit_single_and_binary(
         start,
         radius,
         exclude,
+        p.background == FitBackground::Plane,
     );
     if px.len() < 10 {
         return Err(KernelError::NonFinitePixels { count: px.len() });
@@ -440,12 +539,12 @@ pub fn fit_single_and_binary(
         p.max_iterations,
     );
     let (_, c) = single_at(model, &px, s[0], s[1]);
-    if !(c[0] > 0.0) {
+    if !(c.f1 > 0.0) {
         return Err(KernelError::NonPositiveFlux);
     }
     // Add the model's own variance, then refit the single on the final weights.
     for k in 0..px.len() {
-        let sig = c[0] * model.sigma_at(px.x[k] - s[0], px.y[k] - s[1]);
+        let sig = c.f1 * model.sigma_at(px.x[k] - s[0], px.y[k] - s[1]);
         px.w[k] = 1.0 / (1.0 / px.w[k] + sig * sig);
     }
     let (s, chi2_s) = minimise(
@@ -511,19 +610,19 @@ fn search_binary(
 fn summarise(
     model: &TrailedPsf,
     px: &Pixels,
-    (s, chi2_s, cs): (&[f64], f64, [f64; 3]),
-    (b, chi2_b, cb): (&[f64], f64, [f64; 3]),
+    (s, chi2_s, cs): (&[f64], f64, Linear),
+    (b, chi2_b, cb): (&[f64], f64, Linear),
 ) -> BinaryFit {
     let (mut p1, mut p2) = (
         Source {
             x: b[0],
             y: b[1],
-            flux: cb[0],
+            flux: cb.f1,
         },
         Source {
             x: b[2],
             y: b[3],
-            flux: cb[1],
+            flux: cb.f2,
         },
     );
     if p2.flux > p1.flux {
@@ -546,13 +645,13 @@ fn summarise(
         single: Source {
             x: s[0],
             y: s[1],
-            flux: cs[0],
+            flux: cs.f1,
         },
-        single_background: cs[2],
+        single_background: cs.bg,
         chi2_single: chi2_s,
         primary: p1,
         companion: p2,
-        binary_background: cb[2],
+        binary_background: cb.bg,
         chi2_binary: chi2_b,
         n_pixels: px.len(),
         delta_chi2: (chi2_s - chi2_b).max(0.0),
@@ -594,7 +693,7 @@ pub fn null_delta_chi2<R: rand::Rng>(
     let offset = |i: usize, j: usize| ((i0 + i) as f64 - s.x, (j0 + j) as f64 - s.y);
     let mean = Array2::from_shape_fn(shape, |(j, i)| {
         let (dx, dy) = offset(i, j);
-        s.flux * model.value(dx, dy) + fit.single_background
+        s.flux * model.value(dx, dy) + fit.single_background.at((i0 + i) as f64, (j0 + j) as f64)
     });
     // Fitting a draw adds the PSF term again: it gets the pixel variance alone.
     let pixel_var = Array2::from_shape_fn(shape, |(j, i)| {
@@ -629,11 +728,12 @@ pub fn null_delta_chi2<R: rand::Rng>(
     out
 }
 
-/// 1σ errors of (d, ψ, Δm) from the inverse Fisher matrix of (x₁, y₁, x₂, y₂, F₁, F₂, b).
+/// 1σ errors of (d, ψ, Δm) from the inverse Fisher matrix F⁻¹, F = JᵀV⁻¹J, of
+/// (x₁, y₁, x₂, y₂, F₁, F₂) and the background's parameters (1 or 3): the background's slopes,
+/// when fitted, take their share of the errors.
 fn propagate(model: &TrailedPsf, px: &Pixels, p1: &Source, p2: &Source) -> [f64; 3] {
     const H: f64 = 1e-3;
-    let mut fisher = [[0.0f64; 7]; 7];
-    for k in 0..px.len() {
+    let row = |k: usize| -> [f64; 9] {
         let (i, j) = (px.x[k], px.y[k]);
         let grad = |s: &Source| {
             let gx =
@@ -644,22 +744,31 @@ fn propagate(model: &TrailedPsf, px: &Pixels, p1: &Source, p2: &Source) -> [f64;
         };
         let (a1, b1, t1) = grad(p1);
         let (a2, b2, t2) = grad(p2);
-        let row = [a1, b1, a2, b2, t1, t2, 1.0];
-        for r in 0..7 {
-            for c in 0..7 {
-                fisher[r][c] += px.w[k] * row[r] * row[c];
-            }
-        }
+        let b = px.basis(k);
+        [a1, b1, a2, b2, t1, t2, b[0], b[1], b[2]]
+    };
+    // Only the block of positions and fluxes is needed.
+    fn block<const N: usize>(c: [[f64; N]; N]) -> [[f64; 6]; 6] {
+        std::array::from_fn(|r| std::array::from_fn(|k| c[r][k]))
     }
-    let Some(cov) = invert7(fisher) else {
+    let cov = if px.plane {
+        invert::<9>(fisher(px, row)).map(block)
+    } else {
+        invert::<7>(fisher(px, |k| {
+            let r = row(k);
+            std::array::from_fn(|i| r[i])
+        }))
+        .map(block)
+    };
+    let Some(cov) = cov else {
         return [f64::INFINITY; 3];
     };
     let (dx, dy) = (p2.x - p1.x, p2.y - p1.y);
     let d2 = dx * dx + dy * dy;
     let d = d2.sqrt();
     let ln10 = std::f64::consts::LN_10;
-    let g_d = [-dx / d, -dy / d, dx / d, dy / d, 0.0, 0.0, 0.0];
-    let g_pa = [dy / d2, -dx / d2, -dy / d2, dx / d2, 0.0, 0.0, 0.0];
+    let g_d = [-dx / d, -dy / d, dx / d, dy / d, 0.0, 0.0];
+    let g_pa = [dy / d2, -dx / d2, -dy / d2, dx / d2, 0.0, 0.0];
     let g_m = [
         0.0,
         0.0,
@@ -667,12 +776,12 @@ fn propagate(model: &TrailedPsf, px: &Pixels, p1: &Source, p2: &Source) -> [f64;
         0.0,
         2.5 / (ln10 * p1.flux),
         -2.5 / (ln10 * p2.flux),
-        0.0,
     ];
-    let quad = |g: &[f64; 7]| {
+    // The gradients vanish on the background's parameters.
+    let quad = |g: &[f64; 6]| {
         let mut s = 0.0;
-        for r in 0..7 {
-            for c in 0..7 {
+        for r in 0..6 {
+            for c in 0..6 {
                 s += g[r] * cov[r][c] * g[c];
             }
         }
@@ -681,10 +790,24 @@ fn propagate(model: &TrailedPsf, px: &Pixels, p1: &Source, p2: &Source) -> [f64;
     [quad(&g_d), quad(&g_pa), quad(&g_m)]
 }
 
-/// Inverse of a symmetric positive-definite 7×7 matrix by Gauss–Jordan elimination with
-/// partial pivoting; `None` when (numerically) singular.
-fn invert7(a: [[f64; 7]; 7]) -> Option<[[f64; 7]; 7]> {
-    const N: usize = 7;
+/// Σₖ wₖ·rₖ·rₖᵀ over the pixels, rₖ = `row(k)`.
+fn fisher<const N: usize>(px: &Pixels, row: impl Fn(usize) -> [f64; N]) -> [[f64; N]; N] {
+    let mut f = [[0.0f64; N]; N];
+    for k in 0..px.len() {
+        let r = row(k);
+        for i in 0..N {
+            for j in 0..N {
+                f[i][j] += px.w[k] * r[i] * r[j];
+            }
+        }
+    }
+    f
+}
+
+/// Inverse of a symmetric positive-definite N×N matrix by Gauss–Jordan elimination with
+/// partial pivoting; `None` when (numerically) singular. (A fixed-size system on the stack:
+/// no linear-algebra crate in the tree does this without LAPACK or allocation.)
+fn invert<const N: usize>(a: [[f64; N]; N]) -> Option<[[f64; N]; N]> {
     let mut m = a;
     let mut inv = [[0.0f64; N]; N];
     for (k, row) in inv.iter_mut().enumerate() {
@@ -724,14 +847,45 @@ mod tests {
 
     #[test]
     #[allow(clippy::needless_range_loop)] // matrix indices read as the algebra does
-    fn invert7_inverts() {
+    fn solve_leading_solves_the_leading_block_and_refuses_a_singular_one() {
+        let mut a = [[0.0; 5]; 5];
+        for r in 0..5 {
+            for c in 0..5 {
+                a[r][c] = 1.0 / (1.0 + r as f64 + c as f64) + if r == c { 0.5 } else { 0.0 };
+            }
+        }
+        // Entries outside the leading block must not matter.
+        a[4][4] = f64::NAN;
+        let want = [1.0, -2.0, 0.5, 3.0];
+        let mut b = [0.0; 5];
+        for r in 0..4 {
+            b[r] = (0..4).map(|c| a[r][c] * want[c]).sum();
+        }
+        let x = solve_leading(a, b, 4).unwrap();
+        for k in 0..4 {
+            assert!((x[k] - want[k]).abs() < 1e-10, "{x:?}");
+        }
+        // Two equal rows and columns: singular.
+        let mut s = a;
+        for c in 0..5 {
+            s[1][c] = s[0][c];
+        }
+        for r in 0..5 {
+            s[r][1] = s[r][0];
+        }
+        assert!(solve_leading(s, b, 3).is_none());
+    }
+
+    #[test]
+    #[allow(clippy::needless_range_loop)] // matrix indices read as the algebra does
+    fn invert_inverts() {
         let mut a = [[0.0; 7]; 7];
         for r in 0..7 {
             for c in 0..7 {
                 a[r][c] = 1.0 / (1.0 + r as f64 + c as f64) + if r == c { 1.0 } else { 0.0 };
             }
         }
-        let inv = invert7(a).unwrap();
+        let inv = invert::<7>(a).unwrap();
         for r in 0..7 {
             for c in 0..7 {
                 let s: f64 = (0..7).map(|k| a[r][k] * inv[k][c]).sum();

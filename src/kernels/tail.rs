@@ -68,12 +68,15 @@ fn moments(d: &[f64]) -> Option<(f64, f64, f64)> {
     Some((mean, scale, mean / scale))
 }
 
-/// Fits a·χ²_k to the null `draws` (at least 5 finite, positive spread) by their mean and
+/// Fewest finite null draws that define a·χ²_k (its mean and variance, and a jackknife).
+pub const MIN_DRAWS: usize = 5;
+
+/// Fits a·χ²_k to the null `draws` (at least [`MIN_DRAWS`] finite, positive spread) by their mean and
 /// variance, the scale floored at [`MIN_SCALE`], and evaluates the tail at `observed`; `None`
 /// when the draws cannot define it.
 pub fn scaled_chi2_fit(draws: &[f64], observed: f64) -> Option<NullFit> {
     let d: Vec<f64> = draws.iter().copied().filter(|x| x.is_finite()).collect();
-    if d.len() < 5 || !observed.is_finite() {
+    if d.len() < MIN_DRAWS || !observed.is_finite() {
         return None;
     }
     let (mean, scale, dof) = moments(&d)?;

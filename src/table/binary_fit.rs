@@ -57,6 +57,9 @@ pub struct BinaryFitRow {
     pub moment_excess_px2: Option<f64>,
     /// Axis of that excess from the trail, rad in (−π/2, π/2].
     pub moment_axis_rad: Option<f64>,
+    /// How the null singles were made: `injection` or `parametric` (configured, or the
+    /// fallback where too few empty places exist near the target).
+    pub null_method: Option<String>,
     /// Null draws used for the calibration.
     pub null_draws: Option<i32>,
     /// Mean Δχ² of the null draws.
@@ -226,6 +229,14 @@ pub fn binary_fit() -> TableDef<BinaryFitRow> {
                 "mag",
                 "1σ error of the contrast",
                 |r| r.delta_mag_err
+            ),
+            col!(
+                "null_method",
+                str,
+                true,
+                "",
+                "how the simulated singles were made: injection into the image's sky, or parametric (the noise model; also the fallback where fewer than 5 empty places lie near the target)",
+                |r| r.null_method.as_deref()
             ),
             col!(
                 "null_draws",

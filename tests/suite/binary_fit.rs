@@ -5,7 +5,7 @@
 //! assumptions (the ePSF starts from a Gaussian; these stars are not Gaussian).
 
 use binast::kernels::binary_fit::{
-    BinaryFit, FitParams, Frame, TrailedPsf, fit_single_and_binary, null_delta_chi2,
+    BinaryFit, FitBackground, FitParams, Frame, TrailedPsf, fit_single_and_binary, null_delta_chi2,
 };
 use binast::kernels::epsf::{Epsf, EpsfParams, build_epsf};
 use binast::kernels::injection::PsfReplicate;
@@ -292,6 +292,54 @@ fn singles_give_small_delta_chi2_and_binaries_large() {
     assert!(
         binaries[0] > 4.0 * singles[11],
         "binaries {binaries:?} vs singles {singles:?}"
+    );
+}
+
+#[test]
+fn a_bright_neighbours_wing_is_background_not_a_companion() {
+    // A star 20× brighter than the target, 22 px away (outside the fit box of 2 FWHM + half
+    // the trail, 9.9 px, so nothing excludes it), lays a sloped wing across the box.
+    let (l, phi) = (1.5, -0.9);
+    let model = trailed_model(31, l, phi);
+    let bad = Array2::from_elem((61, 61), false);
+    let fit = |img: &Array2<f64>, background| {
+        let frame = Frame {
+            image: img.view(),
+            variance: variance(),
+            bad: bad.view(),
+        };
+        let params = FitParams {
+            background,
+            ..FitParams::default()
+        };
+        fit_single_and_binary(&frame, &model, (30.0, 30.0), &[], 4.6, &params).unwrap()
+    };
+    let (mut plane, mut constant) = (Vec::new(), Vec::new());
+    for k in 0..8u64 {
+        let a = 0.8 * k as f64;
+        let mut img = Array2::zeros((61, 61));
+        add_source(&mut img, &psf(), (30.0, 30.0), 1e5, (l, phi), 18);
+        let star = (30.0 + 22.0 * a.cos(), 30.0 + 22.0 * a.sin());
+        add_source(&mut img, &psf(), star, 2e6, (0.0, 0.0), 40);
+        add_noise(&mut img, 77, 300 + k);
+        let f = fit(&img, FitBackground::Plane);
+        // The plane's gradient points at the star.
+        let (gx, gy) = (f.single_background.slope_x, f.single_background.slope_y);
+        let cos = (gx * a.cos() + gy * a.sin()) / gx.hypot(gy);
+        assert!(
+            cos > 0.8,
+            "gradient ({gx}, {gy}) not towards the star at {a} rad"
+        );
+        plane.push(f.delta_chi2);
+        constant.push(fit(&img, FitBackground::Constant).delta_chi2);
+    }
+    plane.sort_by(f64::total_cmp);
+    constant.sort_by(f64::total_cmp);
+    assert!(plane[7] < 40.0, "Δχ² with a plane {plane:?}");
+    // Without the slopes the wing passes for a companion.
+    assert!(
+        constant[4] > 2.0 * plane[4],
+        "constant {constant:?} vs plane {plane:?}"
     );
 }
 

@@ -13,7 +13,7 @@ use binast::pipeline::{Manifest, RunInputs, RunOptions, run};
 use binast::sim::synthetic_warp::{TargetSpec, WarpSpec, random_stars};
 use binast::table::read_parquet;
 use datafusion::arrow::array::{Array, PrimitiveArray, RecordBatch, StringArray};
-use datafusion::arrow::datatypes::{ArrowPrimitiveType, Float64Type, Int64Type};
+use datafusion::arrow::datatypes::{ArrowPrimitiveType, Float64Type, Int32Type, Int64Type};
 use ndarray::Array2;
 
 /// A fresh scratch folder for one test.
@@ -574,4 +574,31 @@ fn a_seeing_off_the_stellar_locus_is_a_named_rejection() {
     ] {
         assert!(reason.contains(&part), "{part}: {reason}");
     }
+}
+
+#[test]
+fn too_few_empty_places_fall_back_to_the_parametric_null_and_say_so() {
+    let dir = scratch("fallback");
+    let w = warp(0.1, false, 8);
+    w.write(&dir.join("w0.fits"), 2, 0).unwrap();
+    let line = manifest_line("w0.fits", w.target.as_ref().unwrap());
+    std::fs::write(dir.join("manifest.csv"), format!("{HEADER}\n{line}\n")).unwrap();
+    let m = Manifest::read(&dir.join("manifest.csv")).unwrap();
+    let measure = |cfg: &Config, name: &str| {
+        let out = dir.join(name);
+        run(&m, cfg, &RunInputs::default(), &opts(&out), &|_| {}).unwrap();
+        read_table(&out.join("binary_fit"))
+    };
+    let fits = measure(&Config::default(), "defaults");
+    assert_eq!(strings(&fits, "null_method"), ["injection"]);
+    let draws = |b: &[RecordBatch]| values::<Int32Type>(b, "null_draws")[0];
+    assert!(draws(&fits).unwrap() >= 5);
+    // An injection site's box must be as flat as a fit that explains its pixels: at a
+    // reduced χ² of 10⁻⁶ none is, so no single can be injected anywhere.
+    let mut cfg = Config::default();
+    cfg.binary_fit.max_reduced_chi2 = 1e-6;
+    let fits = measure(&cfg, "crowded");
+    assert_eq!(strings(&fits, "null_method"), ["parametric"]);
+    assert_eq!(draws(&fits), Some(24));
+    assert!(floats(&fits, "p_single")[0].is_some());
 }

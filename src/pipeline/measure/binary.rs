@@ -12,7 +12,7 @@ use crate::kernels::injection::{injected_null, injection_sites};
 use crate::kernels::noise::item_rng;
 use crate::kernels::psf_moments::{MomentExcess, moment_excess};
 use crate::kernels::stats::median_finite;
-use crate::kernels::tail::{NullFit, scaled_chi2_fit};
+use crate::kernels::tail::{MIN_DRAWS, NullFit, scaled_chi2_fit};
 
 /// Seed of the calibration draws; image `row` draws from stream `row`, so the null
 /// distribution of an image does not depend on threads, shards or chunks.
@@ -36,6 +36,9 @@ pub struct BinaryStage {
     pub fit: Option<BinaryFit>,
     /// The null distribution of Δχ² and the target's false-alarm probability.
     pub null: Option<NullFit>,
+    /// How the null singles were made (the configured method, or the parametric fallback
+    /// where the image has too few empty places to inject into).
+    pub null_method: Option<NullMethod>,
     /// The target's second moments in excess of its single model's (Henry 1998).
     pub excess: Option<MomentExcess>,
     /// `ok`, a kernel error code, `poor_psf` (the model does not fit its own stars) or
@@ -99,10 +102,11 @@ pub fn binary_fit(
     };
     out.excess = psf_corrected_moments(&frame, &model, &fit, stars.fwhm, cfg);
     if bc.calibration.null_draws > 0 {
-        let draws = null_draws(
+        let (draws, method) = null_draws(
             &frame, &epsf, &model, &fit, &exclude, stars, sky, l, row, cfg,
         );
         out.null = scaled_chi2_fit(&draws, fit.delta_chi2);
+        out.null_method = Some(method);
     }
     if !(summary.star_chi2_median <= bc.max_psf_star_chi2) {
         out.flag = "poor_psf";
@@ -113,7 +117,10 @@ pub fn binary_fit(
     out
 }
 
-/// Δχ² of the null singles of image `row`, by the configured [`NullMethod`].
+/// Δχ² of the null singles of image `row`, by the configured [`NullMethod`], and the method
+/// used: injection falls back to the parametric null when fewer than [`MIN_DRAWS`] empty
+/// places near the target can take a single (a crowded field, a small cutout) — a null from
+/// the noise model is better than none, and the row says which it is.
 #[allow(clippy::too_many_arguments)]
 fn null_draws(
     frame: &Frame,
@@ -126,14 +133,14 @@ fn null_draws(
     l: &Loaded,
     row: u64,
     cfg: &Config,
-) -> Vec<f64> {
+) -> (Vec<f64>, NullMethod) {
     let bc = &cfg.binary_fit;
     let n = bc.calibration.null_draws;
     let mut rng = item_rng(CALIBRATION_SEED, row);
+    let parametric =
+        |rng: &mut _| null_delta_chi2(frame, model, fit, exclude, stars.fwhm, &bc.fit, n, rng);
     match bc.calibration.method {
-        NullMethod::Parametric => {
-            null_delta_chi2(frame, model, fit, exclude, stars.fwhm, &bc.fit, n, &mut rng)
-        }
+        NullMethod::Parametric => (parametric(&mut rng), NullMethod::Parametric),
         NullMethod::Injection => {
             let radius = bc.fit.fit_radius_fwhm * stars.fwhm + 0.5 * model.trail_px;
             let sources: Vec<(f64, f64, f64)> = stars
@@ -146,8 +153,11 @@ fn null_draws(
                 .collect();
             let target = (fit.single.x, fit.single.y);
             let sites = injection_sites(frame, &sources, target, radius, bc.max_reduced_chi2, n);
+            if sites.len() < MIN_DRAWS.min(n) {
+                return (parametric(&mut rng), NullMethod::Parametric);
+            }
             let gain = l.meta.gain.unwrap_or(cfg.survey.gain_e_per_dn);
-            injected_null(
+            let draws = injected_null(
                 frame,
                 epsf,
                 model,
@@ -158,7 +168,8 @@ fn null_draws(
                 &bc.fit,
                 bc.calibration.psf_replicate,
                 &mut rng,
-            )
+            );
+            (draws, NullMethod::Injection)
         }
     }
 }

@@ -282,6 +282,7 @@ pub fn binary_fit_row(
         row.p_single_err = n.p_single_err.is_finite().then_some(n.p_single_err);
         row.p_empirical = Some(n.p_empirical);
     }
+    row.null_method = b.null_method.map(|m| m.name().to_string());
     row
 }
 
