@@ -158,6 +158,9 @@ pub struct Source {
 pub struct BinaryFit {
     /// The single-source fit.
     pub single: Source,
+    /// The first-pass single at which the PSF model's variance (F·σ_T)² was added to the
+    /// weights.
+    pub weighted_at: Source,
     /// Residual background of the single fit.
     pub single_background: Plane,
     /// χ² of the single fit.
@@ -543,6 +546,11 @@ pub fn fit_single_and_binary(
         return Err(KernelError::NonPositiveFlux);
     }
     // Add the model's own variance, then refit the single on the final weights.
+    let weighted_at = Source {
+        x: s[0],
+        y: s[1],
+        flux: c.f1,
+    };
     for k in 0..px.len() {
         let sig = c.f1 * model.sigma_at(px.x[k] - s[0], px.y[k] - s[1]);
         px.w[k] = 1.0 / (1.0 / px.w[k] + sig * sig);
@@ -560,7 +568,10 @@ pub fn fit_single_and_binary(
     let (_, cs) = single_at(model, &px, s[0], s[1]);
     let (b, chi2_b) = search_binary(model, &px, (s[0], s[1]), fwhm_px, p);
     let (_, cb) = binary_at(model, &px, &b);
-    Ok(summarise(model, &px, (&s, chi2_s, cs), (&b, chi2_b, cb)))
+    Ok(BinaryFit {
+        weighted_at,
+        ..summarise(model, &px, (&s, chi2_s, cs), (&b, chi2_b, cb))
+    })
 }
 
 /// Grid search of the companion, then local refinement of the best starts.
@@ -648,6 +659,12 @@ fn summarise(
             flux: cs.f1,
         },
         single_background: cs.bg,
+        // Set by the caller, which weighted the pixels.
+        weighted_at: Source {
+            x: f64::NAN,
+            y: f64::NAN,
+            flux: f64::NAN,
+        },
         chi2_single: chi2_s,
         primary: p1,
         companion: p2,
@@ -659,6 +676,82 @@ fn summarise(
         position_angle_rad: (pa, errs[1]),
         delta_mag: (dm, errs[2]),
     }
+}
+
+/// The pictures of a fit: the target's pixels and both fitted models on a square box, with
+/// each pixel's noise, for a reader to judge the fit by eye.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Stamps {
+    /// Column of the box's first pixel, px.
+    pub x0: usize,
+    /// Row of the box's first pixel, px.
+    pub y0: usize,
+    /// Box width (= height), px.
+    pub width: usize,
+    /// Image − background, DN, row-major; NaN at pixels no fit may use.
+    pub data: Vec<f64>,
+    /// The single model F·T + b, DN.
+    pub single: Vec<f64>,
+    /// The binary model F₁·T₁ + F₂·T₂ + b, DN.
+    pub binary: Vec<f64>,
+    /// The noise σ of each pixel as the fit weighs it (pixel variance plus the PSF model's,
+    /// (F·σ_T)²), DN; NaN where unknown.
+    pub sigma: Vec<f64>,
+}
+
+/// [`Stamps`] of `fit` on the square of half-width ⌈`fit_radius_fwhm`·FWHM + L/2⌉ around the
+/// single fit (the fit box's bounding square, clipped to the image): residuals
+/// (data − model)/σ show what each model leaves.
+pub fn stamps(
+    frame: &Frame,
+    model: &TrailedPsf,
+    fit: &BinaryFit,
+    fwhm_px: f64,
+    p: &FitParams,
+) -> Stamps {
+    let (ny, nx) = frame.bad.dim();
+    let r = (p.fit_radius_fwhm * fwhm_px + 0.5 * model.trail_px)
+        .ceil()
+        .max(1.0) as usize;
+    let s = fit.single;
+    let (cx, cy) = (
+        (s.x.round().max(0.0) as usize).min(nx.saturating_sub(1)),
+        (s.y.round().max(0.0) as usize).min(ny.saturating_sub(1)),
+    );
+    // A square box, shifted (not cut) at the image's edges where the image allows.
+    let width = (2 * r + 1).min(nx).min(ny);
+    let x0 = cx.saturating_sub(r).min(nx - width);
+    let y0 = cy.saturating_sub(r).min(ny - width);
+    let n = width * width;
+    let mut out = Stamps {
+        x0,
+        y0,
+        width,
+        data: Vec::with_capacity(n),
+        single: Vec::with_capacity(n),
+        binary: Vec::with_capacity(n),
+        sigma: Vec::with_capacity(n),
+    };
+    let at = |src: &Source, x: f64, y: f64| src.flux * model.value(x - src.x, y - src.y);
+    for j in y0..y0 + width {
+        for i in x0..x0 + width {
+            let (x, y) = (i as f64, j as f64);
+            let single = at(&s, x, y) + fit.single_background.at(x, y);
+            let binary =
+                at(&fit.primary, x, y) + at(&fit.companion, x, y) + fit.binary_background.at(x, y);
+            let v = frame.image[[j, i]];
+            let w = fit.weighted_at;
+            let psf = w.flux * model.sigma_at(x - w.x, y - w.y);
+            // The fit's weights: the variance at the pixel's value, plus the PSF model's.
+            let var = frame.variance.at(j, i, v) + psf * psf;
+            let usable = !frame.bad[[j, i]] && v.is_finite() && var > 0.0 && var.is_finite();
+            out.data.push(if usable { v } else { f64::NAN });
+            out.single.push(single);
+            out.binary.push(binary);
+            out.sigma.push(if usable { var.sqrt() } else { f64::NAN });
+        }
+    }
+    out
 }
 
 /// Δχ² of `draws` singles made from the fitted single model of `fit` and the pixels' own

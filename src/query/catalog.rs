@@ -52,6 +52,10 @@ const BUILTIN: &[(&str, &str)] = &[
         include_str!("../../sql/binary_fit_candidates.sql"),
     ),
     (
+        "binary_fit_gallery",
+        include_str!("../../sql/binary_fit_gallery.sql"),
+    ),
+    (
         "cross_technique",
         include_str!("../../sql/cross_technique.sql"),
     ),

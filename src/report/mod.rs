@@ -9,6 +9,7 @@
 //! injection–recovery with completeness curves.
 
 pub mod plots;
+pub mod stamps;
 pub mod summary;
 pub mod table;
 
@@ -397,6 +398,63 @@ async fn binary_fit_section(w: &mut Writer<'_>) -> Result<(), ReportError> {
     ));
     let bf = w.query("binary_fit_candidates").await?;
     w.table(&bf, 15);
+    gallery(w).await
+}
+
+/// Technique (iii)'s strongest images as pictures (`binary_fit_gallery`).
+async fn gallery(w: &mut Writer<'_>) -> Result<(), ReportError> {
+    let g = w.query("binary_fit_gallery").await?;
+    let (targets, images) = (strs(&g, "target_id"), strs(&g, "image_id"));
+    if targets.is_empty() {
+        w.body
+            .push_str("<p>No image is a hit with stamps: no gallery.</p>");
+        return Ok(());
+    }
+    w.body.push_str(
+        "<h3>Gallery: the strongest images</h3><p>Per target its image of smallest p_single: the \
+         target's pixels (image − background), its fitted single and binary models on the same \
+         asinh stretch, and the residuals of each in units of each pixel's noise (blue −5σ, \
+         white 0, red +5σ; amber: pixels no fit may use). Pixel rows run upwards. A real \
+         companion leaves a dipole in data − single and nothing in data − binary.</p>",
+    );
+    let (p, dchi2) = (f64s(&g, "p_single"), f64s(&g, "delta_chi2"));
+    let (sep, dm, width) = (
+        f64s(&g, "separation_px"),
+        f64s(&g, "delta_mag"),
+        i64s(&g, "stamp_width"),
+    );
+    let [data, single, binary, sigma] =
+        ["stamp_data", "stamp_single", "stamp_binary", "stamp_sigma"].map(|c| lists(&g, c));
+    for k in 0..targets.len() {
+        let stamp = stamps::Stamp {
+            width: width[k].unwrap_or(0).max(0) as usize,
+            data: &data[k],
+            single: &single[k],
+            binary: &binary[k],
+            sigma: &sigma[k],
+        };
+        let f = |v: Option<f64>, d: usize| v.map_or("—".into(), |v| format!("{v:.d$}"));
+        let caption = format!(
+            "{}. {} ({}): p_single {}, Δχ² {}, companion at {} px, Δm {} mag",
+            k + 1,
+            targets[k],
+            images[k],
+            p[k].map_or("—".into(), |v| if v > 0.0 {
+                format!("{v:.2e}")
+            } else {
+                "< 1e-300 (beyond double precision)".into()
+            }),
+            f(dchi2[k], 1),
+            f(sep[k], 2),
+            f(dm[k], 2)
+        );
+        let fig = w.figure(
+            &format!("gallery_{}", k + 1),
+            stamps::gallery_row(&stamp)?,
+            &caption,
+        )?;
+        w.body.push_str(&fig);
+    }
     Ok(())
 }
 

@@ -13,18 +13,21 @@ pub struct PlotError(pub String);
 
 type Result<T> = std::result::Result<T, PlotError>;
 
-fn err<E: std::fmt::Debug>(e: E) -> PlotError {
+pub(crate) fn err<E: std::fmt::Debug>(e: E) -> PlotError {
     PlotError(format!("{e:?}"))
 }
 
 const ALL: RGBColor = RGBColor(150, 150, 150);
 const ANOMALOUS: RGBColor = RGBColor(200, 40, 40);
 
-type Root<'a> = DrawingArea<SVGBackend<'a>, Shift>;
+pub(crate) type Root<'a> = DrawingArea<SVGBackend<'a>, Shift>;
 type Chart<'a, 'b> = ChartContext<'a, SVGBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
 
 /// A figure of `size` px drawn by `draw` on a white SVG canvas, as SVG text.
-fn svg_figure(size: (u32, u32), draw: impl FnOnce(&Root) -> Result<()>) -> Result<String> {
+pub(crate) fn svg_figure(
+    size: (u32, u32),
+    draw: impl FnOnce(&Root) -> Result<()>,
+) -> Result<String> {
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();

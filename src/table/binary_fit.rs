@@ -76,6 +76,20 @@ pub struct BinaryFitRow {
     pub p_empirical: Option<f64>,
     /// `ok`, `poor_psf`, or why the technique could not run.
     pub flag: String,
+    /// Hits only (p_single < `hit_p_single`): column of the stamps' first pixel, px.
+    pub stamp_x0: Option<i32>,
+    /// Row of the stamps' first pixel, px.
+    pub stamp_y0: Option<i32>,
+    /// Width (= height) of the square stamps, px.
+    pub stamp_width: Option<i32>,
+    /// Image − background, DN, row-major; NaN where no fit may use the pixel.
+    pub stamp_data: Option<Vec<f64>>,
+    /// The fitted single model, DN.
+    pub stamp_single: Option<Vec<f64>>,
+    /// The fitted binary model, DN.
+    pub stamp_binary: Option<Vec<f64>>,
+    /// Each pixel's noise σ as the fit weighed it, DN; NaN where unknown.
+    pub stamp_sigma: Option<Vec<f64>>,
 }
 
 /// The `binary_fit` table.
@@ -317,6 +331,62 @@ pub fn binary_fit() -> TableDef<BinaryFitRow> {
                 "",
                 "ok, poor_psf, or why technique (iii) could not run",
                 |r| Some(r.flag.as_str())
+            ),
+            col!(
+                "stamp_x0",
+                i32,
+                true,
+                "px",
+                "hits only (p_single below hit_p_single): column of the stamps' first pixel",
+                |r| r.stamp_x0
+            ),
+            col!(
+                "stamp_y0",
+                i32,
+                true,
+                "px",
+                "row of the stamps' first pixel",
+                |r| r.stamp_y0
+            ),
+            col!(
+                "stamp_width",
+                i32,
+                true,
+                "px",
+                "width (= height) of the square stamps",
+                |r| r.stamp_width
+            ),
+            col!(
+                "stamp_data",
+                list,
+                true,
+                "DN",
+                "image minus background on the stamp, row-major; NaN where no fit may use the pixel",
+                |r| r.stamp_data.as_deref()
+            ),
+            col!(
+                "stamp_single",
+                list,
+                true,
+                "DN",
+                "the fitted single model on the stamp",
+                |r| r.stamp_single.as_deref()
+            ),
+            col!(
+                "stamp_binary",
+                list,
+                true,
+                "DN",
+                "the fitted binary model on the stamp",
+                |r| r.stamp_binary.as_deref()
+            ),
+            col!(
+                "stamp_sigma",
+                list,
+                true,
+                "DN",
+                "each stamp pixel's noise sigma as the fit weighed it (pixel variance plus the PSF model's); NaN where unknown",
+                |r| r.stamp_sigma.as_deref()
             ),
         ],
     }

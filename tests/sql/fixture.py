@@ -28,6 +28,18 @@ SEP = [2.0, 3.1, 1.0, 0.8, 2.4, 1.5, 4.2, 0.9, 3.8, None, 2.2, 1.1]
 DMAG = [1.5, 0.6, 2.0, 2.5, 0.9, 1.2, 0.4, 3.0, 0.7, None, 1.0, 1.8]
 PA_MOTION = [0.3, -1.2, 0.5, 2.0, 1.4, -0.2, -2.8, 0.1, 1.0, None, 0.6, -0.4]
 SCALE = 0.26
+DCHI2 = [3.0, 40.0, 5.0, 1.0, 30.0, 12.0, 60.0, 2.0, 90.0, None, 8.0, 9.0]
+# Stamps as `binast measure` keeps them: for hits (rows 1, 4, 6, 8), and row 5 (a row a
+# stricter run would not call a hit; the gallery must leave it out). 2×2 px here.
+STAMPED = [1, 4, 5, 6, 8]
+
+
+def stamp(r):
+    """(x0, y0, width, data, single, binary, sigma) of row r's stamps, or Nones."""
+    if r not in STAMPED:
+        return (None,) * 7
+    d = [r + 0.5, r + 1.5, r + 2.5, r + 3.5]
+    return (10 + r, 20 + r, 2, d, [x - 0.25 for x in d], [x - 0.125 for x in d], [0.5] * 4)
 # The run record's thresholds (the `runs` table; sql/_definitions.sql reads them): the
 # configuration's defaults, the paper's values.
 SETTINGS = {
@@ -52,9 +64,12 @@ def sql_fixture():
     out.append(",\n".join(f"({r}, '{TARGET[r]}', {v(BIN[r])}, 100.0)" for r in ROWS))
     out += ["", "statement ok", "CREATE TABLE crosstrack (row BIGINT, target_id VARCHAR, chi2 DOUBLE, chi2_noise DOUBLE, flag VARCHAR) AS VALUES"]
     out.append(",\n".join(f"({r}, '{TARGET[r]}', {v(CHI2[r])}, {v(CHI2_NOISE[r])}, '{CFLAG[r]}')" for r in ROWS))
-    out += ["", "statement ok", "CREATE TABLE binary_fit (row BIGINT, target_id VARCHAR, p_single DOUBLE, separation_px DOUBLE, separation_arcsec DOUBLE, delta_mag DOUBLE, pa_motion_rad DOUBLE, flag VARCHAR) AS VALUES"]
+    out += ["", "statement ok", "CREATE TABLE binary_fit (row BIGINT, image_id VARCHAR, target_id VARCHAR, p_single DOUBLE, delta_chi2 DOUBLE, separation_px DOUBLE, separation_arcsec DOUBLE, delta_mag DOUBLE, pa_motion_rad DOUBLE, flag VARCHAR, stamp_x0 INT, stamp_y0 INT, stamp_width INT, stamp_data DOUBLE[], stamp_single DOUBLE[], stamp_binary DOUBLE[], stamp_sigma DOUBLE[]) AS VALUES"]
+    arr = lambda xs: "NULL" if xs is None else "[" + ", ".join(repr(float(x)) for x in xs) + "]"
+    ival = lambda x: "NULL" if x is None else str(x)
     out.append(",\n".join(
-        f"({r}, '{TARGET[r]}', {v(P_SINGLE[r])}, {v(SEP[r])}, {v(None if SEP[r] is None else SEP[r] * SCALE)}, {v(DMAG[r])}, {v(PA_MOTION[r])}, '{BFLAG[r]}')"
+        f"({r}, 'i{r}', '{TARGET[r]}', {v(P_SINGLE[r])}, {v(DCHI2[r])}, {v(SEP[r])}, {v(None if SEP[r] is None else SEP[r] * SCALE)}, {v(DMAG[r])}, {v(PA_MOTION[r])}, '{BFLAG[r]}', "
+        + ", ".join(ival(x) for x in stamp(r)[:3]) + ", " + ", ".join(arr(x) for x in stamp(r)[3:]) + ")"
         for r in ROWS))
     out += ["", "statement ok", "CREATE TABLE truth (image_id VARCHAR, binary BOOLEAN, separation_px DOUBLE, contrast_mag DOUBLE) AS VALUES"]
     out.append(",\n".join(
@@ -105,6 +120,22 @@ def binary_fit_candidates():
                     med([DMAG[r] for r in hits]), med([abs(PA_MOTION[r]) for r in hits])])
     out.sort(key=lambda r: (r[3], -r[2], r[0]))
     return [tuple(r) + (k + 1,) for k, r in enumerate(out)]
+
+
+def binary_fit_gallery():
+    """Per target its hit of smallest p_single that has stamps; targets by that p, first 12."""
+    best = {}
+    for r in ROWS:
+        p = P_SINGLE[r]
+        if p is None or BFLAG[r] != "ok" or p >= SETTINGS["binary_fit_p_max"] or r not in STAMPED:
+            continue
+        key = (p, -DCHI2[r], f"i{r}")
+        if TARGET[r] not in best or key < best[TARGET[r]][0]:
+            best[TARGET[r]] = (key, r)
+    ranked = sorted(best.values())[:12]
+    lst = lambda xs: "[" + ", ".join(repr(float(x)) for x in xs) + "]"
+    return [(k + 1, TARGET[r], f"i{r}", P_SINGLE[r], DCHI2[r], SEP[r], DMAG[r])
+            + stamp(r)[:3] + tuple(lst(x) for x in stamp(r)[3:]) for k, (_, r) in enumerate(ranked)]
 
 
 def binned(measured, tech, w, x_of):
@@ -158,6 +189,7 @@ def main():
         rows += [band + (t, n, h, a, h / n, k + 1) for k, (t, (n, h, a)) in enumerate(ranked)]
     show("crosstrack_candidates", rows)
     show("binary_fit_candidates", binary_fit_candidates())
+    show("binary_fit_gallery", binary_fit_gallery())
 
     def ma_anom(r):
         return BIN[r] < S["bin_fraction_loose"] * 100

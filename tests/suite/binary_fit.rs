@@ -6,6 +6,7 @@
 
 use binast::kernels::binary_fit::{
     BinaryFit, FitBackground, FitParams, Frame, TrailedPsf, fit_single_and_binary, null_delta_chi2,
+    stamps,
 };
 use binast::kernels::epsf::{Epsf, EpsfParams, build_epsf};
 use binast::kernels::injection::PsfReplicate;
@@ -262,6 +263,56 @@ fn a_known_binary_is_recovered_within_its_errors() {
         (fit.primary.x - p1.0).hypot(fit.primary.y - p1.1) < 0.3,
         "primary at {:?}",
         fit.primary
+    );
+}
+
+#[test]
+fn stamps_hold_the_pixels_and_models_the_fit_judged() {
+    let (l, phi) = (2.0, 0.4);
+    let model = trailed_model(21, l, phi);
+    let p1 = (30.2, 29.7);
+    let p2 = (p1.0 + 3.0 * 1.9f64.cos(), p1.1 + 3.0 * 1.9f64.sin());
+    let img = target(p1, 3e5, Some((p2, 1.5e5)), (l, phi), 7);
+    let mut bad = Array2::from_elem(img.dim(), false);
+    bad[[28, 33]] = true;
+    let frame = Frame {
+        image: img.view(),
+        variance: variance(),
+        bad: bad.view(),
+    };
+    let params = FitParams::default();
+    let start = (30.0, 30.0);
+    let fit = fit_single_and_binary(&frame, &model, start, &[], 4.6, &params).unwrap();
+    let st = stamps(&frame, &model, &fit, 4.6, &params);
+    // Box half-width ⌈2·4.6 + 1⌉ = 11 around the single fit.
+    assert_eq!(st.width, 23);
+    assert_eq!((st.x0, st.y0), (19, 19));
+    let radius = 2.0 * 4.6 + 0.5 * l;
+    let (mut chi2_s, mut chi2_b, mut n) = (0.0, 0.0, 0);
+    for k in 0..st.width * st.width {
+        let (i, j) = (st.x0 + k % st.width, st.y0 + k / st.width);
+        if (i, j) == (33, 28) {
+            assert!(st.data[k].is_nan() && st.sigma[k].is_nan());
+            continue;
+        }
+        assert_eq!(st.data[k], img[[j, i]]);
+        if (i as f64 - start.0).hypot(j as f64 - start.1) <= radius {
+            chi2_s += ((st.data[k] - st.single[k]) / st.sigma[k]).powi(2);
+            chi2_b += ((st.data[k] - st.binary[k]) / st.sigma[k]).powi(2);
+            n += 1;
+        }
+    }
+    // Over the fit's own pixels, the stamps give back the fit's χ² of both models.
+    assert_eq!(n, fit.n_pixels);
+    assert!(
+        (chi2_s / fit.chi2_single - 1.0).abs() < 1e-9,
+        "{chi2_s} vs {}",
+        fit.chi2_single
+    );
+    assert!(
+        (chi2_b / fit.chi2_binary - 1.0).abs() < 1e-9,
+        "{chi2_b} vs {}",
+        fit.chi2_binary
     );
 }
 

@@ -48,6 +48,10 @@ fn demo_runs_the_whole_chain_from_the_cli() {
         assert!(text.contains(want), "`{want}` missing from:\n{text}");
     }
     assert!(dir.join("report/report.html").is_file());
+    // The gallery: technique (iii)'s strongest image as pictures (the demo's seed has hits).
+    let html = std::fs::read_to_string(dir.join("report/report.html")).unwrap();
+    assert!(dir.join("report/figures/gallery_1.svg").is_file());
+    assert!(html.contains("Gallery") && html.contains("data − binary"));
     assert!(dir.join("data/images/shard=0").is_dir() && dir.join("data/truth.parquet").is_file());
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_binast"))
         .args(["demo", "--realisations", "20", "--json"])

@@ -5,7 +5,7 @@ use super::{BadPixels, FieldStars, Loaded, Motion, Sky};
 use crate::core::Config;
 use crate::core::config::NullMethod;
 use crate::kernels::binary_fit::{
-    BinaryFit, Frame, TrailedPsf, fit_single_and_binary, null_delta_chi2,
+    BinaryFit, Frame, Stamps, TrailedPsf, fit_single_and_binary, null_delta_chi2, stamps,
 };
 use crate::kernels::epsf::{Epsf, build_epsf};
 use crate::kernels::injection::{injected_null, injection_sites};
@@ -41,6 +41,9 @@ pub struct BinaryStage {
     pub null_method: Option<NullMethod>,
     /// The target's second moments in excess of its single model's (Henry 1998).
     pub excess: Option<MomentExcess>,
+    /// Pictures of the fit, kept for hits (p_single < `hit_p_single`) only: the report's
+    /// gallery, and a look for anyone who doubts a candidate.
+    pub stamps: Option<Stamps>,
     /// `ok`, a kernel error code, `poor_psf` (the model does not fit its own stars) or
     /// `poor_fit` (neither model explains the target's pixels).
     pub flag: &'static str,
@@ -107,6 +110,13 @@ pub fn binary_fit(
         );
         out.null = scaled_chi2_fit(&draws, fit.delta_chi2);
         out.null_method = Some(method);
+    }
+    if out
+        .null
+        .as_ref()
+        .is_some_and(|n| n.p_single < bc.hit_p_single)
+    {
+        out.stamps = Some(stamps(&frame, &model, &fit, stars.fwhm, &bc.fit));
     }
     if !(summary.star_chi2_median <= bc.max_psf_star_chi2) {
         out.flag = "poor_psf";

@@ -283,6 +283,15 @@ pub fn binary_fit_row(
         row.p_empirical = Some(n.p_empirical);
     }
     row.null_method = b.null_method.map(|m| m.name().to_string());
+    if let Some(s) = &b.stamps {
+        row.stamp_x0 = Some(s.x0 as i32);
+        row.stamp_y0 = Some(s.y0 as i32);
+        row.stamp_width = Some(s.width as i32);
+        row.stamp_data = Some(s.data.clone());
+        row.stamp_single = Some(s.single.clone());
+        row.stamp_binary = Some(s.binary.clone());
+        row.stamp_sigma = Some(s.sigma.clone());
+    }
     row
 }
 

@@ -1,0 +1,30 @@
+-- binary_fit_gallery: technique (iii)'s strongest images as pictures: per target its hit of smallest p_single, with the stamps of the data and both fitted models (the report's gallery)
+--
+-- Inputs:  binary_fit (the stamp_* columns, which `binast measure` keeps for hits only)
+--          through binary_fit_anomalies (sql/_definitions.sql).
+-- Rule:    a target's image is its hit (anomalous: flag 'ok', p_single below
+--          settings.binary_fit_p_max) of smallest p_single that has stamps (ties: larger
+--          delta_chi2, then image_id); targets in the order of those images, the first 12.
+-- Output:  rank (1 = strongest), target_id, image_id, p_single, delta_chi2, separation_px
+--          (px), delta_mag (mag), stamp_x0, stamp_y0 (the stamps' first column and row, px),
+--          stamp_width (px), stamp_data, stamp_single, stamp_binary (image minus background
+--          and the two fitted models, DN) and stamp_sigma (each pixel's noise as the fit
+--          weighed it, DN): row-major lists of stamp_width² values, NaN where no fit may use
+--          the pixel.
+WITH best AS (
+    SELECT
+        f.*,
+        row_number() OVER (
+            PARTITION BY f.target_id ORDER BY f.p_single, f.delta_chi2 DESC, f.image_id
+        ) AS k
+    FROM binary_fit f JOIN binary_fit_anomalies a ON f.row = a.row
+    WHERE a.anomalous AND f.stamp_data IS NOT NULL
+)
+SELECT
+    row_number() OVER (ORDER BY p_single, delta_chi2 DESC, image_id) AS rank,
+    target_id, image_id, p_single, delta_chi2, separation_px, delta_mag,
+    stamp_x0, stamp_y0, stamp_width, stamp_data, stamp_single, stamp_binary, stamp_sigma
+FROM best
+WHERE k = 1
+ORDER BY rank
+LIMIT 12;
