@@ -4,12 +4,14 @@
 //! sub-sampling — not with binast's renderers — so the tests do not share the kernels'
 //! assumptions (the ePSF starts from a Gaussian; these stars are not Gaussian).
 
+use binast::core::config::MomentParams;
 use binast::kernels::binary_fit::{
     BinaryFit, FitBackground, FitParams, Frame, TrailedPsf, fit_single_and_binary, null_delta_chi2,
     stamps,
 };
 use binast::kernels::epsf::{Epsf, EpsfParams, build_epsf};
 use binast::kernels::injection::PsfReplicate;
+use binast::kernels::moments::weighted_moments;
 use binast::kernels::noise::{PixelVariance, item_rng};
 use binast::kernels::tail::scaled_chi2_fit;
 use ndarray::Array2;
@@ -174,6 +176,103 @@ fn epsf_reproduces_the_moffat_that_made_the_stars() {
     assert!(
         s0 > 1e-5 && s0 < 0.02,
         "σ_ψ at the centre {s0:.5} of the peak"
+    );
+}
+
+/// Windowed (I₁₁, I₂₂, I₁₂) of a stamp (row-major, `w` wide), measured at (x, y) in the
+/// stamp's frame with the paper's window of the seeing.
+fn stamp_moments(v: &[f64], w: usize, (x, y): (f64, f64)) -> [f64; 3] {
+    let img = Array2::from_shape_vec((w, w), v.to_vec()).unwrap();
+    let m = weighted_moments(img.view(), None, x, y, 4.6, &MomentParams::default()).unwrap();
+    [m.i11, m.i22, m.i12]
+}
+
+/// z-scores of star `k`'s windowed (I₁₁, I₂₂, I₁₂) in `img` against those of its fit with the
+/// ePSF of `stars` (in `model_img`), in units of the moments' noise: a Monte Carlo of the
+/// star's own pixel noise on its fitted model.
+fn held_out_z(
+    img: &Array2<f64>,
+    (model_img, stars): (&Array2<f64>, &[(f64, f64)]),
+    at: (f64, f64),
+    rng: &mut impl Rng,
+) -> [f64; 3] {
+    let bad = Array2::from_elem(img.dim(), false);
+    let e = build_epsf(
+        model_img.view(),
+        &variance(),
+        bad.view(),
+        stars,
+        4.6,
+        Some(at),
+        &EpsfParams::default(),
+    )
+    .unwrap();
+    let frame = Frame {
+        image: img.view(),
+        variance: variance(),
+        bad: bad.view(),
+    };
+    let model = TrailedPsf::new(&e, 0.0, 0.0);
+    let params = FitParams::default();
+    let fit = fit_single_and_binary(&frame, &model, at, &[], 4.6, &params).unwrap();
+    let st = stamps(&frame, &model, &fit, 4.6, &params);
+    let c = (fit.single.x - st.x0 as f64, fit.single.y - st.y0 as f64);
+    let star = stamp_moments(&st.data, st.width, c);
+    let predicted = stamp_moments(&st.single, st.width, c);
+    let normal = Normal::new(0.0, 1.0).unwrap();
+    let draws: Vec<[f64; 3]> = (0..40)
+        .map(|_| {
+            let noisy: Vec<f64> = st
+                .single
+                .iter()
+                .zip(&st.sigma)
+                .map(|(&m, &s)| m + s * normal.sample(rng))
+                .collect();
+            stamp_moments(&noisy, st.width, c)
+        })
+        .collect();
+    std::array::from_fn(|q| {
+        let mean = draws.iter().map(|d| d[q]).sum::<f64>() / 40.0;
+        let sd = (draws.iter().map(|d| (d[q] - mean).powi(2)).sum::<f64>() / 39.0).sqrt();
+        (star[q] - predicted[q]) / sd
+    })
+}
+
+#[test]
+fn epsf_predicts_held_out_stars_moments_within_their_noise() {
+    // Each of 12 stars left out of the model in turn: the ePSF of the 23 others, fitted to
+    // it, gives its windowed second moments within their noise.
+    let (img, centres) = star_field(&psf(), 12);
+    let mut rng = item_rng(5, 5);
+    let mut z = Vec::new();
+    for k in (0..24).step_by(2) {
+        let others: Vec<(f64, f64)> = (0..24).filter(|&i| i != k).map(|i| centres[i]).collect();
+        z.extend(held_out_z(&img, (&img, &others), centres[k], &mut rng));
+    }
+    let mean_z2 = z.iter().map(|v| v * v).sum::<f64>() / z.len() as f64;
+    println!("held-out stars: mean z² {mean_z2:.2} over {} moments", z.len());
+    assert!(mean_z2 < 2.0, "mean z² {mean_z2}: {z:?}");
+    assert!(z.iter().all(|v| v.abs() < 4.0), "{z:?}");
+    // The check can fail: a model from stars 5 % wider misses the same stars' moments.
+    let wider = Moffat {
+        fwhm: 4.6 * 1.05,
+        ..psf()
+    };
+    let (other_img, other_centres) = star_field(&wider, 13);
+    let mut z = Vec::new();
+    for k in (0..24).step_by(6) {
+        z.extend(held_out_z(
+            &img,
+            (&other_img, &other_centres),
+            centres[k],
+            &mut rng,
+        ));
+    }
+    let mean_z2 = z.iter().map(|v| v * v).sum::<f64>() / z.len() as f64;
+    println!("a 5 % wider PSF: mean z² {mean_z2:.2} over {} moments", z.len());
+    assert!(
+        mean_z2 > 4.0,
+        "a wrong PSF passed: mean z² {mean_z2}: {z:?}"
     );
 }
 
