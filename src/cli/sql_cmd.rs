@@ -17,6 +17,8 @@ enum Format {
     Csv,
     /// One JSON object per row (JSON lines).
     Json,
+    /// A Markdown (GitHub) table, for notes and issues.
+    Markdown,
     /// Parquet (needs --output).
     Parquet,
 }
@@ -81,6 +83,10 @@ pub fn render(batches: &[RecordBatch], format: &str) -> anyhow::Result<Vec<u8>> 
             let refs: Vec<&RecordBatch> = batches.iter().collect();
             w.write_batches(&refs)?;
             w.finish()?;
+        }
+        "markdown" => {
+            let (header, rows) = binast::report::table::rows(batches);
+            buf.extend_from_slice(binast::report::table::markdown(&header, &rows).as_bytes());
         }
         _ => {
             let text = datafusion::arrow::util::pretty::pretty_format_batches(batches)?;
@@ -162,6 +168,7 @@ pub fn run(a: SqlArgs) -> anyhow::Result<()> {
             let name = match f {
                 Format::Csv => "csv",
                 Format::Json => "json",
+                Format::Markdown => "markdown",
                 _ => "table",
             };
             let bytes = render(&batches, name)?;

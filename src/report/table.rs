@@ -48,13 +48,14 @@ pub fn rows(batches: &[RecordBatch]) -> (Vec<String>, Vec<Vec<String>>) {
 
 /// A Markdown table.
 pub fn markdown(header: &[String], rows: &[Vec<String>]) -> String {
-    let mut s = format!(
-        "| {} |\n|{}\n",
-        header.join(" | "),
-        "---|".repeat(header.len())
-    );
+    // A `|` inside a cell would end it.
+    let line = |cells: &[String]| {
+        let cells: Vec<String> = cells.iter().map(|c| c.replace('|', "\\|")).collect();
+        format!("| {} |\n", cells.join(" | "))
+    };
+    let mut s = line(header) + &format!("|{}\n", "---|".repeat(header.len()));
     for r in rows {
-        s.push_str(&format!("| {} |\n", r.join(" | ")));
+        s.push_str(&line(r));
     }
     s
 }

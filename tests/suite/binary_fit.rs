@@ -250,7 +250,10 @@ fn epsf_predicts_held_out_stars_moments_within_their_noise() {
         z.extend(held_out_z(&img, (&img, &others), centres[k], &mut rng));
     }
     let mean_z2 = z.iter().map(|v| v * v).sum::<f64>() / z.len() as f64;
-    println!("held-out stars: mean z² {mean_z2:.2} over {} moments", z.len());
+    println!(
+        "held-out stars: mean z² {mean_z2:.2} over {} moments",
+        z.len()
+    );
     assert!(mean_z2 < 2.0, "mean z² {mean_z2}: {z:?}");
     assert!(z.iter().all(|v| v.abs() < 4.0), "{z:?}");
     // The check can fail: a model from stars 5 % wider misses the same stars' moments.
@@ -269,7 +272,10 @@ fn epsf_predicts_held_out_stars_moments_within_their_noise() {
         ));
     }
     let mean_z2 = z.iter().map(|v| v * v).sum::<f64>() / z.len() as f64;
-    println!("a 5 % wider PSF: mean z² {mean_z2:.2} over {} moments", z.len());
+    println!(
+        "a 5 % wider PSF: mean z² {mean_z2:.2} over {} moments",
+        z.len()
+    );
     assert!(
         mean_z2 > 4.0,
         "a wrong PSF passed: mean z² {mean_z2}: {z:?}"

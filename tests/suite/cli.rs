@@ -573,6 +573,17 @@ fn sql_over_measured_tables() {
         "sql",
         "--data",
         d,
+        "SELECT 'a|b' AS label, count(*) AS n FROM images",
+        "--format",
+        "markdown",
+    ]);
+    assert!(ok, "{err}");
+    assert_eq!(out, "| label | n |\n|---|---|\n| a\\|b | 4 |\n");
+
+    let (ok, out, err) = binast(&[
+        "sql",
+        "--data",
+        d,
         "SELECT target_id, count(*) AS n FROM stars JOIN images USING (row) GROUP BY target_id ORDER BY target_id",
     ]);
     assert!(ok, "{err}");
