@@ -542,19 +542,30 @@ fn parquet_manifests_read_like_csv() {
 /// The seeing (the qualifying stars' median width) is checked against the stellar locus of
 /// the brightest detections: a warp passes with the default tolerance, and with a tolerance
 /// half its own offset it is rejected `seeing_off_locus`, naming both widths.
-#[test]
-fn a_seeing_off_the_stellar_locus_is_a_named_rejection() {
-    let dir = scratch("locus");
-    let w = warp(0.2, false, 5);
+/// One [`warp`] (WCS rotated by `rotation`, stars of `seed`) in a scratch folder `name`, and
+/// a function that measures it with a configuration into a subfolder and reads back `table`.
+fn one_warp(
+    name: &str,
+    rotation: f64,
+    seed: u64,
+    table: &'static str,
+) -> impl Fn(&Config, &str) -> Vec<RecordBatch> {
+    let dir = scratch(name);
+    let w = warp(rotation, false, seed);
     w.write(&dir.join("w0.fits"), 2, 0).unwrap();
     let line = manifest_line("w0.fits", w.target.as_ref().unwrap());
     std::fs::write(dir.join("manifest.csv"), format!("{HEADER}\n{line}\n")).unwrap();
     let m = Manifest::read(&dir.join("manifest.csv")).unwrap();
-    let measure = |cfg: &Config, name: &str| {
-        let out = dir.join(name);
+    move |cfg: &Config, sub: &str| {
+        let out = dir.join(sub);
         run(&m, cfg, &RunInputs::default(), &opts(&out), &|_| {}).unwrap();
-        read_table(&out.join("images"))
-    };
+        read_table(&out.join(table))
+    }
+}
+
+#[test]
+fn a_seeing_off_the_stellar_locus_is_a_named_rejection() {
+    let measure = one_warp("locus", 0.2, 5, "images");
     let images = measure(&Config::default(), "defaults");
     assert_eq!(strings(&images, "status"), ["ok"]);
     let (fwhm, locus) = (
@@ -578,17 +589,7 @@ fn a_seeing_off_the_stellar_locus_is_a_named_rejection() {
 
 #[test]
 fn too_few_empty_places_fall_back_to_the_parametric_null_and_say_so() {
-    let dir = scratch("fallback");
-    let w = warp(0.1, false, 8);
-    w.write(&dir.join("w0.fits"), 2, 0).unwrap();
-    let line = manifest_line("w0.fits", w.target.as_ref().unwrap());
-    std::fs::write(dir.join("manifest.csv"), format!("{HEADER}\n{line}\n")).unwrap();
-    let m = Manifest::read(&dir.join("manifest.csv")).unwrap();
-    let measure = |cfg: &Config, name: &str| {
-        let out = dir.join(name);
-        run(&m, cfg, &RunInputs::default(), &opts(&out), &|_| {}).unwrap();
-        read_table(&out.join("binary_fit"))
-    };
+    let measure = one_warp("fallback", 0.1, 8, "binary_fit");
     let fits = measure(&Config::default(), "defaults");
     assert_eq!(strings(&fits, "null_method"), ["injection"]);
     let draws = |b: &[RecordBatch]| values::<Int32Type>(b, "null_draws")[0];
