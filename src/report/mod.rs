@@ -3,7 +3,8 @@
 //!
 //! Sections: images and filters; technique (i) candidates (paper table 3) and a baseline
 //! hex-bin map with the top candidate's measurements (fig. 11); technique (ii) candidates
-//! (table 4) and the top anomalous profiles against their star models (fig. 12); selection
+//! (table 4) and the top anomalous profiles against their star models (fig. 12); technique
+//! (iii) candidates and a gallery of its strongest images as stamps ([`stamps`]); selection
 //! effects of both techniques by seeing, V, trail length and angle (figs. 13–16); the
 //! cross-technique ranking and agreement; and, for a synthetic survey with a `truth` table,
 //! injection–recovery with completeness curves.
