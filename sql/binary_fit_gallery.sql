@@ -9,8 +9,8 @@
 --          (px), delta_mag (mag), stamp_x0, stamp_y0 (the stamps' first column and row, px),
 --          stamp_width (px), stamp_data, stamp_single, stamp_binary (image minus background
 --          and the two fitted models, DN) and stamp_sigma (each pixel's noise as the fit
---          weighed it, DN): row-major lists of stamp_width² values, NaN where no fit may use
---          the pixel.
+--          weighed it, DN): row-major lists of stamp_width² values, null where no fit may
+--          use the pixel.
 WITH best AS (
     SELECT
         f.*,

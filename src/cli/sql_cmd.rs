@@ -75,7 +75,7 @@ pub fn render(batches: &[RecordBatch], format: &str) -> anyhow::Result<Vec<u8>> 
                 .with_header(true)
                 .build(&mut buf);
             for b in batches {
-                w.write(b)?;
+                w.write(&lists_as_text(b)?)?;
             }
         }
         "json" => {
@@ -94,6 +94,31 @@ pub fn render(batches: &[RecordBatch], format: &str) -> anyhow::Result<Vec<u8>> 
         }
     }
     Ok(buf)
+}
+
+/// `b` with its list columns (profiles, stamps) as their text, `[1.5, 2.0]`: CSV has no
+/// nested values, and a reader splits the text as easily as JSON.
+fn lists_as_text(b: &RecordBatch) -> anyhow::Result<RecordBatch> {
+    use datafusion::arrow::datatypes::{DataType, Field, Schema};
+    let nested = |t: &DataType| t.is_nested();
+    if !b.schema().fields().iter().any(|f| nested(f.data_type())) {
+        return Ok(b.clone());
+    }
+    let mut fields = Vec::new();
+    let mut columns = Vec::new();
+    for (f, c) in b.schema().fields().iter().zip(b.columns()) {
+        if nested(f.data_type()) {
+            columns.push(datafusion::arrow::compute::cast(c, &DataType::Utf8)?);
+            fields.push(Field::new(f.name(), DataType::Utf8, true));
+        } else {
+            columns.push(c.clone());
+            fields.push(f.as_ref().clone());
+        }
+    }
+    Ok(RecordBatch::try_new(
+        std::sync::Arc::new(Schema::new(fields)),
+        columns,
+    )?)
 }
 
 pub fn run(a: SqlArgs) -> anyhow::Result<()> {

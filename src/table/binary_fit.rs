@@ -82,13 +82,13 @@ pub struct BinaryFitRow {
     pub stamp_y0: Option<i32>,
     /// Width (= height) of the square stamps, px.
     pub stamp_width: Option<i32>,
-    /// Image − background, DN, row-major; NaN where no fit may use the pixel.
+    /// Image − background, DN, row-major; NaN (stored as null) where no fit may use the pixel.
     pub stamp_data: Option<Vec<f64>>,
     /// The fitted single model, DN.
     pub stamp_single: Option<Vec<f64>>,
     /// The fitted binary model, DN.
     pub stamp_binary: Option<Vec<f64>>,
-    /// Each pixel's noise σ as the fit weighed it, DN; NaN where unknown.
+    /// Each pixel's noise σ as the fit weighed it, DN; NaN (stored as null) where unknown.
     pub stamp_sigma: Option<Vec<f64>>,
 }
 
@@ -361,7 +361,7 @@ pub fn binary_fit() -> TableDef<BinaryFitRow> {
                 list,
                 true,
                 "DN",
-                "image minus background on the stamp, row-major; NaN where no fit may use the pixel",
+                "image minus background on the stamp, row-major; null where no fit may use the pixel",
                 |r| r.stamp_data.as_deref()
             ),
             col!(
@@ -385,7 +385,7 @@ pub fn binary_fit() -> TableDef<BinaryFitRow> {
                 list,
                 true,
                 "DN",
-                "each stamp pixel's noise sigma as the fit weighed it (pixel variance plus the PSF model's); NaN where unknown",
+                "each stamp pixel's noise sigma as the fit weighed it (pixel variance plus the PSF model's); null where unknown",
                 |r| r.stamp_sigma.as_deref()
             ),
         ],

@@ -117,7 +117,11 @@ pub mod build {
         for x in v {
             match x {
                 Some(xs) => {
-                    b.values().append_slice(xs);
+                    // NaN (no data: a pixel no fit may use) is a null item: no table stores
+                    // NaN.
+                    for &x in xs {
+                        b.values().append_option((!x.is_nan()).then_some(x));
+                    }
                     b.append(true);
                 }
                 None => b.append(false),

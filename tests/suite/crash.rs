@@ -358,3 +358,68 @@ fn verify_accounts_for_every_shard_of_a_sharded_run() {
         "{stdout} {err}"
     );
 }
+
+/// An array job on a shared file system: `deploy/slurm-array.sh` started as four concurrent
+/// tasks of one array, into one folder. `verify` passes, and every table holds exactly the
+/// rows of one unsharded run.
+#[test]
+fn four_concurrent_shards_into_one_folder_equal_one_run() {
+    let (dir, manifest, _) = small_reference("array");
+    let out = dir.join("array");
+    // The SLURM script itself, as the scheduler would start its four tasks.
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("deploy/slurm-array.sh");
+    let bin_dir = Path::new(env!("CARGO_BIN_EXE_binast")).parent().unwrap();
+    let path = format!(
+        "{}:{}",
+        bin_dir.display(),
+        std::env::var("PATH").unwrap_or_default()
+    );
+    let jobs: Vec<std::process::Child> = (0..4)
+        .map(|i| {
+            Command::new("bash")
+                .arg(&script)
+                .arg(&manifest)
+                .arg(&out)
+                .args(["--chunk-rows", "5"])
+                .env("PATH", &path)
+                .env("SLURM_ARRAY_TASK_COUNT", "4")
+                .env("SLURM_ARRAY_TASK_ID", i.to_string())
+                .env("SLURM_CPUS_PER_TASK", "1")
+                .stdout(Stdio::null())
+                .spawn()
+                .unwrap()
+        })
+        .collect();
+    for j in jobs {
+        assert!(j.wait_with_output().unwrap().status.success());
+    }
+    let (ok, stdout, err) = crate::cli::binast(&[
+        "verify",
+        "--data",
+        out.to_str().unwrap(),
+        "--manifest",
+        manifest.to_str().unwrap(),
+    ]);
+    assert!(
+        ok && stdout.contains("40 images row(s) for 40 manifest row(s)"),
+        "{stdout} {err}"
+    );
+    let rows_of = |data: &Path, table: &str| {
+        let q = format!("SELECT * EXCLUDE (shard) FROM {table} ORDER BY row, 2, 3");
+        let (ok, csv, err) = crate::cli::binast(&[
+            "sql",
+            "--data",
+            data.to_str().unwrap(),
+            "--format",
+            "csv",
+            &q,
+        ]);
+        assert!(ok, "{table}: {err}");
+        csv
+    };
+    for table in ["images", "stars", "major_axis", "crosstrack", "binary_fit"] {
+        let (one, four) = (rows_of(&dir.join("reference"), table), rows_of(&out, table));
+        assert!(one.lines().count() > 1, "{table} is empty");
+        assert!(one == four, "{table}: four shards differ from one run");
+    }
+}

@@ -1,0 +1,24 @@
+#!/bin/bash
+# A survey as a SLURM array job: task I of N measures the manifest rows with row % N == I
+# into one shared folder (Hive partition shard=I), then the last step checks the whole.
+#
+#   sbatch --array=0-15 deploy/slurm-array.sh survey/manifest.csv /shared/tables
+#   # when all tasks are done:
+#   binast verify --data /shared/tables --manifest survey/manifest.csv
+#
+# Every task must see the same manifest, configuration and baselines (the run record of each
+# shard checks it); a task that fails or is preempted is resubmitted with the same index and
+# resumes from its last complete chunk. Tables are complete when `verify` passes.
+#SBATCH --job-name=binast
+#SBATCH --cpus-per-task=2
+#SBATCH --mem=2G
+#SBATCH --time=04:00:00
+#SBATCH --requeue
+set -euo pipefail
+manifest=${1:?usage: slurm-array.sh MANIFEST OUT [binast measure options]}
+out=${2:?usage: slurm-array.sh MANIFEST OUT [binast measure options]}
+shift 2
+count=${SLURM_ARRAY_TASK_COUNT:?run as an array job (sbatch --array=0-N)}
+index=${SLURM_ARRAY_TASK_ID:?}
+exec binast measure --manifest "$manifest" --out "$out" \
+    --shard "$index/$count" --threads "${SLURM_CPUS_PER_TASK:-2}" --resume "$@"
