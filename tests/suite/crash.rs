@@ -346,6 +346,11 @@ fn verify_accounts_for_every_shard_of_a_sharded_run() {
         "{err}"
     );
     shard("1/3");
+    assert_verified(&out, &manifest, 40);
+}
+
+/// `binast verify` passes on `out` against `manifest`, with `rows` rows each once.
+fn assert_verified(out: &Path, manifest: &Path, rows: usize) {
     let (ok, stdout, err) = crate::cli::binast(&[
         "verify",
         "--data",
@@ -353,10 +358,8 @@ fn verify_accounts_for_every_shard_of_a_sharded_run() {
         "--manifest",
         manifest.to_str().unwrap(),
     ]);
-    assert!(
-        ok && stdout.contains("40 images row(s) for 40 manifest row(s)"),
-        "{stdout} {err}"
-    );
+    let want = format!("{rows} images row(s) for {rows} manifest row(s)");
+    assert!(ok && stdout.contains(&want), "{stdout} {err}");
 }
 
 /// An array job on a shared file system: `deploy/slurm-array.sh` started as four concurrent
@@ -393,17 +396,7 @@ fn four_concurrent_shards_into_one_folder_equal_one_run() {
     for j in jobs {
         assert!(j.wait_with_output().unwrap().status.success());
     }
-    let (ok, stdout, err) = crate::cli::binast(&[
-        "verify",
-        "--data",
-        out.to_str().unwrap(),
-        "--manifest",
-        manifest.to_str().unwrap(),
-    ]);
-    assert!(
-        ok && stdout.contains("40 images row(s) for 40 manifest row(s)"),
-        "{stdout} {err}"
-    );
+    assert_verified(&out, &manifest, 40);
     let rows_of = |data: &Path, table: &str| {
         let q = format!("SELECT * EXCLUDE (shard) FROM {table} ORDER BY row, 2, 3");
         let (ok, csv, err) = crate::cli::binast(&[
