@@ -344,6 +344,14 @@ pub enum FitBackground {
     Plane,
 }
 
+impl FitParams {
+    /// Radius of the fit box, px: `fit_radius_fwhm`·FWHM + L/2 for a trail of L px (the
+    /// fit, its null draws, the injection sites and the stamps all use this box).
+    pub fn box_radius(&self, fwhm_px: f64, trail_px: f64) -> f64 {
+        self.fit_radius_fwhm * fwhm_px + 0.5 * trail_px
+    }
+}
+
 impl Default for FitParams {
     fn default() -> Self {
         FitParams {

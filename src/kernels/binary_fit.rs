@@ -517,7 +517,7 @@ pub fn fit_single_and_binary(
             reason: "must be a finite number > 0",
         });
     }
-    let radius = p.fit_radius_fwhm * fwhm_px + 0.5 * model.trail_px;
+    let radius = p.box_radius(fwhm_px, model.trail_px);
     let mut px = gather(
         &frame.image,
         &frame.variance,
@@ -568,10 +568,13 @@ pub fn fit_single_and_binary(
     let (_, cs) = single_at(model, &px, s[0], s[1]);
     let (b, chi2_b) = search_binary(model, &px, (s[0], s[1]), fwhm_px, p);
     let (_, cb) = binary_at(model, &px, &b);
-    Ok(BinaryFit {
+    Ok(summarise(
+        model,
+        &px,
         weighted_at,
-        ..summarise(model, &px, (&s, chi2_s, cs), (&b, chi2_b, cb))
-    })
+        (&s, chi2_s, cs),
+        (&b, chi2_b, cb),
+    ))
 }
 
 /// Grid search of the companion, then local refinement of the best starts.
@@ -621,6 +624,7 @@ fn search_binary(
 fn summarise(
     model: &TrailedPsf,
     px: &Pixels,
+    weighted_at: Source,
     (s, chi2_s, cs): (&[f64], f64, Linear),
     (b, chi2_b, cb): (&[f64], f64, Linear),
 ) -> BinaryFit {
@@ -659,12 +663,7 @@ fn summarise(
             flux: cs.f1,
         },
         single_background: cs.bg,
-        // Set by the caller, which weighted the pixels.
-        weighted_at: Source {
-            x: f64::NAN,
-            y: f64::NAN,
-            flux: f64::NAN,
-        },
+        weighted_at,
         chi2_single: chi2_s,
         primary: p1,
         companion: p2,
@@ -710,9 +709,7 @@ pub fn stamps(
     p: &FitParams,
 ) -> Stamps {
     let (ny, nx) = frame.bad.dim();
-    let r = (p.fit_radius_fwhm * fwhm_px + 0.5 * model.trail_px)
-        .ceil()
-        .max(1.0) as usize;
+    let r = p.box_radius(fwhm_px, model.trail_px).ceil().max(1.0) as usize;
     let s = fit.single;
     let (cx, cy) = (
         (s.x.round().max(0.0) as usize).min(nx.saturating_sub(1)),
@@ -773,7 +770,7 @@ pub fn null_delta_chi2<R: rand::Rng>(
     rng: &mut R,
 ) -> Vec<f64> {
     let (ny, nx) = frame.bad.dim();
-    let radius = p.fit_radius_fwhm * fwhm_px + 0.5 * model.trail_px;
+    let radius = p.box_radius(fwhm_px, model.trail_px);
     let r = radius.ceil() as usize + 1;
     let s = fit.single;
     let (cx, cy) = (s.x.round().max(0.0) as usize, s.y.round().max(0.0) as usize);

@@ -142,7 +142,7 @@ pub fn injected_null<R: rand::Rng>(
     rng: &mut R,
 ) -> Vec<f64> {
     let (ny, nx) = frame.bad.dim();
-    let radius = p.fit_radius_fwhm * fwhm_px + 0.5 * model.trail_px;
+    let radius = p.box_radius(fwhm_px, model.trail_px);
     let r = radius.ceil() as usize + 1;
     let flux = fit.single.flux;
     let normal = rand_distr::StandardNormal;

@@ -152,7 +152,7 @@ fn null_draws(
     match bc.calibration.method {
         NullMethod::Parametric => (parametric(&mut rng), NullMethod::Parametric),
         NullMethod::Injection => {
-            let radius = bc.fit.fit_radius_fwhm * stars.fwhm + 0.5 * model.trail_px;
+            let radius = bc.fit.box_radius(stars.fwhm, model.trail_px);
             let sources: Vec<(f64, f64, f64)> = stars
                 .peaks
                 .iter()
@@ -224,7 +224,7 @@ fn neighbours(
 ) -> Vec<(f64, f64, f64)> {
     let fwhm = stars.fwhm;
     let search = p.search_radius_fwhm * fwhm + 0.5 * trail_px;
-    let fit_r = p.fit_radius_fwhm * fwhm + 0.5 * trail_px;
+    let fit_r = p.box_radius(fwhm, trail_px);
     stars
         .peaks
         .iter()
