@@ -10,6 +10,7 @@ mod progress;
 mod report_cmd;
 mod simulate;
 mod sql_cmd;
+mod sql_prompt;
 mod verify_cmd;
 
 use clap::{Parser, Subcommand};

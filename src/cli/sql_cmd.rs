@@ -24,12 +24,14 @@ enum Format {
 }
 
 #[derive(Debug, Args)]
-#[command(group = clap::ArgGroup::new("what").required(true).args(["query", "file", "name", "list"]))]
+#[command(group = clap::ArgGroup::new("what").args(["query", "file", "name", "list"]))]
 pub struct SqlArgs {
     /// Data folder: every table folder (e.g. `images/`) and `NAME.parquet`/`NAME.csv` file.
     #[arg(long)]
     data: Option<PathBuf>,
-    /// The SQL text (one or more statements).
+    /// The SQL text (one or more statements). With none of a query, --file, --name and
+    /// --list, `--data DIR` opens an interactive prompt (statements read from standard input
+    /// when it is not a terminal).
     query: Option<String>,
     /// Run the statements of a file.
     #[arg(long)]
@@ -121,6 +123,36 @@ fn lists_as_text(b: &RecordBatch) -> anyhow::Result<RecordBatch> {
     )?)
 }
 
+/// The interactive prompt over `--data` (see `sql_prompt`).
+fn prompt(a: &SqlArgs) -> anyhow::Result<()> {
+    let data = a
+        .data
+        .as_ref()
+        .context("give a query, --file, --name or --list, or --data DIR alone for the prompt")?;
+    let catalog = load_catalog(a.catalog.as_ref())?;
+    let rt = runtime()?;
+    let session = rt.block_on(Session::open(data, a.allow_write))?;
+    super::session_notes(&session);
+    super::sql_prompt::run(&session, &catalog, &rt, format_name(a.format))
+}
+
+fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
+    Ok(tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()?)
+}
+
+/// The name [`render`] takes for a text format.
+fn format_name(f: Format) -> &'static str {
+    match f {
+        Format::Csv => "csv",
+        Format::Json => "json",
+        Format::Markdown => "markdown",
+        _ => "table",
+    }
+}
+
 pub fn run(a: SqlArgs) -> anyhow::Result<()> {
     if a.list {
         let cat = load_catalog(a.catalog.as_ref())?;
@@ -141,16 +173,13 @@ pub fn run(a: SqlArgs) -> anyhow::Result<()> {
                 .sql
                 .clone()
         }
-        _ => unreachable!("clap requires one of query, --file, --name, --list"),
+        _ => return prompt(&a),
     };
     let data = a
         .data
         .as_ref()
         .context("--data is required to run a query")?;
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()?;
+    let rt = runtime()?;
     let repeat = a.repeat.max(1);
     let batches = rt.block_on(async {
         let s = Session::open(data, a.allow_write).await?;
@@ -190,13 +219,7 @@ pub fn run(a: SqlArgs) -> anyhow::Result<()> {
         }
         (Format::Parquet, None) => anyhow::bail!("--format parquet needs --output FILE"),
         (f, out) => {
-            let name = match f {
-                Format::Csv => "csv",
-                Format::Json => "json",
-                Format::Markdown => "markdown",
-                _ => "table",
-            };
-            let bytes = render(&batches, name)?;
+            let bytes = render(&batches, format_name(f))?;
             match out {
                 Some(p) => binast::table::write_file_atomic(p, &bytes)?,
                 None => std::io::stdout().write_all(&bytes)?,

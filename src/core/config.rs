@@ -325,7 +325,8 @@ pub struct FitParams {
     pub min_separation_px: f64,
     /// Grid points refined by the local optimiser.
     pub starts: usize,
-    /// Nelder–Mead iterations per refinement.
+    /// Levenberg–Marquardt steps per refinement, at most (a refinement usually converges
+    /// in under 20).
     pub max_iterations: u64,
     /// The residual background fitted with the fluxes.
     pub background: FitBackground,
@@ -360,7 +361,7 @@ impl Default for FitParams {
             grid_step_px: 1.0,
             min_separation_px: 0.5,
             starts: 2,
-            max_iterations: 200,
+            max_iterations: 50,
             background: FitBackground::Plane,
         }
     }

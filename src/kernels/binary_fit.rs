@@ -17,11 +17,12 @@
 //! squares) for any trial positions — variable projection (Golub & Pereyra 1973) — so the
 //! non-linear search runs over positions only: 2 for the single, 4 for the binary.
 //!
-//! **Search.** Single: Nelder–Mead from the given start. Binary: the companion on a square
-//! grid (step `grid_step_px`) over the disk of radius `search_radius_fwhm` × FWHM around the
-//! single fit, primary held at the single fit; the best `starts` grid points, each also tried
-//! with the pair placed symmetrically about the photocentre, are refined by Nelder–Mead over
-//! all four coordinates. Statistic Δχ² = χ²_single − χ²_binary (≥ 0 up to the optimiser).
+//! **Search.** Single: Levenberg–Marquardt ([`refine`]) from the given start. Binary: the
+//! companion on a square grid (step `grid_step_px`) over the disk of radius
+//! `search_radius_fwhm` × FWHM around the single fit, primary held at the single fit; the
+//! best `starts` grid points, each also tried with the pair placed symmetrically about the
+//! photocentre, are refined by Levenberg–Marquardt over all four coordinates. Statistic
+//! Δχ² = χ²_single − χ²_binary (≥ 0 up to the optimiser).
 //!
 //! **Uncertainties** come from the inverse Fisher matrix (JᵀV⁻¹J)⁻¹ of all the binary's
 //! parameters at the optimum (positions, fluxes and background: 7 or 9), propagated to the separation d, position angle
@@ -31,8 +32,6 @@
 //! model's own, (F·σ_T)², evaluated once at the single fit, so that both models are judged
 //! on the same weights.
 
-use argmin::core::{CostFunction, Error as ArgminError, Executor, State};
-use argmin::solver::neldermead::NelderMead;
 use ndarray::{Array2, ArrayView2};
 
 use super::KernelError;
@@ -134,6 +133,29 @@ impl TrailedPsf {
         Self::bilinear(&self.values, self.centre_px, dx, dy)
     }
 
+    /// T(dx, dy) and its gradient (∂T/∂Δx, ∂T/∂Δy): the bilinear interpolant and its
+    /// derivatives, constant in Δx (Δy) across each cell of 1/[`TEMPLATE_STEPS_PER_PX`] px;
+    /// zeros outside the template.
+    #[inline]
+    pub fn value_and_gradient(&self, dx: f64, dy: f64) -> (f64, f64, f64) {
+        let steps = TEMPLATE_STEPS_PER_PX as f64;
+        let a = &self.values;
+        let u = (dx + self.centre_px) * steps;
+        let v = (dy + self.centre_px) * steps;
+        let n = a.nrows();
+        if !(u >= 0.0 && v >= 0.0) || u >= (n - 1) as f64 || v >= (n - 1) as f64 {
+            return (0.0, 0.0, 0.0);
+        }
+        let (iu, iv) = (u as usize, v as usize);
+        let (fu, fv) = (u - iu as f64, v - iv as f64);
+        let (a00, a01) = (a[[iv, iu]], a[[iv, iu + 1]]);
+        let (a10, a11) = (a[[iv + 1, iu]], a[[iv + 1, iu + 1]]);
+        let value = (a00 * (1.0 - fu) + a01 * fu) * (1.0 - fv) + (a10 * (1.0 - fu) + a11 * fu) * fv;
+        let gx = ((a01 - a00) * (1.0 - fv) + (a11 - a10) * fv) * steps;
+        let gy = ((a10 - a00) * (1.0 - fu) + (a11 - a01) * fu) * steps;
+        (value, gx, gy)
+    }
+
     /// σ_T(dx, dy), the template's own uncertainty.
     pub fn sigma_at(&self, dx: f64, dy: f64) -> f64 {
         Self::bilinear(&self.sigma, self.centre_px, dx, dy)
@@ -210,7 +232,8 @@ impl Plane {
 }
 
 /// The fitted pixels: offsets from the stamp origin, values, weights 1/V; the reference
-/// point of the background plane and whether its slopes are fitted.
+/// point of the background plane and whether its slopes are fitted; and the weighted sums
+/// that do not depend on the sources' positions (see [`Pixels::refresh`]).
 struct Pixels {
     x: Vec<f64>,
     y: Vec<f64>,
@@ -218,6 +241,12 @@ struct Pixels {
     w: Vec<f64>,
     centre: (f64, f64),
     plane: bool,
+    /// Σ w·bᵢ·bⱼ over the background's basis functions b.
+    bb: [[f64; 3]; 3],
+    /// Σ w·bᵢ·v.
+    bv: [f64; 3],
+    /// Σ w·v².
+    vv: f64,
 }
 
 impl Pixels {
@@ -238,6 +267,27 @@ impl Pixels {
     fn n_background(&self) -> usize {
         if self.plane { 3 } else { 1 }
     }
+
+    /// Recomputes the position-independent sums after the values or weights changed.
+    fn refresh(&mut self) {
+        let n = self.len().max(1) as f64;
+        self.centre = (
+            self.x.iter().sum::<f64>() / n,
+            self.y.iter().sum::<f64>() / n,
+        );
+        let (mut bb, mut bv, mut vv) = ([[0.0; 3]; 3], [0.0; 3], 0.0);
+        for p in 0..self.len() {
+            let (b, w, v) = (self.basis(p), self.w[p], self.v[p]);
+            vv += w * v * v;
+            for i in 0..3 {
+                bv[i] += w * b[i] * v;
+                for j in 0..3 {
+                    bb[i][j] += w * b[i] * b[j];
+                }
+            }
+        }
+        (self.bb, self.bv, self.vv) = (bb, bv, vv);
+    }
 }
 
 /// Fluxes and background of a linear fit.
@@ -248,40 +298,76 @@ struct Linear {
     bg: Plane,
 }
 
-/// Weighted least squares of `v` on one or two templates and the background's basis
-/// ([`Pixels::basis`]): the coefficients and χ², or `None` when singular.
-fn linear_fit(px: &Pixels, t1: &[f64], t2: Option<&[f64]>) -> Option<(Linear, f64)> {
-    let nt = if t2.is_some() { 2 } else { 1 };
-    let k = nt + px.n_background();
-    let row = |p: usize| -> [f64; 5] {
-        let b = px.basis(p);
-        let mut r = [t1[p], t2.map_or(0.0, |t| t[p]), b[0], b[1], b[2]];
-        if nt == 1 {
-            r.copy_within(2..5, 1);
-        }
-        r
-    };
-    let mut a = [[0.0f64; 5]; 5];
-    let mut rhs = [0.0f64; 5];
+/// One template's weighted sums: its row of the normal equations.
+#[derive(Debug, Clone, Copy, Default)]
+struct TemplateSums {
+    /// Σ w·t².
+    tt: f64,
+    /// Σ w·t·bᵢ over the background's basis functions.
+    tb: [f64; 3],
+    /// Σ w·t·v.
+    tv: f64,
+    /// Σ w·t·t₁ with the primary's template t₁ (binary fits only).
+    cross: f64,
+}
+
+/// The sums of template `t` over `px`, and its cross term with `other` when given.
+fn template_sums(px: &Pixels, t: &[f64], other: Option<&[f64]>) -> TemplateSums {
+    let mut s = TemplateSums::default();
+    let (cx, cy) = px.centre;
     for p in 0..px.len() {
-        let r = row(p);
-        let w = px.w[p];
-        for i in 0..k {
-            rhs[i] += w * r[i] * px.v[p];
-            for j in 0..k {
-                a[i][j] += w * r[i] * r[j];
-            }
+        let wt = px.w[p] * t[p];
+        s.tt += wt * t[p];
+        s.tv += wt * px.v[p];
+        s.tb[0] += wt;
+        s.tb[1] += wt * (px.x[p] - cx);
+        s.tb[2] += wt * (px.y[p] - cy);
+        if let Some(o) = other {
+            s.cross += wt * o[p];
         }
     }
-    let x = solve_leading(a, rhs, k)?;
-    let chi2 = (0..px.len())
-        .map(|p| {
-            let r = row(p);
-            let m: f64 = (0..k).map(|i| x[i] * r[i]).sum();
-            let d = px.v[p] - m;
-            px.w[p] * d * d
-        })
-        .sum();
+    if !px.plane {
+        s.tb[1] = 0.0;
+        s.tb[2] = 0.0;
+    }
+    s
+}
+
+/// Weighted least squares of the pixel values on one or two templates (their sums `s1`,
+/// `s2`, the latter with its cross term) and the background's basis: the coefficients and
+/// χ², or `None` when singular.
+///
+/// The normal equations A·c = r are assembled from the sums alone (the background's block
+/// is cached in [`Pixels`]), and χ² = Σw·v² − cᵀr at the solution, so a trial position costs
+/// one pass over the pixels per new template — the inner loop of every search.
+fn linear_fit(px: &Pixels, s1: &TemplateSums, s2: Option<&TemplateSums>) -> Option<(Linear, f64)> {
+    let nt = 1 + usize::from(s2.is_some());
+    let nb = px.n_background();
+    let k = nt + nb;
+    let mut a = [[0.0f64; 5]; 5];
+    let mut r = [0.0f64; 5];
+    a[0][0] = s1.tt;
+    r[0] = s1.tv;
+    if let Some(s2) = s2 {
+        a[1][1] = s2.tt;
+        a[0][1] = s2.cross;
+        a[1][0] = s2.cross;
+        r[1] = s2.tv;
+    }
+    for i in 0..nb {
+        a[0][nt + i] = s1.tb[i];
+        a[nt + i][0] = s1.tb[i];
+        if let Some(s2) = s2 {
+            a[1][nt + i] = s2.tb[i];
+            a[nt + i][1] = s2.tb[i];
+        }
+        r[nt + i] = px.bv[i];
+        for j in 0..nb {
+            a[nt + i][nt + j] = px.bb[i][j];
+        }
+    }
+    let x = solve_leading(a, r, k)?;
+    let chi2 = (px.vv - (0..k).map(|i| x[i] * r[i]).sum::<f64>()).max(0.0);
     let (f2, b) = if nt == 2 {
         (x[1], &x[2..])
     } else {
@@ -297,11 +383,15 @@ fn linear_fit(px: &Pixels, t1: &[f64], t2: Option<&[f64]>) -> Option<(Linear, f6
     Some((Linear { f1: x[0], f2, bg }, chi2))
 }
 
-/// Solves the leading `k` × `k` block of `a`·x = `b` (k ≤ 5) by Gaussian elimination with
+/// Solves the leading `k` × `k` block of `a`·x = `b` (k ≤ N) by Gaussian elimination with
 /// partial pivoting; `None` when singular. Written here because it runs for every trial
 /// position of the search: a fixed-size system on the stack, no allocation, no LAPACK.
 #[allow(clippy::needless_range_loop)] // rows r and c of one matrix, as the algebra reads
-fn solve_leading(mut a: [[f64; 5]; 5], mut b: [f64; 5], k: usize) -> Option<[f64; 5]> {
+fn solve_leading<const N: usize>(
+    mut a: [[f64; N]; N],
+    mut b: [f64; N],
+    k: usize,
+) -> Option<[f64; N]> {
     let scale = (0..k).map(|i| a[i][i].abs()).fold(0.0, f64::max);
     for c in 0..k {
         let piv = (c..k).max_by(|&i, &j| a[i][c].abs().total_cmp(&a[j][c].abs()))?;
@@ -318,7 +408,7 @@ fn solve_leading(mut a: [[f64; 5]; 5], mut b: [f64; 5], k: usize) -> Option<[f64
             b[r] -= f * b[c];
         }
     }
-    let mut x = [0.0f64; 5];
+    let mut x = [0.0f64; N];
     for r in (0..k).rev() {
         let s: f64 = (r + 1..k).map(|q| a[r][q] * x[q]).sum();
         x[r] = (b[r] - s) / a[r][r];
@@ -335,7 +425,8 @@ fn template(model: &TrailedPsf, px: &Pixels, x: f64, y: f64) -> Vec<f64> {
 
 /// χ² and (F, b) of the single model at (x, y).
 fn single_at(model: &TrailedPsf, px: &Pixels, x: f64, y: f64) -> (f64, Linear) {
-    match linear_fit(px, &template(model, px, x, y), None) {
+    let t = template(model, px, x, y);
+    match linear_fit(px, &template_sums(px, &t, None), None) {
         Some((c, chi2)) if c.f1 > 0.0 => (chi2, c),
         _ => (f64::INFINITY, Linear::default()),
     }
@@ -345,26 +436,33 @@ fn single_at(model: &TrailedPsf, px: &Pixels, x: f64, y: f64) -> (f64, Linear) {
 /// component with a negative flux is dropped and the other refitted alone).
 fn binary_at(model: &TrailedPsf, px: &Pixels, p: &[f64]) -> (f64, Linear) {
     let t1 = template(model, px, p[0], p[1]);
-    binary_with(model, px, &t1, (p[2], p[3]))
+    let s1 = template_sums(px, &t1, None);
+    binary_with(model, px, (&t1, &s1), (p[2], p[3]))
 }
 
-/// [`binary_at`] with the primary's template `t1` already evaluated (the grid search holds
-/// the primary fixed).
-fn binary_with(model: &TrailedPsf, px: &Pixels, t1: &[f64], (x2, y2): (f64, f64)) -> (f64, Linear) {
+/// [`binary_at`] with the primary's template `t1` and its sums already evaluated (the grid
+/// search holds the primary fixed).
+fn binary_with(
+    model: &TrailedPsf,
+    px: &Pixels,
+    (t1, s1): (&[f64], &TemplateSums),
+    (x2, y2): (f64, f64),
+) -> (f64, Linear) {
     let t2 = template(model, px, x2, y2);
-    if let Some((c, chi2)) = linear_fit(px, t1, Some(&t2)) {
+    let s2 = template_sums(px, &t2, Some(t1));
+    if let Some((c, chi2)) = linear_fit(px, s1, Some(&s2)) {
         if c.f1 >= 0.0 && c.f2 >= 0.0 {
             return (chi2, c);
         }
     }
-    let one = |t: &[f64]| linear_fit(px, t, None).filter(|(c, _)| c.f1 > 0.0);
+    let one = |s: &TemplateSums| linear_fit(px, s, None).filter(|(c, _)| c.f1 > 0.0);
     // The survivor's flux goes where its template sits.
     let second = |c: Linear| Linear {
         f1: 0.0,
         f2: c.f1,
         bg: c.bg,
     };
-    match (one(t1), one(&t2)) {
+    match (one(s1), one(&s2)) {
         (Some((_, ca)), Some((b, cb))) if cb < ca => (cb, second(b)),
         (Some((a, ca)), _) => (ca, a),
         (None, Some((b, cb))) => (cb, second(b)),
@@ -372,66 +470,132 @@ fn binary_with(model: &TrailedPsf, px: &Pixels, t1: &[f64], (x2, y2): (f64, f64)
     }
 }
 
-/// A χ² surface over positions for the Nelder–Mead solver; binary positions farther than
-/// `limit.2` from (`limit.0`, `limit.1`) are out of bounds (the search region).
-struct Surface<'a> {
-    model: &'a TrailedPsf,
-    px: &'a Pixels,
+/// χ² and the linear solution at positions `q` (one source: x, y; two: x₁, y₁, x₂, y₂),
+/// fluxes and background solved exactly; ∞ for a binary component farther than `limit.2`
+/// from (`limit.0`, `limit.1`) (the search region).
+fn chi2_at(
+    model: &TrailedPsf,
+    px: &Pixels,
+    q: &[f64],
     limit: Option<(f64, f64, f64)>,
-}
-
-impl CostFunction for Surface<'_> {
-    type Param = Vec<f64>;
-    type Output = f64;
-
-    fn cost(&self, p: &Vec<f64>) -> Result<f64, ArgminError> {
-        let outside = |x: f64, y: f64| {
-            self.limit
-                .is_some_and(|(cx, cy, r)| (x - cx).hypot(y - cy) > r)
-        };
-        let c = if p.len() == 2 {
-            single_at(self.model, self.px, p[0], p[1]).0
-        } else if outside(p[0], p[1]) || outside(p[2], p[3]) {
-            f64::INFINITY
-        } else {
-            binary_at(self.model, self.px, p).0
-        };
-        // Nelder–Mead needs finite values; an impossible model is merely very bad.
-        Ok(if c.is_finite() { c } else { 1e300 })
+) -> (f64, Linear) {
+    let outside = |x: f64, y: f64| limit.is_some_and(|(cx, cy, r)| (x - cx).hypot(y - cy) > r);
+    if q.len() == 2 {
+        single_at(model, px, q[0], q[1])
+    } else if outside(q[0], q[1]) || outside(q[2], q[3]) {
+        (f64::INFINITY, Linear::default())
+    } else {
+        binary_at(model, px, q)
     }
 }
 
-/// Spread of the simplex's χ² values at which Nelder–Mead stops: far below the Δχ² of 1
-/// that separates parameter values by 1σ.
-const SIMPLEX_TOLERANCE: f64 = 1e-3;
-
-/// Nelder–Mead from `start` with an initial simplex of side `step`: (best position, χ²).
-fn minimise(surface: Surface, start: &[f64], step: f64, iters: u64) -> (Vec<f64>, f64) {
-    let mut simplex = vec![start.to_vec()];
-    for k in 0..start.len() {
-        let mut v = start.to_vec();
-        v[k] += step;
-        simplex.push(v);
-    }
-    let run = NelderMead::new(simplex)
-        .with_sd_tolerance(SIMPLEX_TOLERANCE)
-        .map_err(|_| ())
-        .and_then(|s| {
-            Executor::new(surface, s)
-                .configure(|st| st.max_iters(iters))
-                .run()
-                .map_err(|_| ())
-        });
-    match run {
-        Ok(res) => {
-            let st = res.state();
-            match st.get_best_param() {
-                Some(p) => (p.clone(), st.get_best_cost()),
-                None => (start.to_vec(), f64::INFINITY),
+/// The normal equations (JᵀWJ, JᵀW·r, size k) of every parameter of the model at positions
+/// `q` with linear solution `c`, in the order (x, y) of each source, the sources' fluxes,
+/// the background's coefficients (k = 3·sources + 1 or 3 ≤ 9); r = v − m. The position
+/// columns are ∂m/∂xₛ = −Fₛ·∂T/∂Δx (and y), from [`TrailedPsf::value_and_gradient`].
+fn normal_equations(
+    model: &TrailedPsf,
+    px: &Pixels,
+    q: &[f64],
+    c: &Linear,
+) -> ([[f64; 9]; 9], [f64; 9], usize) {
+    let ns = q.len() / 2;
+    let nb = px.n_background();
+    let k = 3 * ns + nb;
+    let flux = [c.f1, c.f2];
+    let bg = [c.bg.level, c.bg.slope_x, c.bg.slope_y];
+    let (mut a, mut g, mut row) = ([[0.0f64; 9]; 9], [0.0f64; 9], [0.0f64; 9]);
+    for p in 0..px.len() {
+        let (i, j) = (px.x[p], px.y[p]);
+        let mut m = 0.0;
+        for s in 0..ns {
+            let (t, tx, ty) = model.value_and_gradient(i - q[2 * s], j - q[2 * s + 1]);
+            row[2 * s] = -flux[s] * tx;
+            row[2 * s + 1] = -flux[s] * ty;
+            row[2 * ns + s] = t;
+            m += flux[s] * t;
+        }
+        let b = px.basis(p);
+        for u in 0..nb {
+            row[3 * ns + u] = b[u];
+            m += bg[u] * b[u];
+        }
+        let (w, r) = (px.w[p], px.v[p] - m);
+        for u in 0..k {
+            let wu = w * row[u];
+            g[u] += wu * r;
+            for v in u..k {
+                a[u][v] += wu * row[v];
             }
         }
-        Err(()) => (start.to_vec(), f64::INFINITY),
     }
+    for u in 0..k {
+        for v in 0..u {
+            a[u][v] = a[v][u];
+        }
+    }
+    (a, g, k)
+}
+
+/// A refinement has converged when a step lowers χ² by less than this: far below the
+/// Δχ² of 1 that separates parameter values by 1σ.
+const LM_TOLERANCE: f64 = 1e-4;
+
+/// Levenberg–Marquardt (Marquardt 1963, J. SIAM 11, 431) over the positions `start` (one
+/// source or two): each step solves the damped normal equations of all parameters
+/// (positions, fluxes, background; [`normal_equations`]), moves the positions only, and
+/// re-solves the linear parameters exactly there ([`chi2_at`]: variable projection, with
+/// the full Jacobian giving the positions' Schur-complement step, as in Kaufman 1975). A
+/// step is taken only when it lowers χ²; the damping λ falls tenfold after a success and
+/// rises tenfold after a failure. Stops after `max_steps` steps, when a step gains less than
+/// [`LM_TOLERANCE`], or when no damping helps. Returns (positions, χ²).
+///
+/// Written here, not taken from a crate: the residuals are re-solved linearly inside each
+/// trial and the parameter count is tiny and fixed, so a stack-sized solver is all it needs.
+fn refine(
+    model: &TrailedPsf,
+    px: &Pixels,
+    start: &[f64],
+    limit: Option<(f64, f64, f64)>,
+    max_steps: u64,
+) -> (Vec<f64>, f64) {
+    let n = start.len();
+    let mut q = start.to_vec();
+    let (mut chi2, mut c) = chi2_at(model, px, &q, limit);
+    if !chi2.is_finite() {
+        return (q, chi2);
+    }
+    let mut lambda = 1e-3;
+    for _ in 0..max_steps {
+        let (a, g, k) = normal_equations(model, px, &q, &c);
+        let mut taken = None;
+        while lambda < 1e8 {
+            let mut d = a;
+            for u in 0..k {
+                // A parameter the pixels do not constrain (a component with no flux) stays put.
+                d[u][u] = if a[u][u] > 0.0 { a[u][u] * (1.0 + lambda) } else { 1.0 };
+            }
+            if let Some(step) = solve_leading(d, g, k) {
+                let trial: Vec<f64> = (0..n).map(|u| q[u] + step[u]).collect();
+                let (t_chi2, t_c) = chi2_at(model, px, &trial, limit);
+                if t_chi2 < chi2 {
+                    taken = Some((trial, t_chi2, t_c));
+                    lambda = (0.1 * lambda).max(1e-9);
+                    break;
+                }
+            }
+            lambda *= 10.0;
+        }
+        let Some((trial, t_chi2, t_c)) = taken else {
+            break;
+        };
+        let gain = chi2 - t_chi2;
+        (q, chi2, c) = (trial, t_chi2, t_c);
+        if gain < LM_TOLERANCE {
+            break;
+        }
+    }
+    (q, chi2)
 }
 
 /// The pixels of the fit box around (x0, y0) with finite values and positive variance.
@@ -454,6 +618,9 @@ fn gather(
         w: vec![],
         centre: (0.0, 0.0),
         plane,
+        bb: [[0.0; 3]; 3],
+        bv: [0.0; 3],
+        vv: 0.0,
     };
     for j in (cy - r).max(0)..=(cy + r).min(ny as isize - 1) {
         for i in (cx - r).max(0)..=(cx + r).min(nx as isize - 1) {
@@ -479,8 +646,7 @@ fn gather(
             }
         }
     }
-    let n = px.len().max(1) as f64;
-    px.centre = (px.x.iter().sum::<f64>() / n, px.y.iter().sum::<f64>() / n);
+    px.refresh();
     px
 }
 
@@ -531,16 +697,7 @@ pub fn fit_single_and_binary(
         return Err(KernelError::NonFinitePixels { count: px.len() });
     }
 
-    let (s, _) = minimise(
-        Surface {
-            model,
-            px: &px,
-            limit: None,
-        },
-        &[start.0, start.1],
-        0.5,
-        p.max_iterations,
-    );
+    let (s, _) = refine(model, &px, &[start.0, start.1], None, p.max_iterations);
     let (_, c) = single_at(model, &px, s[0], s[1]);
     if !(c.f1 > 0.0) {
         return Err(KernelError::NonPositiveFlux);
@@ -555,16 +712,8 @@ pub fn fit_single_and_binary(
         let sig = c.f1 * model.sigma_at(px.x[k] - s[0], px.y[k] - s[1]);
         px.w[k] = 1.0 / (1.0 / px.w[k] + sig * sig);
     }
-    let (s, chi2_s) = minimise(
-        Surface {
-            model,
-            px: &px,
-            limit: None,
-        },
-        &s,
-        0.25,
-        p.max_iterations,
-    );
+    px.refresh();
+    let (s, chi2_s) = refine(model, &px, &s, None, p.max_iterations);
     let (_, cs) = single_at(model, &px, s[0], s[1]);
     let (b, chi2_b) = search_binary(model, &px, (s[0], s[1]), fwhm_px, p);
     let (_, cb) = binary_at(model, &px, &b);
@@ -590,6 +739,7 @@ fn search_binary(
     let k = (rmax / step).ceil() as i64;
     let mut grid: Vec<(f64, [f64; 4])> = Vec::new();
     let t1 = template(model, px, xs, ys);
+    let s1 = template_sums(px, &t1, None);
     for gy in -k..=k {
         for gx in -k..=k {
             let (dx, dy) = (gx as f64 * step, gy as f64 * step);
@@ -598,7 +748,7 @@ fn search_binary(
                 continue;
             }
             let q = [xs, ys, xs + dx, ys + dy];
-            grid.push((binary_with(model, px, &t1, (q[2], q[3])).0, q));
+            grid.push((binary_with(model, px, (&t1, &s1), (q[2], q[3])).0, q));
         }
     }
     grid.sort_by(|a, b| a.0.total_cmp(&b.0));
@@ -609,8 +759,7 @@ fn search_binary(
         let (dx, dy) = (q[2] - q[0], q[3] - q[1]);
         let symmetric = [xs - 0.5 * dx, ys - 0.5 * dy, xs + 0.5 * dx, ys + 0.5 * dy];
         for start in [q.as_slice(), symmetric.as_slice()] {
-            let surface = Surface { model, px, limit };
-            let (b, c) = minimise(surface, start, 0.3, p.max_iterations);
+            let (b, c) = refine(model, px, start, limit, p.max_iterations);
             if c < best.1 {
                 best = (b, c);
             }

@@ -10,4 +10,4 @@ pub mod session;
 pub mod udf;
 
 pub use catalog::{CatalogError, NamedQuery, QueryCatalog};
-pub use session::{QueryError, Session};
+pub use session::{ColumnInfo, QueryError, Session};

@@ -64,6 +64,19 @@ pub struct Session {
     data: PathBuf,
 }
 
+/// One column of a table, as [`Session::columns`] describes it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ColumnInfo {
+    /// Column name.
+    pub name: String,
+    /// Arrow data type, as DataFusion prints it.
+    pub data_type: String,
+    /// Unit from the field metadata (`""` when none).
+    pub unit: String,
+    /// Description from the field metadata (`""` when none).
+    pub description: String,
+}
+
 /// The rules every catalog question shares, compiled in (see `sql/_definitions.sql`).
 pub const DEFINITIONS: &str = include_str!("../../sql/_definitions.sql");
 
@@ -77,21 +90,28 @@ fn table_name(p: &Path) -> String {
 }
 
 fn has_parquet(dir: &Path) -> bool {
-    std::fs::read_dir(dir)
+    first_parquet(dir).is_some()
+}
+
+/// The first visible Parquet file under `dir` (sub-folders searched in name order).
+fn first_parquet(dir: &Path) -> Option<PathBuf> {
+    let mut entries: Vec<PathBuf> = std::fs::read_dir(dir)
         .into_iter()
         .flatten()
         .flatten()
-        .any(|e| {
-            let p = e.path();
-            if p.is_dir() {
-                has_parquet(&p)
-            } else {
-                p.extension().is_some_and(|x| x == "parquet")
-                    && !p
-                        .file_name()
-                        .is_some_and(|n| n.to_string_lossy().starts_with('.'))
-            }
-        })
+        .map(|e| e.path())
+        .collect();
+    entries.sort();
+    entries.into_iter().find_map(|p| {
+        let hidden = p
+            .file_name()
+            .is_some_and(|n| n.to_string_lossy().starts_with('.'));
+        if p.is_dir() {
+            first_parquet(&p)
+        } else {
+            (!hidden && p.extension().is_some_and(|x| x == "parquet")).then_some(p)
+        }
+    })
 }
 
 /// DataFusion names the folder of a table whose schema it cannot read; name the damaged
@@ -209,6 +229,39 @@ impl Session {
             allow_write,
             data,
         })
+    }
+
+    /// The columns of table or view `name`: name, SQL type, and the unit and description
+    /// binast wrote into the field metadata (read from the table's first Parquet file, since
+    /// DataFusion's reader drops field metadata; empty for views and foreign files).
+    pub async fn columns(&self, name: &str) -> Result<Vec<ColumnInfo>, QueryError> {
+        let df = self
+            .ctx
+            .table(name)
+            .await
+            .map_err(|e| sql_error(name, e))?;
+        let on_disk = [self.data.join(name), self.data.join(format!("{name}.parquet"))]
+            .iter()
+            .find_map(|p| if p.is_dir() { first_parquet(p) } else { p.is_file().then(|| p.clone()) })
+            .and_then(|p| crate::table::read_parquet_schema(&p).ok());
+        let meta = |col: &str, key: &str| -> String {
+            on_disk
+                .as_ref()
+                .and_then(|s| s.field_with_name(col).ok())
+                .and_then(|f| f.metadata().get(key).cloned())
+                .unwrap_or_default()
+        };
+        Ok(df
+            .schema()
+            .fields()
+            .iter()
+            .map(|f| ColumnInfo {
+                name: f.name().clone(),
+                data_type: f.data_type().to_string(),
+                unit: meta(f.name(), "unit"),
+                description: meta(f.name(), "description"),
+            })
+            .collect())
     }
 
     /// Runs every statement of `sql` in order and returns the last one's result batches.

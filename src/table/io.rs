@@ -132,12 +132,18 @@ pub fn read_parquet(path: &Path) -> Result<(SchemaRef, Vec<RecordBatch>), TableE
 /// reading its data: what a resumed run asks of a part it keeps, and how a corrupt part in a
 /// table folder is named.
 pub fn check_parquet(path: &Path) -> Result<(), TableError> {
+    read_parquet_schema(path).map(|_| ())
+}
+
+/// The Arrow schema in the footer of the Parquet file `path`, field metadata (units,
+/// descriptions) included; the data is not read.
+pub fn read_parquet_schema(path: &Path) -> Result<SchemaRef, TableError> {
     let file = File::open(path).map_err(|source| TableError::Io {
         path: path.to_path_buf(),
         source,
     })?;
     ParquetRecordBatchReaderBuilder::try_new(file)
-        .map(|_| ())
+        .map(|b| b.schema().clone())
         .map_err(|source| TableError::Parquet {
             path: path.to_path_buf(),
             source,

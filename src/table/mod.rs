@@ -12,7 +12,10 @@ pub mod measurements;
 pub mod runs;
 pub mod status;
 
-pub use io::{TableError, check_parquet, read_parquet, write_file_atomic, write_parquet_atomic};
+pub use io::{
+    TableError, check_parquet, read_parquet, read_parquet_schema, write_file_atomic,
+    write_parquet_atomic,
+};
 pub use status::Status;
 
 use std::collections::HashMap;

@@ -695,4 +695,51 @@ fn sql_over_measured_tables() {
     std::fs::remove_file(data.join("link")).unwrap();
     let (ok, _, err) = binast(&["sql", "--data", d, "--name", "nope", "--catalog", catalog]);
     assert!(!ok && err.contains("no query `nope`"), "{err}");
+
+    // The prompt, fed through a pipe: dot commands, a statement over three lines, an error
+    // that does not end the session, a catalog question in CSV, and nothing after .quit.
+    let script = ".tables\n.schema binary_fit\nSELECT status,\n  count(*) AS n\nFROM images GROUP BY status ORDER BY status;\nSELECT nope FROM images;\n.format csv\n.run image_status\n.quit\nSELECT 'after quit' AS x;\n";
+    let (ok, out, err) = binast_stdin(&["sql", "--data", d], script);
+    assert!(ok, "{err}");
+    assert!(
+        out.contains("tables: ") && out.contains("binary_fit") && out.contains("major_axis_anomalies"),
+        "{out}"
+    );
+    assert!(
+        out.lines().any(|l| l.contains("flux_dn") && l.contains("[DN]") && l.contains("single fit: flux")),
+        "the schema shows units and descriptions: {out}"
+    );
+    assert!(
+        out.lines().any(|l| l.contains("file_missing") && l.contains("| 1 ")),
+        "the multi-line statement ran: {out}"
+    );
+    assert!(err.contains("nope"), "the error is reported: {err}");
+    assert!(out.contains("status,n_images,fraction\n"), "{out}");
+    assert!(!out.contains("after quit"), "{out}");
+    let (ok, _, err) = binast(&["sql"]);
+    assert!(!ok && err.contains("--data DIR alone for the prompt"), "{err}");
+}
+
+/// binast with `input` on its standard input (a pipe, not a terminal).
+fn binast_stdin(args: &[&str], input: &str) -> (bool, String, String) {
+    use std::io::Write;
+    let mut child = Command::new(env!("CARGO_BIN_EXE_binast"))
+        .args(args)
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("run binast");
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(input.as_bytes())
+        .unwrap();
+    let out = child.wait_with_output().expect("wait for binast");
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
 }
