@@ -71,7 +71,8 @@ fn interactive(p: &mut Prompt) -> anyhow::Result<()> {
         .max_history_size(10_000)?
         .build();
     let mut rl = rustyline::DefaultEditor::with_config(config)?;
-    let history = std::env::var_os("HOME").map(|h| std::path::Path::new(&h).join(".binast_history"));
+    let history =
+        std::env::var_os("HOME").map(|h| std::path::Path::new(&h).join(".binast_history"));
     if let Some(h) = &history {
         let _ = rl.load_history(h);
     }
@@ -82,7 +83,11 @@ fn interactive(p: &mut Prompt) -> anyhow::Result<()> {
     );
     let mut buffer = String::new();
     loop {
-        let prompt = if buffer.is_empty() { "binast> " } else { "   ...> " };
+        let prompt = if buffer.is_empty() {
+            "binast> "
+        } else {
+            "   ...> "
+        };
         match rl.readline(prompt) {
             Ok(line) => {
                 if let Next::Quit = p.feed(&mut buffer, &line) {

@@ -573,7 +573,11 @@ fn refine(
             let mut d = a;
             for u in 0..k {
                 // A parameter the pixels do not constrain (a component with no flux) stays put.
-                d[u][u] = if a[u][u] > 0.0 { a[u][u] * (1.0 + lambda) } else { 1.0 };
+                d[u][u] = if a[u][u] > 0.0 {
+                    a[u][u] * (1.0 + lambda)
+                } else {
+                    1.0
+                };
             }
             if let Some(step) = solve_leading(d, g, k) {
                 let trial: Vec<f64> = (0..n).map(|u| q[u] + step[u]).collect();

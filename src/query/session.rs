@@ -235,15 +235,20 @@ impl Session {
     /// binast wrote into the field metadata (read from the table's first Parquet file, since
     /// DataFusion's reader drops field metadata; empty for views and foreign files).
     pub async fn columns(&self, name: &str) -> Result<Vec<ColumnInfo>, QueryError> {
-        let df = self
-            .ctx
-            .table(name)
-            .await
-            .map_err(|e| sql_error(name, e))?;
-        let on_disk = [self.data.join(name), self.data.join(format!("{name}.parquet"))]
-            .iter()
-            .find_map(|p| if p.is_dir() { first_parquet(p) } else { p.is_file().then(|| p.clone()) })
-            .and_then(|p| crate::table::read_parquet_schema(&p).ok());
+        let df = self.ctx.table(name).await.map_err(|e| sql_error(name, e))?;
+        let on_disk = [
+            self.data.join(name),
+            self.data.join(format!("{name}.parquet")),
+        ]
+        .iter()
+        .find_map(|p| {
+            if p.is_dir() {
+                first_parquet(p)
+            } else {
+                p.is_file().then(|| p.clone())
+            }
+        })
+        .and_then(|p| crate::table::read_parquet_schema(&p).ok());
         let meta = |col: &str, key: &str| -> String {
             on_disk
                 .as_ref()

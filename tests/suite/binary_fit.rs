@@ -547,7 +547,10 @@ fn parametric_p_single_is_a_valid_false_alarm_probability() {
     // Each limit is exceeded with probability ≈ 2–3 % by Binomial(200, α).
     for (alpha, most) in [(0.01, 5), (0.05, 16), (0.1, 28)] {
         let below = ps.iter().filter(|&&p| p < alpha).count();
-        assert!(below <= most, "{below} of {n} singles below {alpha}: {ps:?}");
+        assert!(
+            below <= most,
+            "{below} of {n} singles below {alpha}: {ps:?}"
+        );
     }
     let c = (30.0 + 2.5 * 1.1f64.cos(), 30.0 + 2.5 * 1.1f64.sin());
     let pb = p_of(
@@ -823,4 +826,3 @@ fn star_replicates_carry_the_psf_variation_not_the_stars_noise() {
         "one PSF, faint stars: star replicates {s_star:.4} px², bootstrap {s_boot:.4}"
     );
 }
-

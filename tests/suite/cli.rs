@@ -702,22 +702,29 @@ fn sql_over_measured_tables() {
     let (ok, out, err) = binast_stdin(&["sql", "--data", d], script);
     assert!(ok, "{err}");
     assert!(
-        out.contains("tables: ") && out.contains("binary_fit") && out.contains("major_axis_anomalies"),
+        out.contains("tables: ")
+            && out.contains("binary_fit")
+            && out.contains("major_axis_anomalies"),
         "{out}"
     );
     assert!(
-        out.lines().any(|l| l.contains("flux_dn") && l.contains("[DN]") && l.contains("single fit: flux")),
+        out.lines()
+            .any(|l| l.contains("flux_dn") && l.contains("[DN]") && l.contains("single fit: flux")),
         "the schema shows units and descriptions: {out}"
     );
     assert!(
-        out.lines().any(|l| l.contains("file_missing") && l.contains("| 1 ")),
+        out.lines()
+            .any(|l| l.contains("file_missing") && l.contains("| 1 ")),
         "the multi-line statement ran: {out}"
     );
     assert!(err.contains("nope"), "the error is reported: {err}");
     assert!(out.contains("status,n_images,fraction\n"), "{out}");
     assert!(!out.contains("after quit"), "{out}");
     let (ok, _, err) = binast(&["sql"]);
-    assert!(!ok && err.contains("--data DIR alone for the prompt"), "{err}");
+    assert!(
+        !ok && err.contains("--data DIR alone for the prompt"),
+        "{err}"
+    );
 }
 
 /// binast with `input` on its standard input (a pipe, not a terminal).
