@@ -529,9 +529,11 @@ fn normal_equations(
             }
         }
     }
-    for u in 0..k {
-        for v in 0..u {
-            a[u][v] = a[v][u];
+    // Mirror the upper triangle into the lower.
+    let upper = a;
+    for (u, row) in a.iter_mut().enumerate().take(k) {
+        for (v, x) in row.iter_mut().enumerate().take(u) {
+            *x = upper[v][u];
         }
     }
     (a, g, k)
