@@ -48,7 +48,7 @@ use ndarray::{Array2, ArrayView2};
 
 use super::KernelError;
 use super::noise::PixelVariance;
-use super::spline::{interpolate, prefilter};
+use super::spline::{interpolate, interpolate_with_gradient, prefilter};
 
 /// Spline padding of the node grid (zeros), so evaluation at the edge sees zeros.
 const PAD: usize = 3;
@@ -173,6 +173,21 @@ impl Epsf {
         }
     }
 
+    /// `[ψ, ∂ψ/∂dx, ∂ψ/∂dy]` at offset (dx, dy) px (derivatives per px, of the same spline
+    /// [`Epsf::value`] evaluates); zeros outside the model.
+    #[inline]
+    pub fn value_and_gradient(&self, dx: f64, dy: f64) -> [f64; 3] {
+        match self.node(dx, dy) {
+            Some((u, v)) => {
+                let [p, gu, gv] =
+                    interpolate_with_gradient(&self.coef.view(), u + PAD as f64, v + PAD as f64);
+                let os = self.oversampling as f64;
+                [p, gu * os, gv * os]
+            }
+            None => [0.0; 3],
+        }
+    }
+
     /// σ_ψ at offset (dx, dy) (nearest node); 0 outside the model.
     pub fn sigma_at(&self, dx: f64, dy: f64) -> f64 {
         match self.node(dx, dy) {
@@ -271,21 +286,19 @@ fn samples(
 }
 
 /// Weighted least-squares fit of (F, x, y) of one star to ψ: three Gauss–Newton steps from
-/// (x, y) with the flux solved linearly first. Returns (F, x, y, reduced χ²).
+/// (x, y) with the flux solved linearly first, on the spline's analytic gradient
+/// ([`Epsf::value_and_gradient`]; model m = F·ψ(i − x, j − y), so ∂m/∂x = −F·∂ψ/∂dx).
+/// Returns (F, x, y, reduced χ²).
 fn fit_star(psf: &Epsf, s: &Samples, x: f64, y: f64) -> (f64, f64, f64, f64) {
     let (mut x, mut y) = (x, y);
     let mut flux = linear_flux(psf, s, x, y);
-    let h = 1e-3;
     for _ in 0..3 {
-        // Normal equations for (dF, dx, dy).
+        // Normal equations for (dF, −dx, −dy).
         let mut a = [[0.0f64; 3]; 3];
         let mut b = [0.0f64; 3];
         for &(i, j, v, var) in &s.px {
-            let (dx, dy) = (i as f64 - x, j as f64 - y);
-            let p = psf.value(dx, dy);
-            let gx = -(psf.value(dx + h, dy) - psf.value(dx - h, dy)) / (2.0 * h) * flux;
-            let gy = -(psf.value(dx, dy + h) - psf.value(dx, dy - h)) / (2.0 * h) * flux;
-            let jrow = [p, -gx, -gy];
+            let [p, px, py] = psf.value_and_gradient(i as f64 - x, j as f64 - y);
+            let jrow = [p, flux * px, flux * py];
             let r = v - flux * p;
             let w = 1.0 / var;
             for k in 0..3 {
@@ -462,7 +475,7 @@ pub fn build_epsf(
     psf.residuals = star_residuals(&models, &stamps, &stars, place, p.pixel_clip);
     let ones = vec![1.0; psf.residuals.len()];
     psf.base_correction = correction(&psf.residuals, &ones, os, linear).a;
-    psf.star_deviations = star_deviations(&psf.residuals, &psf.base_correction, os, linear);
+    psf.star_deviations = star_deviations(&psf.residuals, &psf.base_correction, os);
     psf.linear = linear;
     psf.stars = stars;
     Ok(psf)
@@ -533,12 +546,7 @@ fn star_residuals(
 /// Each star's smoothed residual minus the stars' mean `base`, scaled per node by gₛ so that it
 /// has the variance of the model's error at a new place (see [`Epsf::star_replicate`]); zero
 /// where the star has no samples. Empty for fewer than two stars.
-fn star_deviations(
-    sums: &[NodeSums],
-    base: &Array2<f64>,
-    os: usize,
-    linear: bool,
-) -> Vec<Array2<f64>> {
+fn star_deviations(sums: &[NodeSums], base: &Array2<f64>, os: usize) -> Vec<Array2<f64>> {
     let k = sums.len();
     if k < 2 {
         return Vec::new();
@@ -547,9 +555,15 @@ fn star_deviations(
     let t2: Vec<f64> = t.iter().map(|v| v * v).collect();
     let mut devs = Vec::with_capacity(k);
     let mut noise = Vec::with_capacity(k);
-    for i in 0..k {
-        let own = correction(&sums[i..=i], &[1.0], os, linear).a;
-        let (num, den) = (convolve(&sums[i].w, &t2), convolve(&sums[i].w, &t));
+    for star in sums {
+        // One star alone fixes no slope, so its own correction is its smoothed mean
+        // residual S̃/W̃ in either mode (what `correction` gives for it, without fitting a
+        // plane to a single offset).
+        let (num, den) = (convolve(&star.w, &t2), convolve(&star.w, &t));
+        let smoothed = convolve(&star.sum, &t);
+        let own = ndarray::Zip::from(&smoothed)
+            .and(&den)
+            .map_collect(|&s, &d| if d > 0.0 { s / d } else { 0.0 });
         // The smoothed residual's noise variance: Σ t²·W / (Σ t·W)² with W the inverse
         // variances; infinite (no information) where the star has no samples.
         let n = ndarray::Zip::from(&num)
@@ -875,5 +889,41 @@ mod tests {
                 .sum();
             assert!((s - 1.0).abs() < 2e-3, "phase ({x0}, {y0}): {s}");
         }
+    }
+
+    #[test]
+    fn the_models_gradient_is_that_of_the_profile_it_holds() {
+        // A Gaussian of FWHM 4 px on a 2× grid: the gradient per px against central
+        // differences of `value` (the same spline) and against the Gaussian's own,
+        // ∂ψ/∂dx = −dx/σ²·ψ (to the spline's accuracy, a few per cent of the peak slope).
+        let e = Epsf::from_nodes(gaussian_nodes(4.0, 10, 2), Array2::zeros((41, 41)), 2);
+        let s2 = (4.0 / (8.0 * 2f64.ln()).sqrt()).powi(2);
+        let peak_slope = e.value(0.0, 0.0) / s2.sqrt() * (-0.5f64).exp();
+        let h = 1e-5;
+        for &(dx, dy) in &[
+            (0.3, -0.2),
+            (1.7, 0.4),
+            (-2.6, 3.1),
+            (0.0, 0.0),
+            (5.2, -4.9),
+        ] {
+            let [p, gx, gy] = e.value_and_gradient(dx, dy);
+            assert!((p - e.value(dx, dy)).abs() < 1e-15);
+            let fx = (e.value(dx + h, dy) - e.value(dx - h, dy)) / (2.0 * h);
+            let fy = (e.value(dx, dy + h) - e.value(dx, dy - h)) / (2.0 * h);
+            assert!(
+                (gx - fx).abs() < 1e-8 && (gy - fy).abs() < 1e-8,
+                "{dx},{dy}"
+            );
+            assert!(
+                (gx + dx / s2 * p).abs() < 0.05 * peak_slope,
+                "{dx},{dy}: {gx}"
+            );
+            assert!(
+                (gy + dy / s2 * p).abs() < 0.05 * peak_slope,
+                "{dx},{dy}: {gy}"
+            );
+        }
+        assert_eq!(e.value_and_gradient(11.0, 0.0), [0.0; 3]);
     }
 }

@@ -183,6 +183,20 @@ pub fn bspline_weights(t: f64) -> [f64; 4] {
     ]
 }
 
+/// Derivatives d/dt of the [`bspline_weights`] at t ∈ [0, 1): −(1−t)²/2, −2t + 3t²/2,
+/// ½ + t − 3t²/2, t²/2 (they sum to 0, so constants have zero slope).
+#[inline]
+pub fn bspline_derivative_weights(t: f64) -> [f64; 4] {
+    let t2 = t * t;
+    let omt = 1.0 - t;
+    [
+        -0.5 * omt * omt,
+        -2.0 * t + 1.5 * t2,
+        0.5 + t - 1.5 * t2,
+        0.5 * t2,
+    ]
+}
+
 /// ⌊x⌋ as an integer without a libm call (baseline x86-64 has no rounding instruction, and
 /// `f64::floor` becomes a function call in this hot loop). Saturates far outside ±2⁶³.
 #[inline]
@@ -251,6 +265,41 @@ pub fn interpolate(coef: &ArrayView2<f64>, x: f64, y: f64) -> f64 {
     acc
 }
 
+/// Value and gradient `[s, ∂s/∂x, ∂s/∂y]` at (x, y) of the spline of [`interpolate`] (same
+/// conventions; derivatives per coefficient-grid sample). One pass over the 4×4
+/// coefficients serves all three: about the cost of two [`interpolate`] calls, where central
+/// differences cost four more. The spline is C², so the gradient is continuous.
+#[inline]
+pub fn interpolate_with_gradient(coef: &ArrayView2<f64>, x: f64, y: f64) -> [f64; 3] {
+    let (ny, nx) = coef.dim();
+    let fx = fast_floor(x);
+    let fy = fast_floor(y);
+    let (tx, ty) = (x - fx as f64, y - fy as f64);
+    let (wx, dwx) = (bspline_weights(tx), bspline_derivative_weights(tx));
+    let (wy, dwy) = (bspline_weights(ty), bspline_derivative_weights(ty));
+    let (ix, iy) = (fx - 1, fy - 1);
+    let interior = ix >= 0 && iy >= 0 && (ix as usize) + 3 < nx && (iy as usize) + 3 < ny;
+    let index = |i: isize, k: usize, n: usize| {
+        if interior {
+            i as usize + k
+        } else {
+            mirror_index(i + k as isize, n)
+        }
+    };
+    let cols: [usize; 4] = std::array::from_fn(|k| index(ix, k, nx));
+    let (mut v, mut gx, mut gy) = (0.0, 0.0, 0.0);
+    for a in 0..4 {
+        let row = coef.row(index(iy, a, ny));
+        let c = [row[cols[0]], row[cols[1]], row[cols[2]], row[cols[3]]];
+        let r = wx[0] * c[0] + wx[1] * c[1] + wx[2] * c[2] + wx[3] * c[3];
+        let dr = dwx[0] * c[0] + dwx[1] * c[1] + dwx[2] * c[2] + dwx[3] * c[3];
+        v += wy[a] * r;
+        gx += wy[a] * dr;
+        gy += dwy[a] * r;
+    }
+    [v, gx, gy]
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -298,6 +347,47 @@ mod tests {
         for (a, b) in c.iter().zip(reference.iter()) {
             assert!((a - b).abs() < 1e-12);
         }
+    }
+
+    #[test]
+    fn the_gradient_is_the_derivative_of_the_interpolant() {
+        // Against central differences of `interpolate` (error O(h²) ≈ 1e-10 here), inside,
+        // near and across the mirrored boundary, and the value against `interpolate` itself.
+        let img = Array2::from_shape_fn((11, 13), |(i, j)| {
+            (0.7 * i as f64).sin() * (0.4 * j as f64).cos() + 0.05 * (i * j) as f64
+        });
+        let c = prefilter(img.view());
+        let h = 1e-5;
+        for &(x, y) in &[
+            (5.3, 4.7),
+            (0.2, 0.9),
+            (12.4, 10.1),
+            (-0.6, 3.3),
+            (6.0, 5.0),
+        ] {
+            let [v, gx, gy] = interpolate_with_gradient(&c.view(), x, y);
+            let at = |x: f64, y: f64| interpolate(&c.view(), x, y);
+            assert!((v - at(x, y)).abs() < 1e-12, "value at {x},{y}");
+            let fx = (at(x + h, y) - at(x - h, y)) / (2.0 * h);
+            let fy = (at(x, y + h) - at(x, y - h)) / (2.0 * h);
+            assert!((gx - fx).abs() < 1e-7, "∂x at {x},{y}: {gx} vs {fx}");
+            assert!((gy - fy).abs() < 1e-7, "∂y at {x},{y}: {gy} vs {fy}");
+        }
+    }
+
+    #[test]
+    fn the_gradient_of_a_linear_function_is_its_slope() {
+        let img = Array2::from_shape_fn((60, 60), |(i, j)| 0.5 * i as f64 - 0.25 * j as f64);
+        let c = prefilter(img.view());
+        for &(x, y) in &[(25.3, 27.7), (30.5, 30.5), (28.01, 32.99)] {
+            let [_, gx, gy] = interpolate_with_gradient(&c.view(), x, y);
+            assert!(
+                (gx + 0.25).abs() < 1e-9 && (gy - 0.5).abs() < 1e-9,
+                "{gx}, {gy}"
+            );
+        }
+        let w = bspline_derivative_weights(0.37);
+        assert!(w.iter().sum::<f64>().abs() < 1e-15);
     }
 
     #[test]
