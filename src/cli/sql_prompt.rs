@@ -3,7 +3,9 @@
 //! commands inspect the session; line editing and history (in `~/.binast_history`) come
 //! from rustyline. When standard input is not a terminal the same input is read from it
 //! without prompts, so a script can be piped in (`binast sql --data DIR < session.sql`).
-//! A failing statement prints its error and the prompt goes on.
+//! A failing statement prints its error and the prompt goes on; read from a pipe, the
+//! command then exits non-zero at the end ("1 of 3 statements failed"), so a script's
+//! failure reaches the shell, as sqlite3's and DuckDB's shells do.
 
 use std::io::{BufRead, IsTerminal, Write};
 
@@ -27,6 +29,10 @@ struct Prompt<'a> {
     rt: &'a tokio::runtime::Runtime,
     format: String,
     timer: bool,
+    /// Statements run (SQL and `.run`; a failed dot command counts as one), and how many
+    /// of them failed.
+    run: usize,
+    failed: usize,
 }
 
 /// Whether a statement ends the session.
@@ -48,6 +54,8 @@ pub fn run(
         rt,
         format: format.to_string(),
         timer: false,
+        run: 0,
+        failed: 0,
     };
     if std::io::stdin().is_terminal() {
         interactive(&mut p)
@@ -55,11 +63,11 @@ pub fn run(
         let mut buffer = String::new();
         for line in std::io::stdin().lock().lines() {
             if let Next::Quit = p.feed(&mut buffer, &line?) {
-                return Ok(());
+                return p.outcome();
             }
         }
         p.finish(&buffer);
-        Ok(())
+        p.outcome()
     }
 }
 
@@ -110,6 +118,20 @@ fn interactive(p: &mut Prompt) -> anyhow::Result<()> {
 }
 
 impl Prompt<'_> {
+    /// A piped session's exit: an error naming how many statements failed, if any did.
+    fn outcome(&self) -> anyhow::Result<()> {
+        if self.failed > 0 {
+            anyhow::bail!("{} of {} statements failed", self.failed, self.run);
+        }
+        Ok(())
+    }
+
+    /// Counts one statement or command and whether it succeeded.
+    fn tally(&mut self, ok: bool) {
+        self.run += 1;
+        self.failed += usize::from(!ok);
+    }
+
     /// Takes one input line: a dot command (outside a statement) runs at once; SQL gathers
     /// in `buffer` until a line ends with `;`.
     fn feed(&mut self, buffer: &mut String, line: &str) -> Next {
@@ -158,18 +180,24 @@ impl Prompt<'_> {
                     let sql = q.sql.clone();
                     self.statement(&sql);
                 }
-                None => eprintln!("no question `{name}` in the catalog (.catalog lists them)"),
+                None => {
+                    eprintln!("no question `{name}` in the catalog (.catalog lists them)");
+                    self.tally(false);
+                }
             },
             (".format", Some(f @ ("table" | "csv" | "json" | "markdown"))) => {
                 self.format = f.to_string()
             }
             (".timer", Some(v @ ("on" | "off"))) => self.timer = v == "on",
-            _ => eprintln!("unknown or incomplete command `{line}` (.help lists them)"),
+            _ => {
+                eprintln!("unknown or incomplete command `{line}` (.help lists them)");
+                self.tally(false);
+            }
         }
         Next::Go
     }
 
-    fn schema(&self, name: Option<&str>) {
+    fn schema(&mut self, name: Option<&str>) {
         let names: Vec<String> = match name {
             Some(n) => vec![n.to_ascii_lowercase()],
             None => self.session.tables.clone(),
@@ -187,22 +215,33 @@ impl Prompt<'_> {
                         println!("  {:24} {:24}{unit} {}", c.name, c.data_type, c.description);
                     }
                 }
-                Err(e) => eprintln!("{e}"),
+                Err(e) => {
+                    eprintln!("{e}");
+                    self.tally(false);
+                }
             }
         }
     }
 
-    fn statement(&self, sql: &str) {
+    fn statement(&mut self, sql: &str) {
         let t0 = std::time::Instant::now();
-        match self.rt.block_on(self.session.run(sql)) {
+        let ok = match self.rt.block_on(self.session.run(sql)) {
             Ok(batches) => match super::sql_cmd::render(&batches, &self.format) {
                 Ok(bytes) => {
                     let _ = std::io::stdout().write_all(&bytes);
+                    true
                 }
-                Err(e) => eprintln!("{e:#}"),
+                Err(e) => {
+                    eprintln!("{e:#}");
+                    false
+                }
             },
-            Err(e) => eprintln!("{e}"),
-        }
+            Err(e) => {
+                eprintln!("{e}");
+                false
+            }
+        };
+        self.tally(ok);
         if self.timer {
             println!("time: {:.1} ms", t0.elapsed().as_secs_f64() * 1e3);
         }

@@ -697,10 +697,11 @@ fn sql_over_measured_tables() {
     assert!(!ok && err.contains("no query `nope`"), "{err}");
 
     // The prompt, fed through a pipe: dot commands, a statement over three lines, an error
-    // that does not end the session, a catalog question in CSV, and nothing after .quit.
+    // that does not end the session but makes the exit non-zero, a catalog question in CSV,
+    // and nothing after .quit.
     let script = ".tables\n.schema binary_fit\nSELECT status,\n  count(*) AS n\nFROM images GROUP BY status ORDER BY status;\nSELECT nope FROM images;\n.format csv\n.run image_status\n.quit\nSELECT 'after quit' AS x;\n";
     let (ok, out, err) = binast_stdin(&["sql", "--data", d], script);
-    assert!(ok, "{err}");
+    assert!(!ok && err.contains("1 of 3 statements failed"), "{err}");
     assert!(
         out.contains("tables: ")
             && out.contains("binary_fit")
@@ -720,6 +721,11 @@ fn sql_over_measured_tables() {
     assert!(err.contains("nope"), "the error is reported: {err}");
     assert!(out.contains("status,n_images,fraction\n"), "{out}");
     assert!(!out.contains("after quit"), "{out}");
+    let (ok, out, err) = binast_stdin(&["sql", "--data", d], "SELECT 41 + 1 AS x;\n");
+    assert!(
+        ok && out.contains("42"),
+        "a script without errors exits 0: {err}"
+    );
     let (ok, _, err) = binast(&["sql"]);
     assert!(
         !ok && err.contains("--data DIR alone for the prompt"),
