@@ -89,6 +89,7 @@ const BUILTIN: &[(&str, &str)] = &[
         "star_ellipticity_fractions",
         include_str!("../../sql/star_ellipticity_fractions.sql"),
     ),
+    ("target_epochs", include_str!("../../sql/target_epochs.sql")),
     (
         "technique_agreement",
         include_str!("../../sql/technique_agreement.sql"),

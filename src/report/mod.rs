@@ -7,8 +7,12 @@
 //! (iii) candidates and a gallery of its strongest images as stamps ([`stamps`]); selection
 //! effects of both techniques by seeing, V, trail length and angle (figs. 13–16); the
 //! cross-technique ranking and agreement; and, for a synthetic survey with a `truth` table,
-//! injection–recovery with completeness curves.
+//! injection–recovery with completeness curves. The page opens with a summary (images,
+//! acceptance, each technique's best targets linked to their candidate pages, [`candidates`])
+//! and a table of contents; tables sort by a click on a column; every figure's data is a CSV
+//! file next to its SVG.
 
+pub mod candidates;
 pub mod plots;
 pub mod stamps;
 pub mod summary;
@@ -55,6 +59,8 @@ pub struct ReportSummary {
     pub tables: BTreeMap<String, usize>,
     /// Figures drawn.
     pub figures: usize,
+    /// Candidate pages written (`candidates/*.html`).
+    pub pages: usize,
 }
 
 const TEMPLATE: &str = include_str!("../../reports/template.html");
@@ -66,6 +72,10 @@ struct Writer<'a> {
     summary: ReportSummary,
     body: String,
     settings: Settings,
+    /// Sections as (anchor, title), for the table of contents.
+    toc: Vec<(String, String)>,
+    /// Images in the folder and accepted ones (`image_status`).
+    images: (i64, i64),
 }
 
 impl Writer<'_> {
@@ -93,18 +103,33 @@ impl Writer<'_> {
         Ok(b)
     }
 
-    fn figure(&mut self, name: &str, svg: String, caption: &str) -> Result<String, ReportError> {
-        write(&self.out.join("figures").join(format!("{name}.svg")), &svg)?;
+    /// Writes `figures/NAME.svg` and, next to it, the figure's data as `figures/NAME.csv`
+    /// (both under `dir`, the page's folder relative to the report's); returns the inline
+    /// figure with its caption and a link to the data.
+    fn figure(
+        &mut self,
+        dir: &str,
+        name: &str,
+        svg: String,
+        caption: &str,
+        data: &str,
+    ) -> Result<String, ReportError> {
+        let figures = self.out.join(dir).join("figures");
+        write(&figures.join(format!("{name}.svg")), &svg)?;
+        write(&figures.join(format!("{name}.csv")), data)?;
         self.summary.figures += 1;
         let inline = svg.find("<svg").map_or(svg.as_str(), |i| &svg[i..]);
         Ok(format!(
-            "<figure>{inline}<figcaption>{}</figcaption></figure>",
+            "<figure>{inline}<figcaption>{} <a href=\"figures/{name}.csv\">data (CSV)</a></figcaption></figure>",
             esc(caption)
         ))
     }
 
     fn section(&mut self, title: &str) {
-        self.body.push_str(&format!("<h2>{}</h2>\n", esc(title)));
+        let id = format!("s{}", self.toc.len() + 1);
+        self.body
+            .push_str(&format!("<h2 id=\"{id}\">{}</h2>\n", esc(title)));
+        self.toc.push((id, title.to_string()));
     }
 
     fn table(&mut self, b: &[RecordBatch], limit: usize) {
@@ -189,6 +214,9 @@ pub(crate) async fn settings_of(session: &Session) -> Result<Settings, ReportErr
         })
 }
 
+/// Best targets per technique in the summary (and so candidate pages per technique).
+const SUMMARY_TOP: usize = 5;
+
 /// Writes the report for the tables of `session` into `out`.
 pub async fn build(
     session: &Session,
@@ -204,8 +232,11 @@ pub async fn build(
         summary: ReportSummary::default(),
         body: String::new(),
         settings,
+        toc: Vec::new(),
+        images: (0, 0),
     };
     let has = |t: &str| session.tables.iter().any(|x| x == t);
+    let headline = summary::CatalogSummary::read(session, catalog, SUMMARY_TOP).await?;
     images_section(&mut w).await?;
     major_axis_section(&mut w, baselines).await?;
     crosstrack_section(&mut w).await?;
@@ -213,22 +244,31 @@ pub async fn build(
         binary_fit_section(&mut w).await?;
     }
     selection_section(&mut w).await?;
-    w.section("The techniques together");
-    if has("binary_fit") {
-        let cross = w.query("cross_technique").await?;
-        w.body.push_str("<p>Combined rank: Stouffer's Σz/√k over the k techniques that measured the target, each z the technique's binomial z-score against its overall hit rate.</p>");
-        w.table(&cross, 15);
-    } else {
-        w.body.push_str("<p>No <code>binary_fit</code> table (measured before technique (iii)): no combined ranking.</p>");
-    }
-    let agree = w.query("technique_agreement").await?;
-    w.table(&agree, 4);
+    together_section(&mut w, has("binary_fit")).await?;
     if has("truth") {
         injection_section(&mut w).await?;
     }
+    let pages = if has("binary_fit") {
+        let targets = candidates::targets(&headline);
+        candidates::write_pages(&mut w, &headline, &targets).await?
+    } else {
+        BTreeMap::new()
+    };
+    w.summary.pages = pages.len();
+    let front = candidates::front_matter(&w, &headline, &pages);
+    let path = out.join("report.html");
+    write(
+        &path,
+        &page("binast report", session, &format!("{front}{}", w.body)),
+    )?;
+    w.summary.html = path;
+    Ok(w.summary)
+}
 
-    let html_text = TEMPLATE
-        .replace("{{title}}", "binast report")
+/// A whole HTML page of the report's template.
+fn page(title: &str, session: &Session, body: &str) -> String {
+    TEMPLATE
+        .replace("{{title}}", &esc(title))
         .replace(
             "{{generated}}",
             &esc(&format!(
@@ -237,17 +277,37 @@ pub async fn build(
                 session.tables.join(", ")
             )),
         )
-        .replace("{{body}}", &w.body);
-    let path = out.join("report.html");
-    write(&path, &html_text)?;
-    w.summary.html = path;
-    Ok(w.summary)
+        .replace("{{body}}", body)
+}
+
+/// The cross-technique ranking and the techniques' agreement.
+async fn together_section(w: &mut Writer<'_>, has_binary_fit: bool) -> Result<(), ReportError> {
+    w.section("The techniques together");
+    if has_binary_fit {
+        let cross = w.query("cross_technique").await?;
+        w.body.push_str("<p>Combined rank: Stouffer's Σz/√k over the k techniques that measured the target, each z the technique's binomial z-score against its overall hit rate.</p>");
+        w.table(&cross, 15);
+    } else {
+        w.body.push_str("<p>No <code>binary_fit</code> table (measured before technique (iii)): no combined ranking.</p>");
+    }
+    let agree = w.query("technique_agreement").await?;
+    w.table(&agree, 4);
+    Ok(())
 }
 
 /// Image statuses and the field-star filters.
 async fn images_section(w: &mut Writer<'_>) -> Result<(), ReportError> {
     w.section("Images");
     let status = w.query("image_status").await?;
+    let (names, n) = (strs(&status, "status"), i64s(&status, "n_images"));
+    let total = n.iter().flatten().sum();
+    let ok = names
+        .iter()
+        .zip(&n)
+        .filter(|(s, _)| s.as_str() == "ok")
+        .filter_map(|(_, n)| *n)
+        .sum();
+    w.images = (total, ok);
     w.table(&status, 40);
     let ell = w.query("star_ellipticity_fractions").await?;
     w.body.push_str(&format!(
@@ -318,7 +378,12 @@ async fn major_axis_section(
         "Baseline hex-bin map of solitary asteroids (darker: more) with the measurements of {t} (red: hits below {} of the mean cell count), as the paper's fig. 11.",
         w.settings.bin_fraction_loose
     );
-    let fig = w.figure("hexmap_top_candidate", svg, &caption)?;
+    let data = data_csv(
+        &["trail_len_px", "residual_rad", "hit"],
+        p.iter()
+            .map(|&(x, y, h)| vec![num(x), num(y), h.to_string()]),
+    );
+    let fig = w.figure("", "hexmap_top_candidate", svg, &caption, &data)?;
     w.body.push_str(&format!("<div class=\"figs\">{fig}</div>"));
     Ok(())
 }
@@ -365,13 +430,28 @@ async fn crosstrack_section(w: &mut Writer<'_>) -> Result<(), ReportError> {
             &mv[k],
             &sv[k],
         )?;
+        let c = 0.5 * (pv[k].len() as f64 - 1.0);
+        let data = data_csv(
+            &["offset_px", "target_dn", "model_dn", "model_sigma_dn"],
+            (0..pv[k].len()).map(|i| {
+                let at = |v: &[f64]| v.get(i).map_or(String::new(), |&x| num(x));
+                vec![
+                    num((i as f64 - c) * bin[k].unwrap_or(0.2)),
+                    at(&pv[k]),
+                    at(&mv[k]),
+                    at(&sv[k]),
+                ]
+            }),
+        );
         figs.push_str(&w.figure(
+            "",
             &format!("profile_{k}"),
             svg,
             &format!(
                 "{}: target profile against the field-star model (fig. 12).",
                 ids[k]
             ),
+            &data,
         )?);
     }
     if !figs.is_empty() {
@@ -402,6 +482,12 @@ async fn binary_fit_section(w: &mut Writer<'_>) -> Result<(), ReportError> {
     gallery(w).await
 }
 
+/// How to read a stamp figure (the gallery's and the candidate pages').
+const STAMP_KEY: &str = "the target's pixels (image − background), its fitted single and \
+    binary models on the same asinh stretch, and the residuals of each in units of each \
+    pixel's noise (blue −5σ, white 0, red +5σ; amber: pixels no fit may use). Pixel rows run \
+    upwards. A real companion leaves a dipole in data − single and nothing in data − binary.";
+
 /// Technique (iii)'s strongest images as pictures (`binary_fit_gallery`).
 async fn gallery(w: &mut Writer<'_>) -> Result<(), ReportError> {
     let g = w.query("binary_fit_gallery").await?;
@@ -411,22 +497,35 @@ async fn gallery(w: &mut Writer<'_>) -> Result<(), ReportError> {
             .push_str("<p>No image is a hit with stamps: no gallery.</p>");
         return Ok(());
     }
-    w.body.push_str(
-        "<h3>Gallery: the strongest images</h3><p>Per target its image of smallest p_single: the \
-         target's pixels (image − background), its fitted single and binary models on the same \
-         asinh stretch, and the residuals of each in units of each pixel's noise (blue −5σ, \
-         white 0, red +5σ; amber: pixels no fit may use). Pixel rows run upwards. A real \
-         companion leaves a dipole in data − single and nothing in data − binary.</p>",
-    );
-    let (p, dchi2) = (f64s(&g, "p_single"), f64s(&g, "delta_chi2"));
-    let (sep, dm, width) = (
-        f64s(&g, "separation_px"),
-        f64s(&g, "delta_mag"),
-        i64s(&g, "stamp_width"),
-    );
+    w.body.push_str(&format!(
+        "<h3>Gallery: the strongest images</h3><p>Per target its image of smallest p_single: \
+         {STAMP_KEY}</p>"
+    ));
+    let figs = stamp_figures(w, &g, "", "gallery", |k| {
+        format!("{}. {} ({})", k + 1, targets[k], images[k])
+    })?;
+    w.body.push_str(&figs);
+    Ok(())
+}
+
+/// The five-panel stamp figure of each row of `g` (columns of `binary_fit_gallery`:
+/// p_single, delta_chi2, separation_px, delta_mag, stamp_x0, stamp_y0, stamp_width,
+/// stamp_data, stamp_single, stamp_binary, stamp_sigma), as `{prefix}_{k+1}` under `dir`,
+/// each captioned by `label(k)` and its fit; the figures' CSV holds every pixel.
+fn stamp_figures(
+    w: &mut Writer<'_>,
+    g: &[RecordBatch],
+    dir: &str,
+    prefix: &str,
+    label: impl Fn(usize) -> String,
+) -> Result<String, ReportError> {
+    let (p, dchi2) = (f64s(g, "p_single"), f64s(g, "delta_chi2"));
+    let (sep, dm) = (f64s(g, "separation_px"), f64s(g, "delta_mag"));
+    let [x0, y0, width] = ["stamp_x0", "stamp_y0", "stamp_width"].map(|c| i64s(g, c));
     let [data, single, binary, sigma] =
-        ["stamp_data", "stamp_single", "stamp_binary", "stamp_sigma"].map(|c| lists(&g, c));
-    for k in 0..targets.len() {
+        ["stamp_data", "stamp_single", "stamp_binary", "stamp_sigma"].map(|c| lists(g, c));
+    let mut out = String::new();
+    for k in 0..p.len() {
         let stamp = stamps::Stamp {
             width: width[k].unwrap_or(0).max(0) as usize,
             data: &data[k],
@@ -436,10 +535,8 @@ async fn gallery(w: &mut Writer<'_>) -> Result<(), ReportError> {
         };
         let f = |v: Option<f64>, d: usize| v.map_or("—".into(), |v| format!("{v:.d$}"));
         let caption = format!(
-            "{}. {} ({}): p_single {}, Δχ² {}, companion at {} px, Δm {} mag",
-            k + 1,
-            targets[k],
-            images[k],
+            "{}: p_single {}, Δχ² {}, companion at {} px, Δm {} mag.",
+            label(k),
             p[k].map_or("—".into(), |v| if v > 0.0 {
                 format!("{v:.2e}")
             } else {
@@ -449,14 +546,16 @@ async fn gallery(w: &mut Writer<'_>) -> Result<(), ReportError> {
             f(sep[k], 2),
             f(dm[k], 2)
         );
-        let fig = w.figure(
-            &format!("gallery_{}", k + 1),
+        let csv = stamps::pixels_csv(&stamp, x0[k].unwrap_or(0), y0[k].unwrap_or(0));
+        out.push_str(&w.figure(
+            dir,
+            &format!("{prefix}_{}", k + 1),
             stamps::gallery_row(&stamp)?,
             &caption,
-        )?;
-        w.body.push_str(&fig);
+            &csv,
+        )?);
     }
-    Ok(())
+    Ok(out)
 }
 
 /// Selection effects of both techniques (paper figs. 13–16).
@@ -486,10 +585,17 @@ async fn selection_section(w: &mut Writer<'_>) -> Result<(), ReportError> {
                 continue;
             }
             let svg = plots::histogram_pair(&format!("{t}: {label}"), label, &bins)?;
+            let data = data_csv(
+                &["bin_lo", "bin_hi", "frac_all", "frac_anomalous"],
+                bins.iter()
+                    .map(|&(a, b, c, d)| vec![num(a), num(b), num(c), num(d)]),
+            );
             figs.push_str(&w.figure(
+                "",
                 &format!("selection_{v}_{t}"),
                 svg,
                 &format!("{t}: distribution of anomalous vs all measurements by {label}."),
+                &data,
             )?);
         }
     }
@@ -527,7 +633,22 @@ async fn injection_section(w: &mut Writer<'_>) -> Result<(), ReportError> {
                 })
                 .collect();
             let svg = plots::rates(&format!("completeness by {label}"), label, &series)?;
-            figs.push_str(&w.figure(&format!("completeness_{v}"), svg, &format!("Completeness of each technique on injected binaries by {label}, binomial errors."))?);
+            let data = data_csv(
+                &["technique", v, "completeness", "completeness_err"],
+                series.iter().flat_map(|(t, pts)| {
+                    pts.iter()
+                        .map(move |&(x, c, e)| vec![t.clone(), num(x), num(c), num(e)])
+                }),
+            );
+            figs.push_str(&w.figure(
+                "",
+                &format!("completeness_{v}"),
+                svg,
+                &format!(
+                    "Completeness of each technique on injected binaries by {label}, binomial errors."
+                ),
+                &data,
+            )?);
         }
         figs.push_str(&roc_figure(w).await?);
         w.body
@@ -561,9 +682,33 @@ async fn roc_figure(w: &mut Writer<'_>) -> Result<String, ReportError> {
         return Ok(String::new());
     }
     let svg = plots::roc("ROC: injected binaries against singles", &curves)?;
+    let data = data_csv(
+        &["curve", "fpr", "tpr"],
+        curves.iter().flat_map(|(label, pts)| {
+            pts.iter()
+                .map(move |&(f, t)| vec![label.clone(), num(f), num(t)])
+        }),
+    );
     w.figure(
+        "",
         "roc",
         svg,
         "Each technique's own statistic (bin-count ratio, χ², p_single) thresholded at every value: completeness on binary images against the false-positive rate on single ones; the area is the probability that a binary image outscores a single one.",
+        &data,
     )
+}
+
+/// CSV text of a figure's data: `header`, then `rows`.
+fn data_csv(header: &[&str], rows: impl Iterator<Item = Vec<String>>) -> String {
+    let header: Vec<String> = header.iter().map(|h| h.to_string()).collect();
+    table::csv(&header, &rows.collect::<Vec<_>>())
+}
+
+/// A number in a figure's CSV: shortest exact text, empty when not finite.
+fn num(v: f64) -> String {
+    if v.is_finite() {
+        v.to_string()
+    } else {
+        String::new()
+    }
 }

@@ -42,6 +42,7 @@ pub(crate) fn svg_figure(
 fn draw_legend<'a, 'b: 'a>(chart: &mut Chart<'a, 'b>) -> Result<()> {
     chart
         .configure_series_labels()
+        .label_font(("sans-serif", 14))
         .background_style(WHITE.mix(0.9))
         .border_style(BLACK)
         .draw()
@@ -56,7 +57,7 @@ fn line_key(style: ShapeStyle) -> impl Fn((i32, i32)) -> PathElement<(i32, i32)>
 /// Histogram of all vs anomalous measurements (fractions per bin), bars side by side.
 /// `bins`: (lo, hi, frac_all, frac_anomalous).
 pub fn histogram_pair(title: &str, x_label: &str, bins: &[(f64, f64, f64, f64)]) -> Result<String> {
-    svg_figure((520, 300), |root| {
+    svg_figure((720, 420), |root| {
         let x0 = bins.iter().map(|b| b.0).fold(f64::INFINITY, f64::min);
         let x1 = bins.iter().map(|b| b.1).fold(f64::NEG_INFINITY, f64::max);
         let y1 = bins
@@ -71,14 +72,16 @@ pub fn histogram_pair(title: &str, x_label: &str, bins: &[(f64, f64, f64, f64)])
             (0.0, 1.0)
         };
         let mut chart = ChartBuilder::on(root)
-            .caption(title, ("sans-serif", 16))
+            .caption(title, ("sans-serif", 18))
             .margin(10)
-            .x_label_area_size(36)
-            .y_label_area_size(48)
+            .x_label_area_size(48)
+            .y_label_area_size(64)
             .build_cartesian_2d(x0..x1, 0.0..y1)
             .map_err(err)?;
         chart
             .configure_mesh()
+            .label_style(("sans-serif", 14))
+            .axis_desc_style(("sans-serif", 15))
             .x_desc(x_label)
             .y_desc("fraction")
             .draw()
@@ -106,17 +109,19 @@ pub fn histogram_pair(title: &str, x_label: &str, bins: &[(f64, f64, f64, f64)])
 
 /// A baseline hex-bin map (counts on a log colour scale) with measurements overlaid.
 pub fn hexmap(title: &str, map: &BaselineMap, points: &[(f64, f64, bool)]) -> Result<String> {
-    svg_figure((560, 380), |root| {
+    svg_figure((760, 520), |root| {
         let g = &map.grid;
         let mut chart = ChartBuilder::on(root)
-            .caption(title, ("sans-serif", 16))
+            .caption(title, ("sans-serif", 18))
             .margin(10)
-            .x_label_area_size(36)
-            .y_label_area_size(52)
+            .x_label_area_size(48)
+            .y_label_area_size(64)
             .build_cartesian_2d(g.x_min..g.x_max, g.y_min..g.y_max)
             .map_err(err)?;
         chart
             .configure_mesh()
+            .label_style(("sans-serif", 14))
+            .axis_desc_style(("sans-serif", 15))
             .disable_mesh()
             .x_desc("trail length (px)")
             .y_desc("residual angle (rad)")
@@ -144,7 +149,7 @@ pub fn hexmap(title: &str, map: &BaselineMap, points: &[(f64, f64, bool)]) -> Re
             .draw_series(points.iter().map(|&(x, y, hit)| {
                 Circle::new(
                     (x, y),
-                    4,
+                    5,
                     if hit {
                         ANOMALOUS.filled()
                     } else {
@@ -165,7 +170,7 @@ pub fn profile(
     model: &[f64],
     sigma: &[f64],
 ) -> Result<String> {
-    svg_figure((420, 280), |root| {
+    svg_figure((620, 400), |root| {
         let n = target.len().max(1);
         let c = 0.5 * (n as f64 - 1.0);
         let x = |k: usize| (k as f64 - c) * bin_px;
@@ -182,14 +187,16 @@ pub fn profile(
             .filter(|v| finite(v))
             .fold(0.0f64, |m, v| m.min(*v));
         let mut chart = ChartBuilder::on(root)
-            .caption(title, ("sans-serif", 14))
+            .caption(title, ("sans-serif", 18))
             .margin(8)
-            .x_label_area_size(32)
-            .y_label_area_size(52)
+            .x_label_area_size(48)
+            .y_label_area_size(64)
             .build_cartesian_2d(x(0)..x(n - 1), lo..hi)
             .map_err(err)?;
         chart
             .configure_mesh()
+            .label_style(("sans-serif", 14))
+            .axis_desc_style(("sans-serif", 15))
             .x_desc("cross-track offset (px)")
             .y_desc("DN")
             .draw()
@@ -238,16 +245,18 @@ pub type RocCurve = (String, Vec<(f64, f64)>);
 /// ROC curves of several techniques on one plot, with the diagonal of a score that carries
 /// no information.
 pub fn roc(title: &str, curves: &[RocCurve]) -> Result<String> {
-    svg_figure((420, 400), |root| {
+    svg_figure((620, 580), |root| {
         let mut chart = ChartBuilder::on(root)
-            .caption(title, ("sans-serif", 15))
+            .caption(title, ("sans-serif", 18))
             .margin(10)
-            .x_label_area_size(36)
-            .y_label_area_size(44)
+            .x_label_area_size(48)
+            .y_label_area_size(64)
             .build_cartesian_2d(0.0..1.0, 0.0..1.0)
             .map_err(err)?;
         chart
             .configure_mesh()
+            .label_style(("sans-serif", 14))
+            .axis_desc_style(("sans-serif", 15))
             .x_desc("false-positive rate (singles)")
             .y_desc("completeness (binaries)")
             .draw()
@@ -286,7 +295,7 @@ pub type RateSeries = (String, Vec<(f64, f64, f64)>);
 /// Completeness (with binomial error bars) against a binned variable, one line per technique.
 /// `series`: (label, points (x, rate, err)).
 pub fn rates(title: &str, x_label: &str, series: &[RateSeries]) -> Result<String> {
-    svg_figure((460, 300), |root| {
+    svg_figure((680, 440), |root| {
         let xs = series.iter().flat_map(|s| s.1.iter().map(|p| p.0));
         let (x0, x1) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
             (a.min(x), b.max(x))
@@ -297,14 +306,16 @@ pub fn rates(title: &str, x_label: &str, series: &[RateSeries]) -> Result<String
             (0.0, 1.0)
         };
         let mut chart = ChartBuilder::on(root)
-            .caption(title, ("sans-serif", 15))
+            .caption(title, ("sans-serif", 18))
             .margin(10)
-            .x_label_area_size(36)
-            .y_label_area_size(44)
+            .x_label_area_size(48)
+            .y_label_area_size(64)
             .build_cartesian_2d(x0..x1, 0.0..1.05)
             .map_err(err)?;
         chart
             .configure_mesh()
+            .label_style(("sans-serif", 14))
+            .axis_desc_style(("sans-serif", 15))
             .x_desc(x_label)
             .y_desc("rate")
             .draw()

@@ -22,7 +22,7 @@ pub struct Stamp<'a> {
 }
 
 /// Screen pixels per stamp pixel.
-const SCALE: u32 = 5;
+const SCALE: u32 = 7;
 /// Residuals are shown from −RANGE σ (blue) to +RANGE σ (red).
 const RESIDUAL_RANGE: f64 = 5.0;
 /// Pixels no fit may use.
@@ -127,6 +127,36 @@ pub fn gallery_row(s: &Stamp) -> Result<String, PlotError> {
         }
         Ok(())
     })
+}
+
+/// The pixels of `s` as CSV: x, y (image pixel, 0-based, from the stamp's first column `x0`
+/// and row `y0`), then data, single, binary and sigma (DN; empty where no fit may use it).
+pub fn pixels_csv(s: &Stamp, x0: i64, y0: i64) -> String {
+    let mut out = String::from("x,y,data_dn,single_dn,binary_dn,sigma_dn\n");
+    if !s.valid() {
+        return out;
+    }
+    let v = |a: &[f64], k: usize| {
+        let x = a[k];
+        if x.is_finite() {
+            x.to_string()
+        } else {
+            String::new()
+        }
+    };
+    for k in 0..s.data.len() {
+        let (i, j) = ((k % s.width) as i64, (k / s.width) as i64);
+        out.push_str(&format!(
+            "{},{},{},{},{},{}\n",
+            x0 + i,
+            y0 + j,
+            v(s.data, k),
+            v(s.single, k),
+            v(s.binary, k),
+            v(s.sigma, k)
+        ));
+    }
+    out
 }
 
 #[cfg(test)]

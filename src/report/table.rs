@@ -68,7 +68,9 @@ pub fn esc(s: &str) -> String {
         .replace('"', "&quot;")
 }
 
-/// An HTML table; columns whose cells are not numbers are left-aligned.
+/// An HTML table (`sortable`: the report's script sorts it by a click on a column), in a box
+/// that scrolls sideways when the table is wider than the page; columns whose cells are not
+/// numbers are left-aligned.
 pub fn html(header: &[String], rows: &[Vec<String>]) -> String {
     let numeric: Vec<bool> = (0..header.len())
         .map(|c| {
@@ -77,7 +79,7 @@ pub fn html(header: &[String], rows: &[Vec<String>]) -> String {
         })
         .collect();
     let cls = |c: usize| if numeric[c] { "" } else { " class=\"l\"" };
-    let mut s = String::from("<table><tr>");
+    let mut s = String::from("<div class=\"scroll\"><table class=\"sortable\"><tr>");
     for (c, h) in header.iter().enumerate() {
         s.push_str(&format!("<th{}>{}</th>", cls(c), esc(h)));
     }
@@ -89,7 +91,7 @@ pub fn html(header: &[String], rows: &[Vec<String>]) -> String {
         }
         s.push_str("</tr>");
     }
-    s.push_str("</table>");
+    s.push_str("</table></div>");
     s
 }
 

@@ -99,6 +99,7 @@ def main():
             con.execute(statement)
     names = {n for n, _, _ in tables(data)}
     extra = ["injection_recovery", "injection_recovery_binned", "roc_curves"] if {"truth", "binary_fit"} <= names else []
+    extra += ["target_epochs"] if "binary_fit" in names else []
     for q in QUERIES + extra:
         sql = open(os.path.join(catalog, f"{q}.sql")).read()
         rows = con.execute(sql).fetchall()

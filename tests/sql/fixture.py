@@ -312,6 +312,25 @@ def main():
                 rows.append((var, tech, b, b + w, nb, c, None if c is None else math.sqrt(c * (1 - c) / nb),
                              ns, f, None if f is None else math.sqrt(f * (1 - f) / ns)))
     show("injection_recovery_binned", rows)
+    # target_epochs: every image (rejected ones too), each technique's columns where its
+    # measurement enters the catalog.
+    status_of = {r: "ok" for r in ROWS} | {r: st for r, _, st in EXTRA}
+    target_of = {r: TARGET[r] for r in ROWS} | {r: t for r, t, _ in EXTRA}
+    rows = []
+    for r in sorted(status_of, key=lambda r: (target_of[r], r)):
+        ok = r in ROWS
+        ima = ok and r in ma_rows
+        ict = ok and r in ct_rows
+        ibf = ok and r in bf_rows
+        rows.append((target_of[r], f"i{r}", r, status_of[r],
+                     FWHM[r] if ok else None, VMAG[r] if ok else None, TRAIL[r] if ok else None,
+                     LOOSE[r] if ok else None,
+                     BIN[r] / 100 if ima else None, ma_anom(r) if ima else None,
+                     CHI[r] if ict else None, ct_anom(r) if ict else None,
+                     P_SINGLE[r] if ibf else None, DCHI2[r] if ibf else None,
+                     SEP[r] if ibf else None, DMAG[r] if ibf else None,
+                     P_SINGLE[r] < S["binary_fit_p_max"] if ibf else None))
+    show("target_epochs", rows)
     # the shared views of sql/_definitions.sql
     show("_definitions: settings", [tuple(S.values())])
     show("_definitions: crosstrack_bands", [(len(chi), levels[0], levels[1], levels[2], q90, q95, q99)])

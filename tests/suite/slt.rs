@@ -269,6 +269,7 @@ fn every_threshold_moves_exactly_the_questions_that_use_it() {
         "selection_effects",
         "injection_recovery",
         "injection_recovery_binned",
+        "target_epochs",
     ];
     let loose_bins = [
         "major_axis_candidates",
@@ -277,6 +278,7 @@ fn every_threshold_moves_exactly_the_questions_that_use_it() {
         "selection_effects",
         "injection_recovery",
         "injection_recovery_binned",
+        "target_epochs",
     ];
     let labels = ["major_axis_candidates", "star_ellipticity_fractions"];
     let cases: [(usize, f64, &[&str]); 8] = [
@@ -299,6 +301,7 @@ fn every_threshold_moves_exactly_the_questions_that_use_it() {
                 "cross_technique",
                 "injection_recovery",
                 "injection_recovery_binned",
+                "target_epochs",
             ][..],
         ),
     ];
