@@ -31,10 +31,16 @@ def main():
     pages = [os.path.join(report, "report.html")]
     # The first candidate the summary links to (the best of technique (iii) when it has one).
     with open(pages[0], encoding="utf-8") as f:
-        first = re.search(r'href="(candidates/[^"]+\.html)"', f.read())
-    if not first or not os.path.isfile(os.path.join(report, first.group(1))):
-        raise SystemExit(f"{report}: the summary links to no candidate page")
-    pages.append(os.path.join(report, first.group(1)))
+        text = f.read()
+    first = re.search(r'href="(candidates/[^"]+\.html)"', text)
+    if first:
+        if not os.path.isfile(os.path.join(report, first.group(1))):
+            raise SystemExit(f"{report}: the summary links to a missing page, {first.group(1)}")
+        pages.append(os.path.join(report, first.group(1)))
+    elif text.count("no target has a hit") < 3:
+        raise SystemExit(f"{report}: the summary lists targets but links to no candidate page")
+    else:
+        print("  no technique has a hit in these tables: no candidate page to load")
     problems = []
     for page in pages:
         name = os.path.splitext(os.path.basename(page))[0]

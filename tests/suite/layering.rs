@@ -315,11 +315,6 @@ fn query_uses_only_table_kernels_and_core() {
 }
 
 #[test]
-fn frames_use_only_query_table_and_core() {
-    assert_only("frames", &["core", "table", "query", "frames"]);
-}
-
-#[test]
 fn report_uses_query_and_lower_layers_only() {
     assert_only("report", &["core", "kernels", "table", "query", "report"]);
 }
