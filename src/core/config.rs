@@ -412,6 +412,10 @@ pub struct CalibrationConfig {
     pub method: NullMethod,
     /// Which PSF each injected single is drawn from (`injection` only).
     pub psf_replicate: PsfReplicate,
+    /// Bootstrap replicates of the scaled-χ² fit that calibrate its tail
+    /// (`kernels::tail`: the plug-in p is anti-conservative for ~24 draws); 0 keeps the
+    /// plug-in p, otherwise at least 100.
+    pub replicates: usize,
 }
 
 impl Default for CalibrationConfig {
@@ -420,6 +424,7 @@ impl Default for CalibrationConfig {
             null_draws: 24,
             method: NullMethod::Injection,
             psf_replicate: PsfReplicate::Star,
+            replicates: 400,
         }
     }
 }
@@ -810,6 +815,14 @@ impl Config {
     }
 
     fn validate_binary_fit(&self) -> Result<(), CoreError> {
+        let r = self.binary_fit.calibration.replicates;
+        if r != 0 && r < 100 {
+            return Err(bad(
+                "binary_fit.calibration.replicates",
+                r,
+                "must be 0 (the plug-in p) or ≥ 100",
+            ));
+        }
         let e = &self.binary_fit.epsf;
         if !(1..=8).contains(&e.oversampling) {
             return Err(bad(

@@ -535,7 +535,10 @@ fn parametric_p_single_is_a_valid_false_alarm_probability() {
         let f = fit_single_and_binary(&frame, &model, start, &[], 4.6, &params).unwrap();
         let mut rng = item_rng(7, seed);
         let draws = null_delta_chi2(&frame, &model, &f, &[], 4.6, &params, 24, &mut rng);
-        scaled_chi2_fit(&draws, f.delta_chi2).unwrap().p_single
+        let replicates = binast::core::config::CalibrationConfig::default().replicates;
+        scaled_chi2_fit(&draws, f.delta_chi2, replicates, &mut rng)
+            .unwrap()
+            .p_single
     };
     let n = 200;
     let ps: Vec<f64> = (0..n as u64)
@@ -741,7 +744,10 @@ fn injected_null_for(replicate: PsfReplicate) {
         let draws = injected_null(
             &frame, &epsf, &model, &f, &sites, GAIN, 4.6, &params, replicate, &mut rng,
         );
-        scaled_chi2_fit(&draws, f.delta_chi2).unwrap().p_single
+        let replicates = binast::core::config::CalibrationConfig::default().replicates;
+        scaled_chi2_fit(&draws, f.delta_chi2, replicates, &mut rng)
+            .unwrap()
+            .p_single
     };
     let n = 40;
     let ps: Vec<f64> = (0..n as u64)

@@ -18,6 +18,10 @@ use crate::kernels::tail::{MIN_DRAWS, NullFit, scaled_chi2_fit};
 /// distribution of an image does not depend on threads, shards or chunks.
 const CALIBRATION_SEED: u64 = 0x0b1a_5717_0003;
 
+/// Seed of the replicates that calibrate the fitted null's tail (`kernels::tail`), one
+/// stream per image as for the draws.
+const PREPIVOT_SEED: u64 = 0x0b1a_5717_0004;
+
 /// The empirical PSF's summary.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PsfSummary {
@@ -108,7 +112,9 @@ pub fn binary_fit(
         let (draws, method) = null_draws(
             &frame, &epsf, &model, &fit, &exclude, stars, sky, l, row, cfg,
         );
-        out.null = scaled_chi2_fit(&draws, fit.delta_chi2);
+        let mut rng = item_rng(PREPIVOT_SEED, row);
+        let replicates = bc.calibration.replicates;
+        out.null = scaled_chi2_fit(&draws, fit.delta_chi2, replicates, &mut rng);
         out.null_method = Some(method);
     }
     if out
