@@ -6,6 +6,10 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 
+use datafusion::arrow::array::RecordBatch;
+use datafusion::arrow::compute::concat_batches;
+use datafusion::arrow::datatypes::Schema;
+
 use super::summary::{Candidate, CatalogSummary};
 use super::table::{esc, html, rows, strs};
 use super::{ReportError, STAMP_KEY, Writer, page, stamp_figures, write};
@@ -69,15 +73,17 @@ pub(super) async fn write_pages(
     let epochs = w.query("target_epochs").await?;
     let (header, all) = rows(&epochs);
     let col = header.iter().position(|h| h == "target_id");
+    // The pages' table drops the target column, which each page's title gives.
+    let shown = without(&header, col);
+    let stamps = stamps_of(w, targets).await?;
     for t in targets {
-        // The target's rows without the target column, which the page's title gives.
         let mine: Vec<Vec<String>> = all
             .iter()
             .filter(|r| col.is_some_and(|c| r[c] == *t))
             .map(|r| without(r, col))
             .collect();
         let slug = names[t].trim_end_matches(".html").to_string();
-        let figs = target_stamps(w, t, &slug).await?;
+        let figs = target_stamps(w, &stamps, t, &slug)?;
         let body = format!(
             "<p><a href=\"../report.html\">← the report</a></p>{}\
              <h2 id=\"epochs\">Every epoch</h2><p>The target's images in the order they were \
@@ -87,7 +93,7 @@ pub(super) async fn write_pages(
              not trusted for (iii)). All targets: <a href=\"../tables/target_epochs.csv\">\
              target_epochs.csv</a>.</p>{}<h2 id=\"stamps\">Technique (iii) stamps</h2>{figs}",
             standing(headline, t),
-            html(&without(&header, col), &mine),
+            html(&shown, &mine),
         );
         let path = w.out.join("candidates").join(&names[t]);
         write(
@@ -107,35 +113,67 @@ fn without(row: &[String], skip: Option<usize>) -> Vec<String> {
         .collect()
 }
 
-/// The stamp figures of `target`'s images that kept stamps (hits), smallest p_single first.
-async fn target_stamps(
-    w: &mut Writer<'_>,
-    target: &str,
-    slug: &str,
-) -> Result<String, ReportError> {
+/// The stamps of all `targets`' images that kept them (hits), in one scan of `binary_fit`:
+/// one batch, ordered by target, then p_single and image.
+async fn stamps_of(w: &Writer<'_>, targets: &[String]) -> Result<RecordBatch, ReportError> {
+    let list: Vec<String> = targets
+        .iter()
+        .map(|t| format!("'{}'", t.replace('\'', "''")))
+        .collect();
     let sql = format!(
-        "SELECT image_id, p_single, delta_chi2, separation_px, delta_mag, stamp_x0, stamp_y0, \
-         stamp_width, stamp_data, stamp_single, stamp_binary, stamp_sigma FROM binary_fit \
-         WHERE target_id = '{}' AND stamp_data IS NOT NULL ORDER BY p_single, image_id \
-         LIMIT {MAX_STAMPS}",
-        target.replace('\'', "''")
+        "SELECT target_id, image_id, p_single, delta_chi2, separation_px, delta_mag, \
+         stamp_x0, stamp_y0, stamp_width, stamp_data, stamp_single, stamp_binary, \
+         stamp_sigma FROM binary_fit WHERE target_id IN ({}) AND stamp_data IS NOT NULL \
+         ORDER BY target_id, p_single, image_id",
+        list.join(", ")
     );
-    let g = w
+    let fail = |e: String| ReportError::Query {
+        name: "candidate stamps".into(),
+        source: crate::query::QueryError::Data {
+            path: w.out.clone(),
+            reason: e,
+        },
+    };
+    let b = w
         .session
         .run(&sql)
         .await
         .map_err(|source| ReportError::Query {
-            name: format!("stamps of {target}"),
+            name: "candidate stamps".into(),
             source,
         })?;
-    let images = strs(&g, "image_id");
-    if images.is_empty() {
+    let schema = match b.first() {
+        Some(x) => x.schema(),
+        None => return Ok(RecordBatch::new_empty(std::sync::Arc::new(Schema::empty()))),
+    };
+    concat_batches(&schema, &b).map_err(|e| fail(e.to_string()))
+}
+
+/// The stamp figures of `target`'s images among `all` (from [`stamps_of`]), smallest
+/// p_single first, at most [`MAX_STAMPS`].
+fn target_stamps(
+    w: &mut Writer<'_>,
+    all: &RecordBatch,
+    target: &str,
+    slug: &str,
+) -> Result<String, ReportError> {
+    let rows: Vec<usize> = strs(std::slice::from_ref(all), "target_id")
+        .iter()
+        .enumerate()
+        .filter(|(_, t)| t.as_str() == target)
+        .map(|(k, _)| k)
+        .take(MAX_STAMPS)
+        .collect();
+    let Some(&first) = rows.first() else {
         return Ok(
             "<p>No image of this target kept stamps (they are kept for technique \
                    (iii)'s hits only).</p>"
                 .into(),
         );
-    }
+    };
+    // The target's rows are contiguous (ordered by target).
+    let g = [all.slice(first, rows.len())];
+    let images = strs(&g, "image_id");
     let figs = stamp_figures(w, &g, "candidates", slug, |k| images[k].clone())?;
     Ok(format!("<p>Per image: {STAMP_KEY}</p>{figs}"))
 }
