@@ -386,6 +386,10 @@ pub struct BinaryFitConfig {
     /// An image is a technique (iii) hit when its calibrated `p_single` is below this (the
     /// SQL's `binary_fit_p_max`).
     pub hit_p_single: f64,
+    /// A detection's light is taken to reach as far as its wing stays above this many σ of
+    /// the sky noise (the image's own PSF profile, `kernels::wings`): pixels that close are
+    /// left out of the fit, and injection sites keep that far away.
+    pub neighbour_light_sigma: f64,
 }
 
 impl Default for BinaryFitConfig {
@@ -397,6 +401,7 @@ impl Default for BinaryFitConfig {
             max_psf_star_chi2: 1.5,
             max_reduced_chi2: 1.5,
             hit_p_single: 0.01,
+            neighbour_light_sigma: 0.5,
         }
     }
 }
@@ -847,6 +852,10 @@ impl Config {
         pos(
             "binary_fit.max_reduced_chi2",
             self.binary_fit.max_reduced_chi2,
+        )?;
+        pos(
+            "binary_fit.neighbour_light_sigma",
+            self.binary_fit.neighbour_light_sigma,
         )?;
         let f = &self.binary_fit.fit;
         pos("binary_fit.fit.fit_radius_fwhm", f.fit_radius_fwhm)?;

@@ -23,6 +23,7 @@ pub mod quadrature;
 pub mod spline;
 pub mod stats;
 pub mod tail;
+pub mod wings;
 
 /// Why a kernel could not measure.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -14,6 +14,7 @@ use binast::kernels::injection::PsfReplicate;
 use binast::kernels::moments::weighted_moments;
 use binast::kernels::noise::{PixelVariance, item_rng};
 use binast::kernels::tail::scaled_chi2_fit;
+use binast::kernels::wings::Wing;
 use ndarray::Array2;
 use rand::Rng;
 use rand_distr::{Distribution, Normal};
@@ -496,6 +497,72 @@ fn a_bright_neighbours_wing_is_background_not_a_companion() {
     assert!(
         constant[4] > 2.0 * plane[4],
         "constant {constant:?} vs plane {plane:?}"
+    );
+}
+
+#[test]
+fn a_moffat_neighbours_reach_comes_from_the_images_own_psf() {
+    // A star 40× (4 mag) brighter than the target, 4 FWHM away: its Moffat wing (β 3) is
+    // still several σ per pixel inside the fit box where a Gaussian of the seeing has
+    // fallen below the noise. Excluding the pixels within the reach the ePSF's own profile
+    // gives (`kernels::wings`, to ½ σ) leaves singles with the Δχ² of a clean field;
+    // excluding only to where a Gaussian falls to the noise (×1.5, the former rule) does not.
+    let (l, phi) = (1.5, -0.9);
+    let (field, centres) = star_field(&psf(), 31);
+    let epsf = epsf_of(&field, &centres);
+    let model = TrailedPsf::new(&epsf, l, phi);
+    let wing = Wing::of(&epsf);
+    let bad = Array2::from_elem((81, 81), false);
+    let sigma = SKY_VAR.sqrt();
+    let (mut profile, mut gaussian, mut clean) = (Vec::new(), Vec::new(), Vec::new());
+    for k in 0..8u64 {
+        let a = 0.8 * k as f64;
+        let star = (40.0 + 18.4 * a.cos(), 40.0 + 18.4 * a.sin());
+        let mut img = Array2::zeros((81, 81));
+        add_source(&mut img, &psf(), (40.0, 40.0), 1e5, (l, phi), 18);
+        let mut quiet = img.clone();
+        add_source(&mut img, &psf(), star, 4e6, (0.0, 0.0), 40);
+        add_noise(&mut img, 78, 400 + k);
+        add_noise(&mut quiet, 78, 400 + k);
+        let (si, sj) = (star.0.round() as usize, star.1.round() as usize);
+        let peak = img[[sj, si]];
+        let reach = wing.radius_at(0.5 * sigma / peak);
+        let former = 0.75 * 4.6 * (peak / sigma).log2().sqrt();
+        assert!(
+            reach > 1.4 * former,
+            "reach {reach} against the Gaussian's {former}"
+        );
+        let fit = |img: &Array2<f64>, exclude: &[(f64, f64, f64)]| {
+            let frame = Frame {
+                image: img.view(),
+                variance: variance(),
+                bad: bad.view(),
+            };
+            fit_single_and_binary(
+                &frame,
+                &model,
+                (40.0, 40.0),
+                exclude,
+                4.6,
+                &FitParams::default(),
+            )
+            .unwrap()
+            .delta_chi2
+        };
+        profile.push(fit(&img, &[(star.0, star.1, reach)]));
+        gaussian.push(fit(&img, &[(star.0, star.1, former)]));
+        clean.push(fit(&quiet, &[]));
+    }
+    for v in [&mut profile, &mut gaussian, &mut clean] {
+        v.sort_by(f64::total_cmp);
+    }
+    assert!(
+        profile[4] < 2.0 * clean[4] + 2.0 && profile[7] < 40.0,
+        "profile reach {profile:?}, clean field {clean:?}"
+    );
+    assert!(
+        gaussian[4] > 2.0 * profile[4],
+        "Gaussian reach {gaussian:?} against the profile's {profile:?}"
     );
 }
 

@@ -13,6 +13,7 @@ use crate::kernels::noise::item_rng;
 use crate::kernels::psf_moments::{MomentExcess, moment_excess};
 use crate::kernels::stats::median_finite;
 use crate::kernels::tail::{MIN_DRAWS, NullFit, scaled_chi2_fit};
+use crate::kernels::wings::{Wing, masked_core_radius};
 
 /// Seed of the calibration draws; image `row` draws from stream `row`, so the null
 /// distribution of an image does not depend on threads, shards or chunks.
@@ -99,7 +100,8 @@ pub fn binary_fit(
     let summary = summarise_psf(&epsf);
     out.psf = Some(summary);
     let model = TrailedPsf::new(&epsf, motion.trail_px, motion.angle_rad);
-    let exclude = neighbours(stars, start, sky.rms, motion.trail_px, &bc.fit);
+    let reach = light_reach(&Wing::of(&epsf), bad, stars, sky.rms, cfg);
+    let exclude = neighbours(stars, &reach, start, motion.trail_px, &bc.fit);
     let fit = match fit_single_and_binary(&frame, &model, start, &exclude, stars.fwhm, &bc.fit) {
         Ok(f) => f,
         Err(e) => {
@@ -110,7 +112,7 @@ pub fn binary_fit(
     out.excess = psf_corrected_moments(&frame, &model, &fit, stars.fwhm, cfg);
     if bc.calibration.null_draws > 0 {
         let (draws, method) = null_draws(
-            &frame, &epsf, &model, &fit, &exclude, stars, sky, l, row, cfg,
+            &frame, &epsf, &model, &fit, &exclude, stars, &reach, l, row, cfg,
         );
         let mut rng = item_rng(PREPIVOT_SEED, row);
         let replicates = bc.calibration.replicates;
@@ -145,7 +147,7 @@ fn null_draws(
     fit: &BinaryFit,
     exclude: &[(f64, f64, f64)],
     stars: &FieldStars,
-    sky: &Sky,
+    reach: &[f64],
     l: &Loaded,
     row: u64,
     cfg: &Config,
@@ -162,10 +164,8 @@ fn null_draws(
             let sources: Vec<(f64, f64, f64)> = stars
                 .peaks
                 .iter()
-                .map(|pk| {
-                    let reach = light_reach(stars.fwhm, pk.value, sky.rms);
-                    (pk.x as f64, pk.y as f64, reach)
-                })
+                .zip(reach)
+                .map(|(pk, &r)| (pk.x as f64, pk.y as f64, r))
                 .collect();
             let target = (fit.single.x, fit.single.y);
             let sites = injection_sites(frame, &sources, target, radius, bc.max_reduced_chi2, n);
@@ -190,11 +190,27 @@ fn null_draws(
     }
 }
 
-/// Where a source whose peak is `peak` DN above the sky falls to the noise `rms`: the
-/// radius of a Gaussian of the seeing with that peak, times 1.5 for the heavier wings of
-/// real PSFs, px.
-fn light_reach(fwhm: f64, peak: f64, rms: f64) -> f64 {
-    0.75 * fwhm * (peak / rms).max(2.0).log2().sqrt()
+/// How far each detection's light reaches, px: where its wing, scaled from the image's own
+/// PSF profile ([`Wing`]), falls to `neighbour_light_sigma` σ of the sky noise `rms`. A peak
+/// on the rim of a masked core (a saturated star) is scaled up to the star's height by the
+/// profile at the core's radius.
+fn light_reach(
+    wing: &Wing,
+    bad: &BadPixels,
+    stars: &FieldStars,
+    rms: f64,
+    cfg: &Config,
+) -> Vec<f64> {
+    let half = (2.0 * stars.fwhm).ceil() as usize;
+    stars
+        .peaks
+        .iter()
+        .map(|pk| {
+            let core = masked_core_radius(bad.map.view(), pk.x, pk.y, half);
+            let height = pk.value / wing.fraction_at(core).max(f64::MIN_POSITIVE);
+            wing.radius_at(cfg.binary_fit.neighbour_light_sigma * rms / height)
+        })
+        .collect()
 }
 
 /// The target's moments in excess of its single model's (Henry 1998), with the paper's
@@ -219,12 +235,11 @@ fn psf_corrected_moments(
 }
 
 /// Detections outside the companion search region whose light reaches the fit box, each as
-/// an exclusion circle (x, y, r): r is where a Gaussian of the seeing with the peak's height
-/// falls to the noise, times 1.5 for the heavier wings of real PSFs.
+/// an exclusion circle (x, y, r) of their [`light_reach`] `reach`.
 fn neighbours(
     stars: &FieldStars,
+    reach: &[f64],
     start: (f64, f64),
-    rms: f64,
     trail_px: f64,
     p: &crate::kernels::binary_fit::FitParams,
 ) -> Vec<(f64, f64, f64)> {
@@ -234,10 +249,10 @@ fn neighbours(
     stars
         .peaks
         .iter()
-        .filter_map(|pk| {
+        .zip(reach)
+        .filter_map(|(pk, &r)| {
             let (x, y) = (pk.x as f64, pk.y as f64);
             let d = (x - start.0).hypot(y - start.1);
-            let r = light_reach(fwhm, pk.value, rms);
             (d > search + 1.0 && d < fit_r + r).then_some((x, y, r))
         })
         .collect()
