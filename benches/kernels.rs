@@ -1,12 +1,16 @@
 //! Kernel benchmarks (criterion): windowed moments of a 31×31 stamp with centroid iteration,
 //! a cross-track profile of a 75×75 upscaled aperture, the star model + χ², trailed-PSF
-//! rendering, photon noise and one Monte Carlo baseline iteration. `benches/reference/compare.py` runs the numpy/scipy/sep reference on the same
+//! rendering, photon noise, one Monte Carlo baseline iteration, and technique (iii)'s trailed
+//! template and single-versus-binary fit (the fit once per target and 24 times per image for
+//! its null). `benches/reference/compare.py` runs the numpy/scipy/sep reference on the same
 //! inputs and prints both side by side with their ratio.
 
 use binast::core::config::{CrossTrackParams, MomentParams};
+use binast::kernels::binary_fit::{FitParams, Frame, TrailedPsf, fit_single_and_binary};
 use binast::kernels::crosstrack::{build_star_model, crosstrack_profile, fit_target};
+use binast::kernels::epsf::Epsf;
 use binast::kernels::moments::weighted_moments;
-use binast::kernels::noise::{NoiseModel, Sky, add_poisson_noise, item_rng};
+use binast::kernels::noise::{NoiseModel, PixelVariance, Sky, add_poisson_noise, item_rng};
 use binast::kernels::psf::{RenderParams, render};
 use binast::sim::baseline::{BaselineSpec, draw_single};
 use binast::sim::{StampSpec, noisy_stamp};
@@ -83,6 +87,40 @@ fn bench(c: &mut Criterion) {
         b.iter(|| {
             i += 1;
             draw_single(&bspec, 0, i, 5000.0, 5.0, &mut scratch)
+        })
+    });
+
+    // Technique (iii): a Gaussian ePSF of the seeing (2.5 FWHM, 2 nodes per px), its template
+    // along a 2-px trail, and the fit of a single target at S/N ≈ 300 in a 61×61 stamp.
+    let (os, r) = (2usize, 13usize);
+    let n = 2 * r * os + 1;
+    let s2 = (5.0f64 / 2.354_820_045).powi(2);
+    let nodes = Array2::from_shape_fn((n, n), |(j, i)| {
+        let (dx, dy) = (
+            (i as f64 - (r * os) as f64) / os as f64,
+            (j as f64 - (r * os) as f64) / os as f64,
+        );
+        (-(dx * dx + dy * dy) / (2.0 * s2)).exp()
+    });
+    let epsf = Epsf::from_nodes(nodes, Array2::from_elem((n, n), 1e-5), os);
+    c.bench_function("trailed_template_fwhm5", |b| {
+        b.iter(|| TrailedPsf::new(black_box(&epsf), 2.0, 0.4))
+    });
+    let model = TrailedPsf::new(&epsf, 2.0, 0.4);
+    let stamp = noisy_stamp(&spec(61), &PS1, 3, 0);
+    let bad = Array2::from_elem((61, 61), false);
+    let frame = Frame {
+        image: stamp.view(),
+        variance: PixelVariance::Model {
+            sky_var: PS1.background_dn / PS1.gain_e_per_dn,
+            gain: PS1.gain_e_per_dn,
+        },
+        bad: bad.view(),
+    };
+    let fp = FitParams::default();
+    c.bench_function("binary_fit_fwhm5", |b| {
+        b.iter(|| {
+            fit_single_and_binary(black_box(&frame), &model, (30.3, 29.8), &[], 5.0, &fp).unwrap()
         })
     });
 

@@ -91,13 +91,14 @@ impl TrailedPsf {
         let c0 = ((n - 1) / 2) as f64;
         let mut values = Array2::zeros((n, n));
         let mut sigma = Array2::zeros((n, n));
-        for ((j, i), v) in values.indexed_iter_mut() {
-            let (dx, dy) = ((i as f64 - c0) / steps, (j as f64 - c0) / steps);
-            *v = trailed_value(psf, &nodes, dx, dy);
-            sigma[[j, i]] = nodes
-                .iter()
-                .map(|&(ox, oy, wk)| wk * psf.sigma_at(dx - ox, dy - oy))
-                .sum();
+        // Node by node over the whole grid (the sums of [`trailed_value`], term by term in
+        // the same order), so that each node's spline taps are computed once per row and
+        // column rather than once per point.
+        let offsets: Vec<f64> = (0..n).map(|i| (i as f64 - c0) / steps).collect();
+        for &(ox, oy, wk) in &nodes {
+            let dx: Vec<f64> = offsets.iter().map(|&d| d - ox).collect();
+            let dy: Vec<f64> = offsets.iter().map(|&d| d - oy).collect();
+            psf.add_on_grid(&dx, &dy, wk, &mut values, &mut sigma);
         }
         TrailedPsf {
             values,
@@ -445,11 +446,19 @@ fn binary_at(model: &TrailedPsf, px: &Pixels, p: &[f64]) -> (f64, Linear) {
 fn binary_with(
     model: &TrailedPsf,
     px: &Pixels,
-    (t1, s1): (&[f64], &TemplateSums),
+    primary: (&[f64], &TemplateSums),
     (x2, y2): (f64, f64),
 ) -> (f64, Linear) {
-    let t2 = template(model, px, x2, y2);
-    let s2 = template_sums(px, &t2, Some(t1));
+    binary_with_template(px, primary, &template(model, px, x2, y2))
+}
+
+/// [`binary_with`] with the companion's template `t2` already evaluated.
+fn binary_with_template(
+    px: &Pixels,
+    (t1, s1): (&[f64], &TemplateSums),
+    t2: &[f64],
+) -> (f64, Linear) {
+    let s2 = template_sums(px, t2, Some(t1));
     if let Some((c, chi2)) = linear_fit(px, s1, Some(&s2)) {
         if c.f1 >= 0.0 && c.f2 >= 0.0 {
             return (chi2, c);
@@ -467,6 +476,51 @@ fn binary_with(
         (Some((a, ca)), _) => (ca, a),
         (None, Some((b, cb))) => (cb, second(b)),
         (None, None) => (f64::INFINITY, Linear::default()),
+    }
+}
+
+/// The template of a source at (`x`, `y`) on every pixel of the fitted pixels' bounding box
+/// widened by `margin` px on each side: a companion a whole number of pixels (gx, gy) from
+/// the primary has at pixel (i, j) the primary's template at (i − gx, j − gy), so the grid
+/// search reads each trial's template instead of interpolating it (the values are the same
+/// lookups at the same offsets, up to the rounding of the offset's subtraction).
+struct ShiftedTemplate {
+    values: Vec<f64>,
+    i0: i64,
+    j0: i64,
+    width: i64,
+}
+
+impl ShiftedTemplate {
+    fn new(model: &TrailedPsf, px: &Pixels, (x, y): (f64, f64), margin: i64) -> ShiftedTemplate {
+        let bounds = |c: &[f64]| {
+            let lo = c.iter().copied().fold(f64::INFINITY, f64::min) as i64;
+            let hi = c.iter().copied().fold(f64::NEG_INFINITY, f64::max) as i64;
+            (lo - margin, hi + margin)
+        };
+        let ((i0, i1), (j0, j1)) = (bounds(&px.x), bounds(&px.y));
+        let width = i1 - i0 + 1;
+        let mut values = Vec::with_capacity((width * (j1 - j0 + 1)).max(0) as usize);
+        for j in j0..=j1 {
+            for i in i0..=i1 {
+                values.push(model.value(i as f64 - x, j as f64 - y));
+            }
+        }
+        ShiftedTemplate {
+            values,
+            i0,
+            j0,
+            width,
+        }
+    }
+
+    /// Into `out`, the template of the source moved by (`gx`, `gy`) px at every fitted pixel.
+    fn shifted(&self, px: &Pixels, (gx, gy): (i64, i64), out: &mut Vec<f64>) {
+        out.clear();
+        out.extend(px.x.iter().zip(&px.y).map(|(&i, &j)| {
+            let (u, v) = (i as i64 - gx - self.i0, j as i64 - gy - self.j0);
+            self.values[(v * self.width + u) as usize]
+        }));
     }
 }
 
@@ -746,6 +800,11 @@ fn search_binary(
     let mut grid: Vec<(f64, [f64; 4])> = Vec::new();
     let t1 = template(model, px, xs, ys);
     let s1 = template_sums(px, &t1, None);
+    // A whole-pixel step moves the companion by whole pixels: its template is the primary's
+    // read shifted (the default 1-px grid); any other step interpolates each trial.
+    let whole = (step.fract() == 0.0).then_some(step as i64);
+    let shifted = whole.map(|w| ShiftedTemplate::new(model, px, (xs, ys), k * w));
+    let mut t2 = Vec::with_capacity(px.len());
     for gy in -k..=k {
         for gx in -k..=k {
             let (dx, dy) = (gx as f64 * step, gy as f64 * step);
@@ -754,7 +813,14 @@ fn search_binary(
                 continue;
             }
             let q = [xs, ys, xs + dx, ys + dy];
-            grid.push((binary_with(model, px, (&t1, &s1), (q[2], q[3])).0, q));
+            let chi2 = match (&shifted, whole) {
+                (Some(st), Some(w)) => {
+                    st.shifted(px, (gx * w, gy * w), &mut t2);
+                    binary_with_template(px, (&t1, &s1), &t2).0
+                }
+                _ => binary_with(model, px, (&t1, &s1), (q[2], q[3])).0,
+            };
+            grid.push((chi2, q));
         }
     }
     grid.sort_by(|a, b| a.0.total_cmp(&b.0));
@@ -1089,6 +1155,53 @@ fn invert<const N: usize>(a: [[f64; N]; N]) -> Option<[[f64; N]; N]> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_shifted_template_reads_what_interpolation_gives() {
+        // A Gaussian ePSF trailed 1.5 px; the fitted pixels a disk with a hole (an excluded
+        // neighbour), so the bounding box and the pixel set differ.
+        let (os, r) = (2usize, 8usize);
+        let n = 2 * r * os + 1;
+        let c = (r * os) as f64;
+        let nodes = Array2::from_shape_fn((n, n), |(j, i)| {
+            let (dx, dy) = ((i as f64 - c) / 2.0, (j as f64 - c) / 2.0);
+            (-(dx * dx + dy * dy) / 8.0).exp()
+        });
+        let model = TrailedPsf::new(
+            &Epsf::from_nodes(nodes, Array2::zeros((n, n)), os),
+            1.5,
+            0.7,
+        );
+        let img = Array2::from_elem((41, 41), 1.0);
+        let bad = Array2::from_elem((41, 41), false);
+        let var = PixelVariance::Model {
+            sky_var: 1.0,
+            gain: f64::INFINITY,
+        };
+        let px = gather(
+            &img.view(),
+            &var,
+            &bad.view(),
+            (20.3, 19.6),
+            9.0,
+            &[(26.0, 20.0, 2.5)],
+            true,
+        );
+        let (xs, ys) = (20.37, 19.58);
+        let st = ShiftedTemplate::new(&model, &px, (xs, ys), 6);
+        let mut got = Vec::new();
+        for (gx, gy) in [(0, 0), (3, -2), (-6, 6), (1, 5)] {
+            st.shifted(&px, (gx, gy), &mut got);
+            let want = template(&model, &px, xs + gx as f64, ys + gy as f64);
+            for (a, b) in got.iter().zip(&want) {
+                assert!(
+                    (a - b).abs() <= 1e-15,
+                    "shift ({gx}, {gy}): {a} against {b}"
+                );
+            }
+            assert!(want.iter().any(|&v| v > 0.01), "the source lies in the box");
+        }
+    }
 
     #[test]
     #[allow(clippy::needless_range_loop)] // matrix indices read as the algebra does

@@ -48,7 +48,7 @@ use ndarray::{Array2, ArrayView2};
 
 use super::KernelError;
 use super::noise::PixelVariance;
-use super::spline::{interpolate, interpolate_with_gradient, prefilter};
+use super::spline::{self, interpolate, interpolate_with_gradient, prefilter};
 
 /// Spline padding of the node grid (zeros), so evaluation at the edge sees zeros.
 const PAD: usize = 3;
@@ -185,6 +185,56 @@ impl Epsf {
                 [p, gu * os, gv * os]
             }
             None => [0.0; 3],
+        }
+    }
+
+    /// Adds `weight`·ψ and `weight`·σ_ψ at every offset (`dx[i]`, `dy[j]`) to `values[[j, i]]`
+    /// and `sigma[[j, i]]`: the same numbers as [`Epsf::value`] and [`Epsf::sigma_at`] point
+    /// by point (bit for bit), with each column's and each row's spline taps computed once —
+    /// the inner loop of a trailed template, which evaluates ψ on a grid once per trail node.
+    pub fn add_on_grid(
+        &self,
+        dx: &[f64],
+        dy: &[f64],
+        weight: f64,
+        values: &mut Array2<f64>,
+        sigma: &mut Array2<f64>,
+    ) {
+        // Per axis: the spline's first tap and weights, and the nearest node, or None outside.
+        let axis = |d: &[f64]| -> Vec<Option<(usize, [f64; 4], usize)>> {
+            let os = self.oversampling as f64;
+            let (c, last) = (self.centre(), (self.values.nrows() - 1) as f64);
+            d.iter()
+                .map(|&x| {
+                    let u = x * os + c;
+                    (u >= 0.0 && u <= last).then(|| {
+                        let (k, w) = spline::taps(u + PAD as f64);
+                        (k as usize, w, u.round() as usize)
+                    })
+                })
+                .collect()
+        };
+        let (cols, rows) = (axis(dx), axis(dy));
+        let nx = self.coef.ncols();
+        let Some(flat) = self.coef.as_slice() else {
+            // Not in standard layout (never built so): point by point.
+            for ((j, i), v) in values.indexed_iter_mut() {
+                *v += weight * self.value(dx[i], dy[j]);
+                sigma[[j, i]] += weight * self.sigma_at(dx[i], dy[j]);
+            }
+            return;
+        };
+        for (j, row) in rows.iter().enumerate() {
+            let Some((ky, wy, ny)) = *row else { continue };
+            let starts = [0, 1, 2, 3].map(|a| (ky + a) * nx);
+            for (i, col) in cols.iter().enumerate() {
+                let Some((kx, wx, nx_node)) = *col else {
+                    continue;
+                };
+                let psi = spline::interior_sum(flat, starts.map(|s| s + kx), &wx, &wy);
+                values[[j, i]] += weight * psi;
+                sigma[[j, i]] += weight * self.sigma[[ny, nx_node]];
+            }
         }
     }
 
@@ -868,6 +918,37 @@ mod tests {
             assert!((got[k] - x[k]).abs() < 1e-12);
         }
         assert!(solve3([[0.0; 3]; 3], b).is_none());
+    }
+
+    #[test]
+    fn the_grid_evaluation_is_the_pointwise_one_bit_for_bit() {
+        let n = 41;
+        let sigma =
+            Array2::from_shape_fn((n, n), |(j, i)| 1e-3 * (1.0 + (i * 7 + j * 3) as f64 % 5.0));
+        let e = Epsf::from_nodes(gaussian_nodes(4.0, 10, 2), sigma, 2);
+        // Offsets inside, on and past the model's edge (±10 px), at odd phases.
+        let dx: Vec<f64> = (0..57).map(|k| -11.3 + 0.4037 * k as f64).collect();
+        let dy: Vec<f64> = (0..43).map(|k| -10.0 + 0.4871 * k as f64).collect();
+        let (mut v, mut s) = (Array2::zeros((43, 57)), Array2::zeros((43, 57)));
+        e.add_on_grid(&dx, &dy, 0.37, &mut v, &mut s);
+        let mut outside = 0;
+        for j in 0..43 {
+            for i in 0..57 {
+                assert_eq!(
+                    v[[j, i]],
+                    0.37 * e.value(dx[i], dy[j]),
+                    "ψ at ({}, {})",
+                    dx[i],
+                    dy[j]
+                );
+                assert_eq!(s[[j, i]], 0.37 * e.sigma_at(dx[i], dy[j]));
+                outside += usize::from(e.value(dx[i], dy[j]) == 0.0);
+            }
+        }
+        assert!(
+            outside > 0 && outside < 43 * 57 / 2,
+            "{outside} points outside"
+        );
     }
 
     #[test]

@@ -26,7 +26,7 @@
 use ndarray::Array2;
 
 use super::binary_fit::{
-    BinaryFit, FitParams, Frame, TrailedPsf, fit_single_and_binary, trail_nodes, trailed_value,
+    BinaryFit, FitParams, Frame, TrailedPsf, fit_single_and_binary, trail_nodes,
 };
 use super::epsf::Epsf;
 use super::noise::PixelVariance;
@@ -163,10 +163,18 @@ pub fn injected_null<R: rand::Rng>(
         let shape = (j1 - j0, i1 - i0);
         let mut img = Array2::zeros(shape);
         let mut var = Array2::zeros(shape);
+        // The truth's trailed value at every pixel, node by node (the sums of
+        // `trailed_value` term by term, each node's spline taps once per row and column).
+        let (mut shape_t, mut unused) = (Array2::zeros(shape), Array2::zeros(shape));
+        for &(ox, oy, wk) in &nodes {
+            let dx: Vec<f64> = (i0..i1).map(|ii| (ii as f64 - xs) - ox).collect();
+            let dy: Vec<f64> = (j0..j1).map(|jj| (jj as f64 - ys) - oy).collect();
+            truth.add_on_grid(&dx, &dy, wk, &mut shape_t, &mut unused);
+        }
         for ((j, i), v) in img.indexed_iter_mut() {
             let (ii, jj) = (i0 + i, j0 + j);
             let real = frame.image[[jj, ii]];
-            let m = flux * trailed_value(&truth, &nodes, ii as f64 - xs, jj as f64 - ys);
+            let m = flux * shape_t[[j, i]];
             let photon = m.max(0.0) / gain_e_per_dn;
             let e: f64 = rand_distr::Distribution::sample(&normal, rng);
             *v = real + m + photon.sqrt() * e;

@@ -205,6 +205,27 @@ fn fast_floor(x: f64) -> isize {
     if (t as f64) > x { t - 1 } else { t }
 }
 
+/// The first of the four coefficients the cubic B-spline reads at `x` (⌊x⌋ − 1, possibly
+/// outside the grid) and their [`bspline_weights`]: what [`interpolate`] computes per axis,
+/// for callers that evaluate many points sharing a column or a row.
+#[inline]
+pub fn taps(x: f64) -> (isize, [f64; 4]) {
+    let fx = fast_floor(x);
+    (fx - 1, bspline_weights(x - fx as f64))
+}
+
+/// The interior sum of [`interpolate`]: Σₐ wyₐ·Σ_b wx_b·c[iy + a, ix + b], with the four
+/// rows starting at `rows[a]` in the flat row-major coefficients `flat` (the same products
+/// in the same order, so the same value to the last bit).
+#[inline]
+pub fn interior_sum(flat: &[f64], rows: [usize; 4], wx: &[f64; 4], wy: &[f64; 4]) -> f64 {
+    let at = |a: usize| -> f64 {
+        let r = &flat[rows[a]..rows[a] + 4];
+        wx[0] * r[0] + wx[1] * r[1] + wx[2] * r[2] + wx[3] * r[3]
+    };
+    wy[0] * at(0) + wy[1] * at(1) + wy[2] * at(2) + wy[3] * at(3)
+}
+
 /// Mirror an index into 0..n (whole-sample symmetric extension); n ≥ 1.
 #[inline]
 pub fn mirror_index(i: isize, n: usize) -> usize {
@@ -225,20 +246,14 @@ pub fn mirror_index(i: isize, n: usize) -> usize {
 #[inline]
 pub fn interpolate(coef: &ArrayView2<f64>, x: f64, y: f64) -> f64 {
     let (ny, nx) = coef.dim();
-    let fx = fast_floor(x);
-    let fy = fast_floor(y);
-    let wx = bspline_weights(x - fx as f64);
-    let wy = bspline_weights(y - fy as f64);
-    let (ix, iy) = (fx - 1, fy - 1);
+    let (ix, wx) = taps(x);
+    let (iy, wy) = taps(y);
     if ix >= 0 && iy >= 0 && (ix as usize) + 3 < nx && (iy as usize) + 3 < ny {
         // Interior: no boundary handling needed.
         let (ix, iy) = (ix as usize, iy as usize);
         if let Some(flat) = coef.as_slice() {
-            let at = |a: usize| -> f64 {
-                let r = &flat[(iy + a) * nx + ix..(iy + a) * nx + ix + 4];
-                wx[0] * r[0] + wx[1] * r[1] + wx[2] * r[2] + wx[3] * r[3]
-            };
-            return wy[0] * at(0) + wy[1] * at(1) + wy[2] * at(2) + wy[3] * at(3);
+            let rows = [0, 1, 2, 3].map(|a| (iy + a) * nx + ix);
+            return interior_sum(flat, rows, &wx, &wy);
         }
         let mut acc = 0.0;
         for (a, &wya) in wy.iter().enumerate() {
