@@ -222,7 +222,8 @@ fn column_names(lf: &mut LazyFrame) -> Result<Vec<String>, FramesError> {
         .collect())
 }
 
-/// The first visible Parquet file under `dir`, sub-folders searched in name order.
+/// The first visible Parquet file under `dir`, sub-folders searched in name order (binast's
+/// `query::session` rule, restated: this crate does not depend on binast).
 fn first_parquet(dir: &Path) -> Option<PathBuf> {
     let mut entries: Vec<PathBuf> = std::fs::read_dir(dir)
         .into_iter()
