@@ -60,6 +60,25 @@ pub fn trailed_value(psf: &Epsf, nodes: &[(f64, f64, f64)], dx: f64, dy: f64) ->
         .sum()
 }
 
+/// [`trailed_value`] at every offset (`dx[i]`, `dy[j]`), added to `values[[j, i]]`, and the
+/// σ_ψ sum Σₖ wₖ·σ_ψ(·) likewise to `sigma` when given: node by node over the whole grid,
+/// the same terms in the same order (bit for bit), so that each node's spline taps are
+/// computed once per row and column ([`Epsf::add_on_grid`]) rather than once per point.
+pub fn trailed_on_grid(
+    psf: &Epsf,
+    nodes: &[(f64, f64, f64)],
+    dx: &[f64],
+    dy: &[f64],
+    values: &mut Array2<f64>,
+    mut sigma: Option<&mut Array2<f64>>,
+) {
+    for &(ox, oy, wk) in nodes {
+        let x: Vec<f64> = dx.iter().map(|&d| d - ox).collect();
+        let y: Vec<f64> = dy.iter().map(|&d| d - oy).collect();
+        psf.add_on_grid(&x, &y, wk, values, sigma.as_deref_mut());
+    }
+}
+
 /// Template grid nodes per pixel.
 pub const TEMPLATE_STEPS_PER_PX: usize = 8;
 
@@ -91,15 +110,15 @@ impl TrailedPsf {
         let c0 = ((n - 1) / 2) as f64;
         let mut values = Array2::zeros((n, n));
         let mut sigma = Array2::zeros((n, n));
-        // Node by node over the whole grid (the sums of [`trailed_value`], term by term in
-        // the same order), so that each node's spline taps are computed once per row and
-        // column rather than once per point.
         let offsets: Vec<f64> = (0..n).map(|i| (i as f64 - c0) / steps).collect();
-        for &(ox, oy, wk) in &nodes {
-            let dx: Vec<f64> = offsets.iter().map(|&d| d - ox).collect();
-            let dy: Vec<f64> = offsets.iter().map(|&d| d - oy).collect();
-            psf.add_on_grid(&dx, &dy, wk, &mut values, &mut sigma);
-        }
+        trailed_on_grid(
+            psf,
+            &nodes,
+            &offsets,
+            &offsets,
+            &mut values,
+            Some(&mut sigma),
+        );
         TrailedPsf {
             values,
             sigma,
@@ -1155,6 +1174,38 @@ fn invert<const N: usize>(a: [[f64; N]; N]) -> Option<[[f64; N]; N]> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_trailed_grid_is_the_pointwise_sum_bit_for_bit() {
+        let (os, r) = (2usize, 8usize);
+        let n = 2 * r * os + 1;
+        let c = (r * os) as f64;
+        let nodes = Array2::from_shape_fn((n, n), |(j, i)| {
+            let (dx, dy) = ((i as f64 - c) / 2.0, (j as f64 - c) / 2.0);
+            (-(dx * dx + dy * dy) / 8.0).exp()
+        });
+        let sig = Array2::from_shape_fn((n, n), |(j, i)| 1e-3 * (1 + (i + 2 * j) % 3) as f64);
+        let psf = Epsf::from_nodes(nodes, sig, os);
+        let trail = trail_nodes(2.3, -0.4);
+        let dx: Vec<f64> = (0..31).map(|k| -10.2 + 0.71 * k as f64).collect();
+        let dy: Vec<f64> = (0..27).map(|k| -9.6 + 0.77 * k as f64).collect();
+        let (mut v, mut s) = (Array2::zeros((27, 31)), Array2::zeros((27, 31)));
+        trailed_on_grid(&psf, &trail, &dx, &dy, &mut v, Some(&mut s));
+        let mut only = Array2::zeros((27, 31));
+        trailed_on_grid(&psf, &trail, &dx, &dy, &mut only, None);
+        for j in 0..27 {
+            for i in 0..31 {
+                assert_eq!(v[[j, i]], trailed_value(&psf, &trail, dx[i], dy[j]));
+                let sigma: f64 = trail
+                    .iter()
+                    .map(|&(ox, oy, wk)| wk * psf.sigma_at(dx[i] - ox, dy[j] - oy))
+                    .sum();
+                assert_eq!(s[[j, i]], sigma);
+                assert_eq!(only[[j, i]], v[[j, i]]);
+            }
+        }
+        assert!(v.iter().any(|&x| x > 0.01) && v.iter().any(|&x| x == 0.0));
+    }
 
     #[test]
     fn a_shifted_template_reads_what_interpolation_gives() {

@@ -188,8 +188,8 @@ impl Epsf {
         }
     }
 
-    /// Adds `weight`·ψ and `weight`·σ_ψ at every offset (`dx[i]`, `dy[j]`) to `values[[j, i]]`
-    /// and `sigma[[j, i]]`: the same numbers as [`Epsf::value`] and [`Epsf::sigma_at`] point
+    /// Adds `weight`·ψ at every offset (`dx[i]`, `dy[j]`) to `values[[j, i]]`, and `weight`·σ_ψ
+    /// to `sigma[[j, i]]` when `sigma` is given: the same numbers as [`Epsf::value`] and [`Epsf::sigma_at`] point
     /// by point (bit for bit), with each column's and each row's spline taps computed once —
     /// the inner loop of a trailed template, which evaluates ψ on a grid once per trail node.
     pub fn add_on_grid(
@@ -198,7 +198,7 @@ impl Epsf {
         dy: &[f64],
         weight: f64,
         values: &mut Array2<f64>,
-        sigma: &mut Array2<f64>,
+        mut sigma: Option<&mut Array2<f64>>,
     ) {
         // Per axis: the spline's first tap and weights, and the nearest node, or None outside.
         let axis = |d: &[f64]| -> Vec<Option<(usize, [f64; 4], usize)>> {
@@ -220,7 +220,9 @@ impl Epsf {
             // Not in standard layout (never built so): point by point.
             for ((j, i), v) in values.indexed_iter_mut() {
                 *v += weight * self.value(dx[i], dy[j]);
-                sigma[[j, i]] += weight * self.sigma_at(dx[i], dy[j]);
+                if let Some(s) = sigma.as_deref_mut() {
+                    s[[j, i]] += weight * self.sigma_at(dx[i], dy[j]);
+                }
             }
             return;
         };
@@ -233,7 +235,9 @@ impl Epsf {
                 };
                 let psi = spline::interior_sum(flat, starts.map(|s| s + kx), &wx, &wy);
                 values[[j, i]] += weight * psi;
-                sigma[[j, i]] += weight * self.sigma[[ny, nx_node]];
+                if let Some(s) = sigma.as_deref_mut() {
+                    s[[j, i]] += weight * self.sigma[[ny, nx_node]];
+                }
             }
         }
     }
@@ -930,7 +934,7 @@ mod tests {
         let dx: Vec<f64> = (0..57).map(|k| -11.3 + 0.4037 * k as f64).collect();
         let dy: Vec<f64> = (0..43).map(|k| -10.0 + 0.4871 * k as f64).collect();
         let (mut v, mut s) = (Array2::zeros((43, 57)), Array2::zeros((43, 57)));
-        e.add_on_grid(&dx, &dy, 0.37, &mut v, &mut s);
+        e.add_on_grid(&dx, &dy, 0.37, &mut v, Some(&mut s));
         let mut outside = 0;
         for j in 0..43 {
             for i in 0..57 {

@@ -26,7 +26,7 @@
 use ndarray::Array2;
 
 use super::binary_fit::{
-    BinaryFit, FitParams, Frame, TrailedPsf, fit_single_and_binary, trail_nodes,
+    BinaryFit, FitParams, Frame, TrailedPsf, fit_single_and_binary, trail_nodes, trailed_on_grid,
 };
 use super::epsf::Epsf;
 use super::noise::PixelVariance;
@@ -163,14 +163,11 @@ pub fn injected_null<R: rand::Rng>(
         let shape = (j1 - j0, i1 - i0);
         let mut img = Array2::zeros(shape);
         let mut var = Array2::zeros(shape);
-        // The truth's trailed value at every pixel, node by node (the sums of
-        // `trailed_value` term by term, each node's spline taps once per row and column).
-        let (mut shape_t, mut unused) = (Array2::zeros(shape), Array2::zeros(shape));
-        for &(ox, oy, wk) in &nodes {
-            let dx: Vec<f64> = (i0..i1).map(|ii| (ii as f64 - xs) - ox).collect();
-            let dy: Vec<f64> = (j0..j1).map(|jj| (jj as f64 - ys) - oy).collect();
-            truth.add_on_grid(&dx, &dy, wk, &mut shape_t, &mut unused);
-        }
+        // The truth's trailed value at every pixel of the box.
+        let mut shape_t = Array2::zeros(shape);
+        let dx: Vec<f64> = (i0..i1).map(|ii| ii as f64 - xs).collect();
+        let dy: Vec<f64> = (j0..j1).map(|jj| jj as f64 - ys).collect();
+        trailed_on_grid(&truth, &nodes, &dx, &dy, &mut shape_t, None);
         for ((j, i), v) in img.indexed_iter_mut() {
             let (ii, jj) = (i0 + i, j0 + j);
             let real = frame.image[[jj, ii]];
