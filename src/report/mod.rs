@@ -76,30 +76,27 @@ struct Writer<'a> {
     toc: Vec<(String, String)>,
     /// Images in the folder and accepted ones (`image_status`).
     images: (i64, i64),
+    /// Every catalog answer the sections asked for, by question: the summary at the top
+    /// reads them rather than asking again.
+    answers: summary::Answers,
 }
 
 impl Writer<'_> {
     async fn query(&mut self, name: &str) -> Result<Vec<RecordBatch>, ReportError> {
-        let q = self
-            .catalog
-            .get(name)
-            .ok_or_else(|| ReportError::MissingQuery(name.into()))?;
-        let b = self
-            .session
-            .run(&q.sql)
-            .await
-            .map_err(|source| ReportError::Query {
-                name: name.into(),
-                source,
-            })?;
+        let purpose = match self.catalog.get(name) {
+            Some(q) => q.purpose.clone(),
+            None => return Err(ReportError::MissingQuery(name.into())),
+        };
+        let b = summary::run(self.session, self.catalog, name).await?;
         let (h, r) = rows(&b);
         let dir = self.out.join("tables");
         write(&dir.join(format!("{name}.csv")), &table::csv(&h, &r))?;
         write(
             &dir.join(format!("{name}.md")),
-            &format!("<!-- {} -->\n\n{}", q.purpose, markdown(&h, &r)),
+            &format!("<!-- {} -->\n\n{}", purpose, markdown(&h, &r)),
         )?;
         self.summary.tables.insert(name.into(), r.len());
+        self.answers.insert(name.into(), b.clone());
         Ok(b)
     }
 
@@ -234,9 +231,9 @@ pub async fn build(
         settings,
         toc: Vec::new(),
         images: (0, 0),
+        answers: summary::Answers::new(),
     };
     let has = |t: &str| session.tables.iter().any(|x| x == t);
-    let headline = summary::CatalogSummary::read(session, catalog, SUMMARY_TOP).await?;
     images_section(&mut w).await?;
     major_axis_section(&mut w, baselines).await?;
     crosstrack_section(&mut w).await?;
@@ -248,6 +245,7 @@ pub async fn build(
     if has("truth") {
         injection_section(&mut w).await?;
     }
+    let headline = headline(&mut w).await?;
     let pages = if has("binary_fit") {
         let targets = candidates::targets(&headline);
         candidates::write_pages(&mut w, &headline, &targets).await?
@@ -263,6 +261,22 @@ pub async fn build(
     )?;
     w.summary.html = path;
     Ok(w.summary)
+}
+
+/// The summary at the top, from the sections' answers (any question they did not ask is
+/// asked here, its table not written).
+async fn headline(w: &mut Writer<'_>) -> Result<summary::CatalogSummary, ReportError> {
+    for name in summary::CatalogSummary::questions(&w.session.tables) {
+        if !w.answers.contains_key(name) {
+            let b = summary::run(w.session, w.catalog, name).await?;
+            w.answers.insert(name.into(), b);
+        }
+    }
+    Ok(summary::CatalogSummary::from_answers(
+        w.settings,
+        &w.answers,
+        SUMMARY_TOP,
+    ))
 }
 
 /// A whole HTML page of the report's template.

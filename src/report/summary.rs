@@ -3,6 +3,8 @@
 //! survey) each technique's completeness and false-positive rate. `binast demo` prints it;
 //! a library user reads it instead of parsing query text.
 
+use std::collections::BTreeMap;
+
 use datafusion::arrow::array::RecordBatch;
 
 use super::ReportError;
@@ -63,7 +65,27 @@ pub struct CatalogSummary {
     pub recovery: Vec<RecoveryRate>,
 }
 
+/// Catalog answers by question name (`major_axis_candidates` → its rows).
+pub type Answers = BTreeMap<String, Vec<RecordBatch>>;
+
 impl CatalogSummary {
+    /// The catalog questions the summary reads, for a folder holding `tables`.
+    pub fn questions(tables: &[String]) -> Vec<&'static str> {
+        let has = |t: &str| tables.iter().any(|x| x == t);
+        let mut q = vec![
+            "star_ellipticity_fractions",
+            "major_axis_candidates",
+            "crosstrack_candidates",
+        ];
+        if has("binary_fit") {
+            q.push("binary_fit_candidates");
+        }
+        if has("truth") {
+            q.push("injection_recovery");
+        }
+        q
+    }
+
     /// Runs the catalog questions the summary needs, keeping `top` candidates per technique.
     pub async fn read(
         session: &Session,
@@ -71,11 +93,20 @@ impl CatalogSummary {
         top: usize,
     ) -> Result<CatalogSummary, ReportError> {
         let settings = super::settings_of(session).await?;
-        let has = |t: &str| session.tables.iter().any(|x| x == t);
-        let ell = run(session, catalog, "star_ellipticity_fractions").await?;
-        let ma = run(session, catalog, "major_axis_candidates").await?;
-        let ct = run(session, catalog, "crosstrack_candidates").await?;
-        let (e, r) = (f64s(&ell, "filter"), f64s(&ell, "removed_fraction"));
+        let mut answers = Answers::new();
+        for name in Self::questions(&session.tables) {
+            answers.insert(name.into(), run(session, catalog, name).await?);
+        }
+        Ok(Self::from_answers(settings, &answers, top))
+    }
+
+    /// The summary from answers already in hand (the report's sections ran the same
+    /// questions): a question missing from `answers` contributes nothing.
+    pub fn from_answers(settings: Settings, answers: &Answers, top: usize) -> CatalogSummary {
+        let none = Vec::new();
+        let get = |name: &str| answers.get(name).unwrap_or(&none);
+        let ell = get("star_ellipticity_fractions");
+        let (e, r) = (f64s(ell, "filter"), f64s(ell, "removed_fraction"));
         let filters = e
             .iter()
             .zip(&r)
@@ -86,37 +117,31 @@ impl CatalogSummary {
                 })
             })
             .collect();
-        let (fe, fb) = (f64s(&ma, "star_filter"), f64s(&ma, "bin_fraction"));
-        let major_axis = candidates(&ma, "hit_ratio", top, |i| {
+        let ma = get("major_axis_candidates");
+        let (fe, fb) = (f64s(ma, "star_filter"), f64s(ma, "bin_fraction"));
+        let major_axis = candidates(ma, "hit_ratio", top, |i| {
             fe[i] == Some(settings.star_e_loose) && fb[i] == Some(settings.bin_fraction_loose)
         });
-        let lo = f64s(&ct, "level_lo");
-        let crosstrack = candidates(&ct, "hit_ratio", top, |i| {
+        let ct = get("crosstrack_candidates");
+        let lo = f64s(ct, "level_lo");
+        let crosstrack = candidates(ct, "hit_ratio", top, |i| {
             lo[i] == Some(settings.chi2_quantiles.0)
         });
-        let binary_fit = if has("binary_fit") {
-            let bf = run(session, catalog, "binary_fit_candidates").await?;
-            candidates(&bf, "combined_fap", top, |_| true)
-        } else {
-            Vec::new()
-        };
-        let recovery = if has("truth") {
-            recovery(&run(session, catalog, "injection_recovery").await?)
-        } else {
-            Vec::new()
-        };
-        Ok(CatalogSummary {
+        let binary_fit = candidates(get("binary_fit_candidates"), "combined_fap", top, |_| true);
+        let recovery = recovery(get("injection_recovery"));
+        CatalogSummary {
             settings,
             filters,
             major_axis,
             crosstrack,
             binary_fit,
             recovery,
-        })
+        }
     }
 }
 
-async fn run(
+/// Runs catalog question `name` over `session`.
+pub(super) async fn run(
     session: &Session,
     catalog: &QueryCatalog,
     name: &str,
