@@ -106,11 +106,22 @@ impl ContaminationConfig {
         &self,
         sep_arcsec: f64,
         mag: f64,
+        flags: impl Iterator<Item = &'a str>,
+        target_vmag: Option<f64>,
+    ) -> bool {
+        sep_arcsec <= self.radius_arcsec && self.could_contaminate(mag, flags, target_vmag)
+    }
+
+    /// The rule without its distance: whether a source of `mag` and `flags` would contaminate
+    /// a target of V `target_vmag` if it lay within `radius_arcsec` of it. Technique (iii)'s
+    /// injection sites are screened by it (`kernels::injection::SiteScreen`).
+    pub fn could_contaminate<'a>(
+        &self,
+        mag: f64,
         mut flags: impl Iterator<Item = &'a str>,
         target_vmag: Option<f64>,
     ) -> bool {
-        sep_arcsec <= self.radius_arcsec
-            && !flags.any(|f| self.ignore_flags.iter().any(|g| g.eq_ignore_ascii_case(f)))
+        !flags.any(|f| self.ignore_flags.iter().any(|g| g.eq_ignore_ascii_case(f)))
             && target_vmag.is_none_or(|v| mag < v + self.max_delta_mag)
     }
 }

@@ -16,7 +16,13 @@
 //! and background nearest the target). A site is used when its whole box lies on the image,
 //! at most `MAX_BAD_FRACTION` of it is bad, and no detected source reaches into it (the
 //! `sources` circles). Undetected sources are left in on purpose: the target's box may hold
-//! them too.
+//! them too — but only as many as a target that passed the contamination check can: a site
+//! within the contamination radius of a catalogued source that would have rejected the
+//! target there (the [`SiteScreen`]) is skipped, so the draws come from places that pass the
+//! target's own check (on the synthetic survey one random place in eight holds a catalogue
+//! star no more than 5 mag fainter within 3″; the detections' reach already keeps the sites
+//! off nearly all of them, so there the screen moves few draws — the rule is for catalogues
+//! deeper than the image, as PS1's is for a single warp).
 //!
 //! **A draw** at site (xₛ, yₛ): pixels = image(box) + m + ε with m = F·T(i − xₛ, j − yₛ) the
 //! target's fitted single (flux F, no background: the site has its own), ε ~ N(0, m⁺/g) the
@@ -38,14 +44,37 @@ pub const MAX_BAD_FRACTION: f64 = 0.1;
 /// Half-size of the square of candidate sites searched, in grid steps.
 const MAX_RINGS: isize = 12;
 
+/// Catalogued sources that would have contaminated the target had they lain within the
+/// contamination radius of it (the rule's magnitude and flag tests already applied), at
+/// pixel positions (x, y), and that radius in px: no injection site's centre lies within
+/// `radius_px` of one (module docs). Empty when no catalogue was given, as the targets were
+/// then not screened either.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SiteScreen {
+    /// Pixel positions (x, y) of the screened sources.
+    pub points: Vec<(f64, f64)>,
+    /// The contamination radius, px.
+    pub radius_px: f64,
+}
+
+impl SiteScreen {
+    /// Whether a site centred at `site` would fail the target's contamination check.
+    pub fn rejects(&self, site: (f64, f64)) -> bool {
+        self.points
+            .iter()
+            .any(|&(x, y)| (x - site.0).hypot(y - site.1) <= self.radius_px)
+    }
+}
+
 /// Up to `n` injection sites for a target at `target` whose fit box has radius `radius` px,
 /// nearest first (see the module docs); `sources` are circles (x, y, reach px) of detected
-/// sources that no site box may touch, and a site's own pixels must look like sky (reduced
-/// χ² about their mean ≤ `max_reduced_chi2`). Fewer than `n` when the image has no more
-/// room.
+/// sources that no site box may touch, no site fails the target's contamination check
+/// (`screen`), and a site's own pixels must look like sky (reduced χ² about their mean ≤
+/// `max_reduced_chi2`). Fewer than `n` when the image has no more room.
 pub fn injection_sites(
     frame: &Frame,
     sources: &[(f64, f64, f64)],
+    screen: &SiteScreen,
     target: (f64, f64),
     radius: f64,
     max_reduced_chi2: f64,
@@ -75,7 +104,7 @@ pub fn injection_sites(
         let touched = sources
             .iter()
             .any(|&(x, y, reach)| (x - site.0).hypot(y - site.1) < radius + reach);
-        if touched {
+        if touched || screen.rejects(site) {
             continue;
         }
         let (rows, cols) = (
@@ -228,7 +257,8 @@ mod tests {
         };
         let target = (100.3, 100.7);
         let source = (70.0, 100.0, 5.0);
-        let sites = injection_sites(&frame, &[source], target, 10.0, 1.5, 100);
+        let none = SiteScreen::default();
+        let sites = injection_sites(&frame, &[source], &none, target, 10.0, 1.5, 100);
         assert!(!sites.is_empty());
         // r = ⌈10⌉ + 1 px, step 2r + 2.
         let step = 2.0 * 11.0 + 2.0;
@@ -259,6 +289,27 @@ mod tests {
             d.windows(2).all(|w| w[0] <= w[1] + 1e-9),
             "not nearest first: {d:?}"
         );
-        assert_eq!(injection_sites(&frame, &[], target, 10.0, 1.5, 3).len(), 3);
+        assert_eq!(
+            injection_sites(&frame, &[], &none, target, 10.0, 1.5, 3).len(),
+            3
+        );
+        // A catalogued source screens the sites within its radius, and only those.
+        let near = sites[0];
+        let screen = SiteScreen {
+            points: vec![(near.0 + 2.5, near.1 - 2.0)],
+            radius_px: 3.3,
+        };
+        let screened = injection_sites(&frame, &[source], &screen, target, 10.0, 1.5, 100);
+        assert_eq!(screened.len(), sites.len() - 1);
+        assert!(!screened.contains(&near));
+        assert!(sites.iter().filter(|s| **s != near).eq(screened.iter()));
+        let edge = SiteScreen {
+            radius_px: 3.1,
+            ..screen
+        };
+        assert_eq!(
+            injection_sites(&frame, &[source], &edge, target, 10.0, 1.5, 100),
+            sites
+        );
     }
 }

@@ -783,7 +783,7 @@ fn injected_null_gives_uniform_p_single_for_singles() {
 }
 
 fn injected_null_for(replicate: PsfReplicate) {
-    use binast::kernels::injection::{injected_null, injection_sites};
+    use binast::kernels::injection::{SiteScreen, injected_null, injection_sites};
     let (l, phi) = (1.2, 0.3);
     let (img_stars, centres) = star_field(&psf(), 41);
     let epsf = epsf_of(&img_stars, &centres);
@@ -805,7 +805,15 @@ fn injected_null_for(replicate: PsfReplicate) {
         };
         let f = fit_single_and_binary(&frame, &model, primary, &[], 4.6, &params).unwrap();
         let radius = params.fit_radius_fwhm * 4.6 + 0.5 * l;
-        let sites = injection_sites(&frame, &[], (f.single.x, f.single.y), radius, 1.5, 24);
+        let sites = injection_sites(
+            &frame,
+            &[],
+            &SiteScreen::default(),
+            (f.single.x, f.single.y),
+            radius,
+            1.5,
+            24,
+        );
         assert_eq!(sites.len(), 24);
         let mut rng = item_rng(8, k);
         let draws = injected_null(

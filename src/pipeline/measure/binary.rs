@@ -8,7 +8,7 @@ use crate::kernels::binary_fit::{
     BinaryFit, Frame, Stamps, TrailedPsf, fit_single_and_binary, null_delta_chi2, stamps,
 };
 use crate::kernels::epsf::{Epsf, build_epsf};
-use crate::kernels::injection::{injected_null, injection_sites};
+use crate::kernels::injection::{SiteScreen, injected_null, injection_sites};
 use crate::kernels::noise::item_rng;
 use crate::kernels::psf_moments::{MomentExcess, moment_excess};
 use crate::kernels::stats::median_finite;
@@ -61,6 +61,7 @@ pub fn binary_fit(
     bad: &BadPixels,
     l: &Loaded,
     stars: &FieldStars,
+    screen: &SiteScreen,
     start: (f64, f64),
     motion: &Motion,
     row: u64,
@@ -112,7 +113,7 @@ pub fn binary_fit(
     out.excess = psf_corrected_moments(&frame, &model, &fit, stars.fwhm, cfg);
     if bc.calibration.null_draws > 0 {
         let (draws, method) = null_draws(
-            &frame, &epsf, &model, &fit, &exclude, stars, &reach, l, row, cfg,
+            &frame, &epsf, &model, &fit, &exclude, stars, &reach, screen, l, row, cfg,
         );
         let mut rng = item_rng(PREPIVOT_SEED, row);
         let replicates = bc.calibration.replicates;
@@ -148,6 +149,7 @@ fn null_draws(
     exclude: &[(f64, f64, f64)],
     stars: &FieldStars,
     reach: &[f64],
+    screen: &SiteScreen,
     l: &Loaded,
     row: u64,
     cfg: &Config,
@@ -168,7 +170,8 @@ fn null_draws(
                 .map(|(pk, &r)| (pk.x as f64, pk.y as f64, r))
                 .collect();
             let target = (fit.single.x, fit.single.y);
-            let sites = injection_sites(frame, &sources, target, radius, bc.max_reduced_chi2, n);
+            let max_chi2 = bc.max_reduced_chi2;
+            let sites = injection_sites(frame, &sources, screen, target, radius, max_chi2, n);
             if sites.len() < MIN_DRAWS.min(n) {
                 return (parametric(&mut rng), NullMethod::Parametric);
             }

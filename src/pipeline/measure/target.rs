@@ -13,8 +13,9 @@ use crate::core::config::TargetDetection;
 use crate::fits::Wcs;
 use crate::kernels::crosstrack::aperture_side;
 use crate::kernels::detect::{MatchedDetection, matched_snr};
+use crate::kernels::injection::SiteScreen;
 use crate::pipeline::manifest::ManifestRow;
-use crate::pipeline::static_sources::Source;
+use crate::pipeline::static_sources::{Source, StaticSources};
 use crate::table::Status;
 
 /// The target's predicted position, px (0-based, x = column).
@@ -327,9 +328,101 @@ pub fn check_contamination(
     ))
 }
 
+/// The catalogued sources on the image that would have contaminated this target had they
+/// lain within the contamination radius of it, at their pixel positions: technique (iii)
+/// keeps its injection sites away from them, so its null comes from places that would pass
+/// the target's own check (`kernels::injection`, module docs). `vmag` is the target's V.
+pub fn site_screen(
+    cat: &StaticSources,
+    vmag: Option<f64>,
+    wcs: &Wcs,
+    (ny, nx): (usize, usize),
+    cfg: &Config,
+) -> SiteScreen {
+    let rule = &cfg.contamination;
+    let scale = wcs.pixel_scale_arcsec();
+    let (cx, cy) = ((nx as f64 - 1.0) / 2.0, (ny as f64 - 1.0) / 2.0);
+    let (ra, dec) = wcs.pixel_to_world(cx, cy);
+    // Every source whose circle can reach the image.
+    let reach_arcsec = (cx + 1.0).hypot(cy + 1.0) * scale + rule.radius_arcsec;
+    let points = cat
+        .near(ra, dec, reach_arcsec)
+        .into_iter()
+        .filter(|(s, _)| {
+            let flags = s.flags.iter().map(|f| f.as_str());
+            rule.could_contaminate(s.mag, flags, vmag)
+        })
+        .filter_map(|(s, _)| wcs.world_to_pixel(s.ra_deg, s.dec_deg))
+        .collect();
+    SiteScreen {
+        points,
+        radius_px: rule.radius_arcsec / scale,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::fits::Header;
+
+    /// A catalogue source screens injection sites when it would have contaminated the
+    /// target (bright enough, unflagged) and lies where its circle can reach the image, at its
+    /// pixel position; the radius is the rule's in px.
+    #[test]
+    fn the_site_screen_holds_the_sources_that_would_contaminate_the_target() {
+        let mut h = Header::from_pairs([
+            ("CTYPE1", "'RA---TAN'"),
+            ("CTYPE2", "'DEC--TAN'"),
+            ("CRPIX1", "100.5"),
+            ("CRPIX2", "100.5"),
+            ("CRVAL1", "150.0"),
+            ("CRVAL2", "20.0"),
+        ]);
+        let scale = 0.25 / 3600.0;
+        for (k, v) in ["CD1_1", "CD1_2", "CD2_1", "CD2_2"]
+            .iter()
+            .zip([-scale, 0.0, 0.0, scale])
+        {
+            h.set(k, &v.to_string());
+        }
+        let wcs = Wcs::from_header(&h).unwrap();
+        let at = |x: f64, y: f64, mag: f64, flags: &[&str]| {
+            let (ra_deg, dec_deg) = wcs.pixel_to_world(x, y);
+            Source {
+                ra_deg,
+                dec_deg,
+                mag,
+                flags: flags.iter().map(|f| f.to_string()).collect(),
+            }
+        };
+        let cat = StaticSources::new(vec![
+            at(30.0, 40.0, 19.0, &[]),
+            at(150.0, 60.0, 22.0, &[]),
+            at(80.0, 170.0, 17.0, &["sso"]),
+            at(-8.0, 100.0, 18.0, &[]),
+            at(-60.0, 100.0, 18.0, &[]),
+        ]);
+        let cfg = Config::default();
+        let screen = site_screen(&cat, Some(16.5), &wcs, (200, 200), &cfg);
+        assert!(
+            (screen.radius_px - 12.0).abs() < 1e-9,
+            "{}",
+            screen.radius_px
+        );
+        // The 19th-mag source and the one just off the edge; not the 22nd-mag one (more
+        // than 5 mag fainter), the flagged one, or the one 60 px off the image.
+        assert_eq!(screen.points.len(), 2, "{:?}", screen.points);
+        let mut got = screen.points.clone();
+        got.sort_by(|a, b| a.0.total_cmp(&b.0));
+        for ((x, y), (ex, ey)) in got.into_iter().zip([(-8.0, 100.0), (30.0, 40.0)]) {
+            assert!((x - ex).abs() < 1e-6 && (y - ey).abs() < 1e-6, "{x}, {y}");
+        }
+        // V unknown: every unflagged source counts, whatever its magnitude.
+        assert_eq!(
+            site_screen(&cat, None, &wcs, (200, 200), &cfg).points.len(),
+            3
+        );
+    }
 
     #[test]
     fn a_seeing_off_the_locus_is_rejected_with_its_numbers() {
