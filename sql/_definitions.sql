@@ -24,11 +24,16 @@ FROM runs;
 -- crosstrack_measured: technique (ii) images with the catalog's χ² (flag 'ok'): row,
 -- target_id, chi2 (reduced; the paper's crosstrack.chi2, or crosstrack.chi2_noise when
 -- chi2_statistic is 'noise_aware'). Every band and hit reads χ² from here.
+-- Cross joins here and in the questions put the one-row side (settings, the bands) first:
+-- DataFusion's cross join holds its left input in memory and emits one batch per left row,
+-- so 400 000 measured rows on the left cost one batch each (20× slower on 510 000 images,
+-- benches/reference/sql_bench.py); the planner keeps the written order when it has no
+-- row counts to compare.
 CREATE OR REPLACE VIEW crosstrack_measured AS
 SELECT row, target_id, chi2 FROM (
     SELECT c.row, c.target_id,
            CASE WHEN s.chi2_statistic = 'noise_aware' THEN c.chi2_noise ELSE c.chi2 END AS chi2
-    FROM crosstrack c CROSS JOIN settings s
+    FROM settings s CROSS JOIN crosstrack c
     WHERE c.flag = 'ok'
 ) m
 WHERE chi2 IS NOT NULL;
@@ -47,7 +52,10 @@ counted AS (
     SELECT count(*) AS n FROM measured
 ),
 ranked AS (
-    SELECT chi2, row_number() OVER (ORDER BY chi2) - 1 AS k FROM measured
+    -- Ranks as BIGINT on both sides of every comparison: row_number() − 1 alone is a
+    -- Decimal in DataFusion, and its comparisons with ⌊h⌋, ⌈h⌉ as doubles missed ranks
+    -- beyond ~10⁵ (NULL bands on a survey's worth of images; tests/sql/_definitions.slt).
+    SELECT chi2, CAST(row_number() OVER (ORDER BY chi2) AS BIGINT) - 1 AS k FROM measured
 ),
 levels AS (
     SELECT 'lo' AS level, chi2_quantile_lo AS q FROM settings
@@ -55,14 +63,14 @@ levels AS (
     UNION ALL SELECT 'hi' AS level, chi2_quantile_hi AS q FROM settings
 ),
 positions AS (
-    SELECT l.level, (c.n - 1) * l.q AS h
-    FROM levels l CROSS JOIN counted c
+    SELECT level, h, CAST(floor(h) AS BIGINT) AS k0, CAST(ceil(h) AS BIGINT) AS k1
+    FROM (SELECT l.level, (c.n - 1) * l.q AS h FROM levels l CROSS JOIN counted c) p
 ),
 ends AS (
     SELECT p.level, p.h,
-           max(CASE WHEN r.k = floor(p.h) THEN r.chi2 END) AS x0,
-           max(CASE WHEN r.k = ceil(p.h) THEN r.chi2 END) AS x1
-    FROM positions p JOIN ranked r ON r.k >= floor(p.h) AND r.k <= ceil(p.h)
+           max(CASE WHEN r.k = p.k0 THEN r.chi2 END) AS x0,
+           max(CASE WHEN r.k = p.k1 THEN r.chi2 END) AS x1
+    FROM positions p JOIN ranked r ON r.k >= p.k0 AND r.k <= p.k1
     GROUP BY p.level, p.h
 ),
 interpolated AS (
@@ -87,7 +95,7 @@ GROUP BY c.n, s.chi2_quantile_lo, s.chi2_quantile_mid, s.chi2_quantile_hi;
 CREATE OR REPLACE VIEW major_axis_anomalies AS
 SELECT a.row, a.target_id,
        a.bin_count < s.bin_fraction_loose * a.mean_bin_count AS anomalous
-FROM major_axis a JOIN images i ON a.row = i.row CROSS JOIN settings s
+FROM settings s CROSS JOIN major_axis a JOIN images i ON a.row = i.row
 WHERE i.status = 'ok' AND i.pass_e_loose AND a.bin_count IS NOT NULL;
 
 -- crosstrack_anomalies: the images of crosstrack_measured: row, target_id, chi2 (the
@@ -95,7 +103,7 @@ WHERE i.status = 'ok' AND i.pass_e_loose AND a.bin_count IS NOT NULL;
 CREATE OR REPLACE VIEW crosstrack_anomalies AS
 SELECT c.row, c.target_id, c.chi2,
        c.chi2 >= b.q_lo AND c.chi2 < b.q_hi AS anomalous
-FROM crosstrack_measured c CROSS JOIN crosstrack_bands b;
+FROM crosstrack_bands b CROSS JOIN crosstrack_measured c;
 
 -- binary_fit_anomalies: technique (iii) fits that are calibrated and whose PSF model is
 -- trusted (accepted images, flag 'ok', p_single not NULL; no ellipticity filter): row,
@@ -103,5 +111,5 @@ FROM crosstrack_measured c CROSS JOIN crosstrack_bands b;
 CREATE OR REPLACE VIEW binary_fit_anomalies AS
 SELECT f.row, f.target_id, f.p_single,
        f.p_single < s.binary_fit_p_max AS anomalous
-FROM binary_fit f JOIN images i ON f.row = i.row CROSS JOIN settings s
+FROM settings s CROSS JOIN binary_fit f JOIN images i ON f.row = i.row
 WHERE i.status = 'ok' AND f.flag = 'ok' AND f.p_single IS NOT NULL;

@@ -24,7 +24,7 @@ counted AS (
         count(*) AS n_images,
         sum(CASE WHEN c.chi2 >= b.lo AND c.chi2 < b.hi THEN 1 ELSE 0 END) AS hits,
         sum(CASE WHEN c.chi2 >= b.hi THEN 1 ELSE 0 END) AS above_hi
-    FROM c CROSS JOIN bands b
+    FROM bands b CROSS JOIN c
     GROUP BY b.level_lo, b.level_hi, c.target_id
 )
 SELECT

@@ -14,24 +14,30 @@ WITH measured AS (
     SELECT 'binary_fit' AS technique, row, anomalous AS flagged FROM binary_fit_anomalies
 ),
 valued AS (
-    SELECT m.technique, m.flagged, t.binary AS is_binary, v.variable, v.width,
+    SELECT j.technique, j.flagged, j.is_binary, v.variable, v.width,
            CASE v.variable
-               WHEN 'separation_px' THEN CASE WHEN t.binary THEN t.separation_px END
-               WHEN 'contrast_mag' THEN CASE WHEN t.binary THEN t.contrast_mag END
-               WHEN 'seeing_px' THEN i.fwhm_px
-               WHEN 'vmag' THEN i.vmag
-               ELSE i.trail_len_px
+               WHEN 'separation_px' THEN CASE WHEN j.is_binary THEN j.separation_px END
+               WHEN 'contrast_mag' THEN CASE WHEN j.is_binary THEN j.contrast_mag END
+               WHEN 'seeing_px' THEN j.fwhm_px
+               WHEN 'vmag' THEN j.vmag
+               ELSE j.trail_len_px
            END AS x
-    FROM measured m
-    JOIN images i ON m.row = i.row
-    JOIN truth t ON i.image_id = t.image_id
-    CROSS JOIN (
+    -- The five-row list first: it is the side a cross join holds in memory (with the
+    -- measured rows there, DataFusion emits one batch per row).
+    FROM (
         SELECT 'separation_px' AS variable, 0.5 AS width
         UNION ALL SELECT 'contrast_mag', 0.5
         UNION ALL SELECT 'seeing_px', 0.5
         UNION ALL SELECT 'vmag', 0.25
         UNION ALL SELECT 'trail_px', 0.25
     ) v
+    CROSS JOIN (
+        SELECT m.technique, m.flagged, t.binary AS is_binary, t.separation_px, t.contrast_mag,
+               i.fwhm_px, i.vmag, i.trail_len_px
+        FROM measured m
+        JOIN images i ON m.row = i.row
+        JOIN truth t ON i.image_id = t.image_id
+    ) j
 ),
 binned AS (
     SELECT variable, technique, floor(x / width) * width AS bin_lo, width,

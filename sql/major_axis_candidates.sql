@@ -17,10 +17,10 @@ WITH m AS (
 ),
 filtered AS (
     SELECT s.star_e_strict AS star_filter, m.target_id, m.bin_count, m.mean_bin_count
-    FROM m CROSS JOIN settings s WHERE m.pass_e_strict
+    FROM settings s CROSS JOIN m WHERE m.pass_e_strict
     UNION ALL
     SELECT s.star_e_loose AS star_filter, m.target_id, m.bin_count, m.mean_bin_count
-    FROM m CROSS JOIN settings s WHERE m.pass_e_loose
+    FROM settings s CROSS JOIN m WHERE m.pass_e_loose
 ),
 thresholds AS (
     SELECT bin_fraction_strict AS bin_fraction FROM settings
@@ -33,7 +33,7 @@ counted AS (
         f.target_id,
         count(*) AS n_images,
         sum(CASE WHEN f.bin_count < t.bin_fraction * f.mean_bin_count THEN 1 ELSE 0 END) AS hits
-    FROM filtered f CROSS JOIN thresholds t
+    FROM thresholds t CROSS JOIN filtered f
     GROUP BY f.star_filter, t.bin_fraction, f.target_id
 )
 SELECT

@@ -16,21 +16,25 @@ WITH measured AS (
     SELECT 'crosstrack' AS technique, row, anomalous FROM crosstrack_anomalies
 ),
 valued AS (
-    SELECT m.technique, m.anomalous, v.variable, v.width,
+    SELECT i.technique, i.anomalous, v.variable, v.width,
            CASE v.variable
                WHEN 'seeing_px' THEN i.fwhm_px
                WHEN 'vmag' THEN i.vmag
                WHEN 'trail_px' THEN i.trail_len_px
                ELSE degrees(i.trail_angle_rad)
            END AS x
-    FROM measured m
-    JOIN images i ON m.row = i.row
-    CROSS JOIN (
+    -- The four-row list first: it is the side a cross join holds in memory (with the
+    -- measured rows there, DataFusion emits one batch per row).
+    FROM (
         SELECT 'seeing_px' AS variable, 0.5 AS width
         UNION ALL SELECT 'vmag', 0.25
         UNION ALL SELECT 'trail_px', 0.25
         UNION ALL SELECT 'trail_angle_deg', 15.0
     ) v
+    CROSS JOIN (
+        SELECT m.technique, m.anomalous, i.fwhm_px, i.vmag, i.trail_len_px, i.trail_angle_rad
+        FROM measured m JOIN images i ON m.row = i.row
+    ) i
 ),
 binned AS (
     SELECT variable, technique, floor(x / width) * width AS bin_lo, width,
