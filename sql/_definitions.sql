@@ -54,7 +54,8 @@ counted AS (
 ranked AS (
     -- Ranks as BIGINT on both sides of every comparison: row_number() − 1 alone is a
     -- Decimal in DataFusion, and its comparisons with ⌊h⌋, ⌈h⌉ as doubles missed ranks
-    -- beyond ~10⁵ (NULL bands on a survey's worth of images; tests/sql/_definitions.slt).
+    -- (two of three bands NULL on 407 986 images, right on the small fixture:
+    -- tests/sql/_definitions.slt holds both).
     SELECT chi2, CAST(row_number() OVER (ORDER BY chi2) AS BIGINT) - 1 AS k FROM measured
 ),
 levels AS (
@@ -90,10 +91,11 @@ LEFT JOIN interpolated v ON true
 GROUP BY c.n, s.chi2_quantile_lo, s.chi2_quantile_mid, s.chi2_quantile_hi;
 
 -- major_axis_anomalies: technique (i) measurements that enter the joined questions (accepted
--- images passing the loose field-star filter, inside a baseline): row, target_id, anomalous
--- (bin count below bin_fraction_loose × the baseline's mean count; paper §6).
+-- images passing the loose field-star filter, inside a baseline): row, target_id, bin_count,
+-- mean_bin_count, anomalous (bin count below bin_fraction_loose × the baseline's mean
+-- count; paper §6). The counts ride along so that questions need not join major_axis again.
 CREATE OR REPLACE VIEW major_axis_anomalies AS
-SELECT a.row, a.target_id,
+SELECT a.row, a.target_id, a.bin_count, a.mean_bin_count,
        a.bin_count < s.bin_fraction_loose * a.mean_bin_count AS anomalous
 FROM settings s CROSS JOIN major_axis a JOIN images i ON a.row = i.row
 WHERE i.status = 'ok' AND i.pass_e_loose AND a.bin_count IS NOT NULL;
@@ -107,9 +109,12 @@ FROM crosstrack_bands b CROSS JOIN crosstrack_measured c;
 
 -- binary_fit_anomalies: technique (iii) fits that are calibrated and whose PSF model is
 -- trusted (accepted images, flag 'ok', p_single not NULL; no ellipticity filter): row,
--- target_id, p_single, anomalous (p_single < binary_fit_p_max).
+-- target_id, p_single, the fitted companion (delta_chi2, separation_px, separation_arcsec,
+-- delta_mag, pa_motion_rad, as in binary_fit, so that questions need not join it again),
+-- anomalous (p_single < binary_fit_p_max).
 CREATE OR REPLACE VIEW binary_fit_anomalies AS
-SELECT f.row, f.target_id, f.p_single,
+SELECT f.row, f.target_id, f.p_single, f.delta_chi2, f.separation_px, f.separation_arcsec,
+       f.delta_mag, f.pa_motion_rad,
        f.p_single < s.binary_fit_p_max AS anomalous
 FROM settings s CROSS JOIN binary_fit f JOIN images i ON f.row = i.row
 WHERE i.status = 'ok' AND f.flag = 'ok' AND f.p_single IS NOT NULL;

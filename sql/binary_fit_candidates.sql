@@ -14,8 +14,7 @@
 --          hits, rad in [0, π]), rank (1 = smallest combined FAP, ties by more hits then
 --          target_id).
 WITH b AS (
-    SELECT f.*, a.anomalous
-    FROM binary_fit f JOIN binary_fit_anomalies a ON f.row = a.row
+    SELECT * FROM binary_fit_anomalies
 ),
 per_target AS (
     SELECT

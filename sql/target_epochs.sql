@@ -1,7 +1,8 @@
 -- target_epochs: every image of every target with the three techniques' measurements side by side (the per-image view analysts start from; the report's candidate pages)
 --
 -- Inputs:  images, and the anomaly views of sql/_definitions.sql (major_axis_anomalies,
---          crosstrack_anomalies, binary_fit_anomalies), binary_fit for the fitted companion.
+--          crosstrack_anomalies, binary_fit_anomalies, which carry the bin counts and the
+--          fitted companion).
 -- Rule:    one row per image, rejected ones included (their measurements NULL); a
 --          technique's columns are NULL where its measurement does not enter the catalog
 --          (technique (i): outside the loose field-star filter or its baseline; (ii): not
@@ -15,19 +16,17 @@
 SELECT
     i.target_id, i.image_id, i.row, i.status, i.fwhm_px, i.vmag, i.trail_len_px,
     i.pass_e_loose,
-    CASE WHEN ma.row IS NOT NULL THEN a.bin_count / nullif(a.mean_bin_count, 0) END AS bin_ratio,
+    ma.bin_count / nullif(ma.mean_bin_count, 0) AS bin_ratio,
     ma.anomalous AS major_axis_hit,
     ct.chi2,
     ct.anomalous AS crosstrack_hit,
     bf.p_single,
-    CASE WHEN bf.row IS NOT NULL THEN f.delta_chi2 END AS delta_chi2,
-    CASE WHEN bf.row IS NOT NULL THEN f.separation_px END AS separation_px,
-    CASE WHEN bf.row IS NOT NULL THEN f.delta_mag END AS delta_mag,
+    bf.delta_chi2,
+    bf.separation_px,
+    bf.delta_mag,
     bf.anomalous AS binary_fit_hit
 FROM images i
-LEFT JOIN major_axis a ON a.row = i.row
 LEFT JOIN major_axis_anomalies ma ON ma.row = i.row
 LEFT JOIN crosstrack_anomalies ct ON ct.row = i.row
-LEFT JOIN binary_fit f ON f.row = i.row
 LEFT JOIN binary_fit_anomalies bf ON bf.row = i.row
 ORDER BY i.target_id, i.row;
