@@ -1175,8 +1175,9 @@ fn invert<const N: usize>(a: [[f64; N]; N]) -> Option<[[f64; N]; N]> {
 mod tests {
     use super::*;
 
-    #[test]
-    fn the_trailed_grid_is_the_pointwise_sum_bit_for_bit() {
+    /// A Gaussian ePSF (σ 2 px) on a 2× grid of radius 8 px, node (row, column) uncertainty
+    /// `sigma(j, i)`.
+    fn gaussian_epsf(sigma: impl Fn(usize, usize) -> f64) -> Epsf {
         let (os, r) = (2usize, 8usize);
         let n = 2 * r * os + 1;
         let c = (r * os) as f64;
@@ -1184,8 +1185,13 @@ mod tests {
             let (dx, dy) = ((i as f64 - c) / 2.0, (j as f64 - c) / 2.0);
             (-(dx * dx + dy * dy) / 8.0).exp()
         });
-        let sig = Array2::from_shape_fn((n, n), |(j, i)| 1e-3 * (1 + (i + 2 * j) % 3) as f64);
-        let psf = Epsf::from_nodes(nodes, sig, os);
+        let sig = Array2::from_shape_fn((n, n), |(j, i)| sigma(j, i));
+        Epsf::from_nodes(nodes, sig, os)
+    }
+
+    #[test]
+    fn the_trailed_grid_is_the_pointwise_sum_bit_for_bit() {
+        let psf = gaussian_epsf(|j, i| 1e-3 * (1 + (i + 2 * j) % 3) as f64);
         let trail = trail_nodes(2.3, -0.4);
         let dx: Vec<f64> = (0..31).map(|k| -10.2 + 0.71 * k as f64).collect();
         let dy: Vec<f64> = (0..27).map(|k| -9.6 + 0.77 * k as f64).collect();
@@ -1211,18 +1217,7 @@ mod tests {
     fn a_shifted_template_reads_what_interpolation_gives() {
         // A Gaussian ePSF trailed 1.5 px; the fitted pixels a disk with a hole (an excluded
         // neighbour), so the bounding box and the pixel set differ.
-        let (os, r) = (2usize, 8usize);
-        let n = 2 * r * os + 1;
-        let c = (r * os) as f64;
-        let nodes = Array2::from_shape_fn((n, n), |(j, i)| {
-            let (dx, dy) = ((i as f64 - c) / 2.0, (j as f64 - c) / 2.0);
-            (-(dx * dx + dy * dy) / 8.0).exp()
-        });
-        let model = TrailedPsf::new(
-            &Epsf::from_nodes(nodes, Array2::zeros((n, n)), os),
-            1.5,
-            0.7,
-        );
+        let model = TrailedPsf::new(&gaussian_epsf(|_, _| 0.0), 1.5, 0.7);
         let img = Array2::from_elem((41, 41), 1.0);
         let bad = Array2::from_elem((41, 41), false);
         let var = PixelVariance::Model {
