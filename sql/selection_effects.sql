@@ -16,12 +16,12 @@ WITH measured AS (
     SELECT 'crosstrack' AS technique, row, anomalous FROM crosstrack_anomalies
 ),
 valued AS (
-    SELECT i.technique, i.anomalous, v.variable, v.width,
+    SELECT j.technique, j.anomalous, v.variable, v.width,
            CASE v.variable
-               WHEN 'seeing_px' THEN i.fwhm_px
-               WHEN 'vmag' THEN i.vmag
-               WHEN 'trail_px' THEN i.trail_len_px
-               ELSE degrees(i.trail_angle_rad)
+               WHEN 'seeing_px' THEN j.fwhm_px
+               WHEN 'vmag' THEN j.vmag
+               WHEN 'trail_px' THEN j.trail_len_px
+               ELSE degrees(j.trail_angle_rad)
            END AS x
     -- The four-row list first: it is the side a cross join holds in memory (with the
     -- measured rows there, DataFusion emits one batch per row).
@@ -34,7 +34,7 @@ valued AS (
     CROSS JOIN (
         SELECT m.technique, m.anomalous, i.fwhm_px, i.vmag, i.trail_len_px, i.trail_angle_rad
         FROM measured m JOIN images i ON m.row = i.row
-    ) i
+    ) j
 ),
 binned AS (
     SELECT variable, technique, floor(x / width) * width AS bin_lo, width,
