@@ -15,6 +15,9 @@ import time
 
 import duckdb
 
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "..", "tests", "interop"))
+import duckdb_udfs  # noqa: E402
+
 
 def main():
     data = sys.argv[1]
@@ -45,18 +48,13 @@ def main():
             views.add(re.search(r"VIEW\s+(\w+)", statement).group(1))
         except duckdb.Error:
             pass
-    # binast's `fisher_p(p)` aggregate (Fisher's combined p of a group's non-null p-values,
-    # each floored at 1e-300) as native DuckDB: Q(n, x) = e^-x Σ_{k<n} x^k / k! for the n
-    # values and x = -Σ ln p, the same regularised upper incomplete gamma for whole n.
-    con.execute("""CREATE MACRO fisher_q(n, x) AS CASE WHEN n = 0 THEN NULL WHEN x = 0 THEN 1.0
-        ELSE list_sum(list_transform(range(n), lambda k: exp(k * ln(x) - x - lgamma(k + 1)))) END""")
+    duckdb_udfs.add_functions(con)
     names = sorted(f[:-4] for f in os.listdir(catalog) if f.endswith(".sql") and not f.startswith("_"))
     print(f"{'query':28} {'binast':>10} {'DuckDB':>10} {'ratio':>7}")
     tot_b = tot_d = 0.0
     for q in names:
         sql = open(os.path.join(catalog, f"{q}.sql")).read()
-        sql = re.sub(r"fisher_p\(([^()]*)\)",
-                     r"fisher_q(count(\1), sum(-ln(greatest(least(\1, 1.0), 1e-300))))", sql)
+        sql = duckdb_udfs.rewrite(sql)
         used = set(re.findall(r"\b(?:FROM|JOIN)\s+(\w+)", sql))
         known = set(tables) | views | set(re.findall(r"\b(\w+)\s+AS\s*\(", sql))
         if not used <= known:

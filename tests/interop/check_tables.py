@@ -18,6 +18,8 @@ import polars as pl
 import pyarrow as pa
 import pyarrow.dataset as ds
 
+import duckdb_udfs  # this folder: binast's SQL functions for DuckDB
+
 QUERIES = ["image_status", "star_ellipticity_fractions", "crosstrack_thresholds",
            "major_axis_candidates", "crosstrack_candidates", "cross_technique",
            "technique_agreement", "selection_effects"]
@@ -92,6 +94,7 @@ def main():
         problems += p
         print(f"  {name:12} {n:7} rows: pyarrow, pandas {pd.__version__}, polars {pl.__version__} agree")
     con = duck(data)
+    duckdb_udfs.add_functions(con)
     # The catalog's shared views, created from the same file binast's session runs.
     definitions = open(os.path.join(catalog, "_definitions.sql")).read()
     for statement in definitions.split(";\n"):
@@ -99,9 +102,9 @@ def main():
             con.execute(statement)
     names = {n for n, _, _ in tables(data)}
     extra = ["injection_recovery", "injection_recovery_binned", "roc_curves"] if {"truth", "binary_fit"} <= names else []
-    extra += ["target_epochs"] if "binary_fit" in names else []
+    extra += ["target_epochs", "binary_fit_candidates", "binary_fit_gallery"] if "binary_fit" in names else []
     for q in QUERIES + extra:
-        sql = open(os.path.join(catalog, f"{q}.sql")).read()
+        sql = duckdb_udfs.rewrite(open(os.path.join(catalog, f"{q}.sql")).read())
         rows = con.execute(sql).fetchall()
         out = subprocess.run([binast, "sql", "--data", data, "--catalog", catalog, "--name", q, "--format", "csv"],
                              check=True, capture_output=True, text=True).stdout
