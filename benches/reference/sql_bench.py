@@ -22,6 +22,8 @@ import duckdb_udfs  # noqa: E402
 def main():
     data = sys.argv[1]
     repeat = int(sys.argv[sys.argv.index("--repeat") + 1]) if "--repeat" in sys.argv else 3
+    if repeat < 2:
+        raise SystemExit("sql_bench.py: --repeat must be at least 2 (binast reports the best of N runs)")
     binast = (sys.argv[sys.argv.index("--binast") + 1] if "--binast" in sys.argv
               else os.path.join(os.environ.get("CARGO_TARGET_DIR", "target"), "release", "binast"))
     catalog = os.path.join(os.path.dirname(__file__), "..", "..", "sql")
