@@ -8,7 +8,7 @@
 use binast::core::config::{CrossTrackParams, MomentParams};
 use binast::kernels::binary_fit::{FitParams, Frame, TrailedPsf, fit_single_and_binary};
 use binast::kernels::crosstrack::{build_star_model, crosstrack_profile, fit_target};
-use binast::kernels::epsf::Epsf;
+use binast::kernels::epsf::{Epsf, gaussian_nodes};
 use binast::kernels::moments::weighted_moments;
 use binast::kernels::noise::{NoiseModel, PixelVariance, Sky, add_poisson_noise, item_rng};
 use binast::kernels::psf::{RenderParams, render};
@@ -94,14 +94,7 @@ fn bench(c: &mut Criterion) {
     // along a 2-px trail, and the fit of a single target at S/N ≈ 300 in a 61×61 stamp.
     let (os, r) = (2usize, 13usize);
     let n = 2 * r * os + 1;
-    let s2 = (5.0f64 / 2.354_820_045).powi(2);
-    let nodes = Array2::from_shape_fn((n, n), |(j, i)| {
-        let (dx, dy) = (
-            (i as f64 - (r * os) as f64) / os as f64,
-            (j as f64 - (r * os) as f64) / os as f64,
-        );
-        (-(dx * dx + dy * dy) / (2.0 * s2)).exp()
-    });
+    let nodes = gaussian_nodes(5.0, r, os);
     let epsf = Epsf::from_nodes(nodes, Array2::from_elem((n, n), 1e-5), os);
     c.bench_function("trailed_template_fwhm5", |b| {
         b.iter(|| TrailedPsf::new(black_box(&epsf), 2.0, 0.4))

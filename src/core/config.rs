@@ -434,6 +434,14 @@ pub struct CalibrationConfig {
     pub replicates: usize,
 }
 
+impl CalibrationConfig {
+    /// Whether the calibration injects singles into the image (and so needs injection
+    /// sites): draws asked for, by the injection method.
+    pub fn injects(&self) -> bool {
+        self.null_draws > 0 && self.method == NullMethod::Injection
+    }
+}
+
 impl Default for CalibrationConfig {
     fn default() -> Self {
         CalibrationConfig {

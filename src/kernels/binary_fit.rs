@@ -1180,11 +1180,11 @@ mod tests {
     fn gaussian_epsf(sigma: impl Fn(usize, usize) -> f64) -> Epsf {
         let (os, r) = (2usize, 8usize);
         let n = 2 * r * os + 1;
-        let c = (r * os) as f64;
-        let nodes = Array2::from_shape_fn((n, n), |(j, i)| {
-            let (dx, dy) = ((i as f64 - c) / 2.0, (j as f64 - c) / 2.0);
-            (-(dx * dx + dy * dy) / 8.0).exp()
-        });
+        let nodes = crate::kernels::epsf::gaussian_nodes(
+            2.0 * (8.0 * std::f64::consts::LN_2).sqrt(),
+            r,
+            os,
+        );
         let sig = Array2::from_shape_fn((n, n), |(j, i)| sigma(j, i));
         Epsf::from_nodes(nodes, sig, os)
     }

@@ -415,8 +415,12 @@ pub(crate) fn solve3(a: [[f64; 3]; 3], b: [f64; 3]) -> Option<[f64; 3]> {
     Some(x)
 }
 
-/// A circular Gaussian of FWHM `fwhm_px` sampled at the nodes (the starting model).
-fn gaussian_nodes(fwhm_px: f64, radius_px: usize, os: usize) -> Array2<f64> {
+/// A circular Gaussian of FWHM `fwhm_px` sampled at the nodes of an ePSF grid of half-width
+/// `radius_px` px with `os` nodes per px: node (j, i) holds exp(−(dx² + dy²)/2σ²) with
+/// (dx, dy) = ((i, j) − radius_px·os)/os px and σ = FWHM/√(8 ln 2); peak 1, not normalised
+/// (`Epsf::from_nodes` normalises). The builder's starting model, and a known PSF for tests
+/// and benchmarks.
+pub fn gaussian_nodes(fwhm_px: f64, radius_px: usize, os: usize) -> Array2<f64> {
     let n = 2 * radius_px * os + 1;
     let c = (radius_px * os) as f64;
     let s2 = (fwhm_px / (8.0 * std::f64::consts::LN_2).sqrt()).powi(2);

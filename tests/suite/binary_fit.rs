@@ -645,13 +645,7 @@ fn psf_corrected_moments_give_the_binary_excess_along_its_axis() {
     let s2 = (fwhm / (8.0f64 * std::f64::consts::LN_2).sqrt()).powi(2);
     let (os, r) = (2usize, 14usize);
     let n = 2 * r * os + 1;
-    let nodes = Array2::from_shape_fn((n, n), |(j, i)| {
-        let (dx, dy) = (
-            (i as f64 - (r * os) as f64) / os as f64,
-            (j as f64 - (r * os) as f64) / os as f64,
-        );
-        (-(dx * dx + dy * dy) / (2.0 * s2)).exp()
-    });
+    let nodes = binast::kernels::epsf::gaussian_nodes(fwhm, r, os);
     let epsf = Epsf::from_nodes(nodes, Array2::zeros((n, n)), os);
     let model = TrailedPsf::new(&epsf, 0.0, phi);
     let gauss = |img: &mut Array2<f64>, (x, y): (f64, f64), f: f64| {

@@ -26,7 +26,6 @@ use super::manifest::{Manifest, ManifestRow, RowError};
 use super::static_sources::StaticSources;
 use crate::core::Config;
 use crate::kernels::baseline::BaselineMap;
-use crate::kernels::injection::SiteScreen;
 use crate::table::Status;
 use crate::table::binary_fit::BinaryFitRow;
 use crate::table::measurements::{CrossTrackRow, ImageRow, MajorAxisRow, StarRow};
@@ -166,9 +165,7 @@ fn run_stages(m: &ManifestRow, ctx: &Context, out: &mut ImageResult) -> Result<(
         rows::record_contaminants(&mut out.image, hits.len());
         target::check_contamination(&hits, m, cfg)?;
     }
-    let screen = ctx.catalog.map_or_else(SiteScreen::default, |cat| {
-        target::site_screen(cat, m.vmag, &wcs, loaded.img.data.dim(), cfg)
-    });
+    let screen = target::site_screen(ctx.catalog, m.vmag, &wcs, loaded.img.data.dim(), cfg);
 
     let ma = techniques::major_axis(&sky, &bad, &place, &motion, &aperture, &stars, ctx)?;
     out.major_axis = Some(rows::major_axis_row(m, &ma));

@@ -332,13 +332,18 @@ pub fn check_contamination(
 /// lain within the contamination radius of it, at their pixel positions: technique (iii)
 /// keeps its injection sites away from them, so its null comes from places that would pass
 /// the target's own check (`kernels::injection`, module docs). `vmag` is the target's V.
+/// Empty without a catalogue, or when the calibration injects nothing
+/// (`CalibrationConfig::injects`): the screen is not needed then.
 pub fn site_screen(
-    cat: &StaticSources,
+    cat: Option<&StaticSources>,
     vmag: Option<f64>,
     wcs: &Wcs,
     (ny, nx): (usize, usize),
     cfg: &Config,
 ) -> SiteScreen {
+    let Some(cat) = cat.filter(|_| cfg.binary_fit.calibration.injects()) else {
+        return SiteScreen::default();
+    };
     let rule = &cfg.contamination;
     let scale = wcs.pixel_scale_arcsec();
     let (cx, cy) = ((nx as f64 - 1.0) / 2.0, (ny as f64 - 1.0) / 2.0);
@@ -363,6 +368,7 @@ pub fn site_screen(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::core::config::NullMethod;
     use crate::fits::Header;
 
     /// A catalogue source screens injection sites when it would have contaminated the
@@ -403,7 +409,7 @@ mod tests {
             at(-60.0, 100.0, 18.0, &[]),
         ]);
         let cfg = Config::default();
-        let screen = site_screen(&cat, Some(16.5), &wcs, (200, 200), &cfg);
+        let screen = site_screen(Some(&cat), Some(16.5), &wcs, (200, 200), &cfg);
         assert!(
             (screen.radius_px - 12.0).abs() < 1e-9,
             "{}",
@@ -419,9 +425,25 @@ mod tests {
         }
         // V unknown: every unflagged source counts, whatever its magnitude.
         assert_eq!(
-            site_screen(&cat, None, &wcs, (200, 200), &cfg).points.len(),
+            site_screen(Some(&cat), None, &wcs, (200, 200), &cfg)
+                .points
+                .len(),
             3
         );
+        // No catalogue, or a calibration that injects nothing: no screen to build.
+        assert!(
+            site_screen(None, None, &wcs, (200, 200), &cfg)
+                .points
+                .is_empty()
+        );
+        let mut parametric = cfg.clone();
+        parametric.binary_fit.calibration.method = NullMethod::Parametric;
+        let none = site_screen(Some(&cat), None, &wcs, (200, 200), &parametric);
+        assert!(none.points.is_empty());
+        let mut no_draws = cfg.clone();
+        no_draws.binary_fit.calibration.null_draws = 0;
+        let none = site_screen(Some(&cat), None, &wcs, (200, 200), &no_draws);
+        assert!(none.points.is_empty());
     }
 
     #[test]
