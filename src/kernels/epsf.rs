@@ -44,6 +44,8 @@
 //!
 //! Fails (typed [`KernelError`]) with fewer than `min_stars` usable stars or bad parameters.
 
+use std::borrow::Cow;
+
 use ndarray::{Array2, ArrayView2};
 
 use super::KernelError;
@@ -200,21 +202,10 @@ impl Epsf {
         values: &mut Array2<f64>,
         mut sigma: Option<&mut Array2<f64>>,
     ) {
-        // Per axis: the spline's first tap and weights, and the nearest node, or None outside.
-        let axis = |d: &[f64]| -> Vec<Option<(usize, [f64; 4], usize)>> {
-            let os = self.oversampling as f64;
-            let (c, last) = (self.centre(), (self.values.nrows() - 1) as f64);
-            d.iter()
-                .map(|&x| {
-                    let u = x * os + c;
-                    (u >= 0.0 && u <= last).then(|| {
-                        let (k, w) = spline::taps(u + PAD as f64);
-                        (k as usize, w, u.round() as usize)
-                    })
-                })
-                .collect()
-        };
-        let (cols, rows) = (axis(dx), axis(dy));
+        let (cols, rows) = (
+            self.axis_taps(dx.iter().copied()),
+            self.axis_taps(dy.iter().copied()),
+        );
         let nx = self.coef.ncols();
         let Some(flat) = self.coef.as_slice() else {
             // Not in standard layout (never built so): point by point.
@@ -227,19 +218,37 @@ impl Epsf {
             return;
         };
         for (j, row) in rows.iter().enumerate() {
-            let Some((ky, wy, ny)) = *row else { continue };
-            let starts = [0, 1, 2, 3].map(|a| (ky + a) * nx);
+            let Some(ty) = row else { continue };
             for (i, col) in cols.iter().enumerate() {
-                let Some((kx, wx, nx_node)) = *col else {
-                    continue;
-                };
-                let psi = spline::interior_sum(flat, starts.map(|s| s + kx), &wx, &wy);
+                let Some(tx) = col else { continue };
+                let psi = spline::interior_sum(flat, ty.rows(nx, tx), &tx.w, &ty.w);
                 values[[j, i]] += weight * psi;
                 if let Some(s) = sigma.as_deref_mut() {
-                    s[[j, i]] += weight * self.sigma[[ny, nx_node]];
+                    s[[j, i]] += weight * self.sigma[[ty.node, tx.node]];
                 }
             }
         }
+    }
+
+    /// The spline's taps along one axis at each offset of `d` (px), `None` outside the model
+    /// (where [`Epsf::value`] is 0): what that function computes per axis and point, for
+    /// callers that evaluate ψ at many points sharing a column or a row.
+    fn axis_taps(&self, d: impl Iterator<Item = f64>) -> Vec<Option<AxisTap>> {
+        let os = self.oversampling as f64;
+        let (c, last) = (self.centre(), (self.values.nrows() - 1) as f64);
+        d.map(|x| {
+            let u = x * os + c;
+            (u >= 0.0 && u <= last).then(|| {
+                let (first, w, dw) = spline::taps_with_derivative(u + PAD as f64);
+                AxisTap {
+                    first: first as usize,
+                    w,
+                    dw,
+                    node: u.round() as usize,
+                }
+            })
+        })
+        .collect()
     }
 
     /// σ_ψ at offset (dx, dy) (nearest node); 0 outside the model.
@@ -307,9 +316,100 @@ impl Epsf {
     }
 }
 
-/// One star's pixels: (column, row, value, variance), good pixels within the model's extent.
+/// One axis's spline taps at an offset inside the model ([`Epsf::axis_taps`]): the first
+/// padded coefficient the spline reads, its weights and their derivatives (per node), and
+/// the nearest node.
+#[derive(Debug, Clone, Copy)]
+struct AxisTap {
+    first: usize,
+    w: [f64; 4],
+    dw: [f64; 4],
+    node: usize,
+}
+
+impl AxisTap {
+    /// Where the four coefficient rows read at this row tap and column tap `col` start in
+    /// the flat coefficients of row length `nx`.
+    #[inline]
+    fn rows(&self, nx: usize, col: &AxisTap) -> [usize; 4] {
+        [0, 1, 2, 3].map(|a| (self.first + a) * nx + col.first)
+    }
+}
+
+/// One star's pixels: (column, row, value, variance), good pixels within the model's extent,
+/// all inside the square of columns `i0 ..= i0 + 2r` and rows `j0 ..= j0 + 2r`.
 struct Samples {
     px: Vec<(usize, usize, f64, f64)>,
+    i0: usize,
+    j0: usize,
+    side: usize,
+}
+
+/// ψ's spline taps at the columns and rows of one star's stamp for a source at (x, y), each
+/// computed once: ψ and its gradient at a pixel (i, j) of the stamp then cost a 4×4 sum, and
+/// are [`Epsf::value`] and [`Epsf::value_and_gradient`] at (i − x, j − y) bit for bit. The
+/// builder's inner loop (every star, every pass, every iteration) evaluates ψ so.
+struct StampTaps<'a> {
+    psf: &'a Epsf,
+    /// The spline coefficients row-major (`None`: not so laid out, point by point).
+    flat: Option<&'a [f64]>,
+    at: (f64, f64),
+    origin: (usize, usize),
+    cols: Vec<Option<AxisTap>>,
+    rows: Vec<Option<AxisTap>>,
+}
+
+impl<'a> StampTaps<'a> {
+    fn new(psf: &'a Epsf, s: &Samples, (x, y): (f64, f64)) -> Self {
+        let offsets = |o: usize, c: f64| (o..o + s.side).map(move |k| k as f64 - c);
+        StampTaps {
+            psf,
+            flat: psf.coef.as_slice(),
+            at: (x, y),
+            origin: (s.i0, s.j0),
+            cols: psf.axis_taps(offsets(s.i0, x)),
+            rows: psf.axis_taps(offsets(s.j0, y)),
+        }
+    }
+
+    /// The taps of pixel (i, j) of the stamp, `None` outside the model.
+    #[inline]
+    fn at(&self, i: usize, j: usize) -> Option<(&AxisTap, &AxisTap)> {
+        let tx = self.cols[i - self.origin.0].as_ref()?;
+        let ty = self.rows[j - self.origin.1].as_ref()?;
+        Some((tx, ty))
+    }
+
+    /// ψ at pixel (i, j), as [`Epsf::value`] at (i − x, j − y).
+    #[inline]
+    fn value(&self, i: usize, j: usize) -> f64 {
+        let Some(flat) = self.flat else {
+            return self.psf.value(i as f64 - self.at.0, j as f64 - self.at.1);
+        };
+        let nx = self.psf.coef.ncols();
+        self.at(i, j).map_or(0.0, |(tx, ty)| {
+            spline::interior_sum(flat, ty.rows(nx, tx), &tx.w, &ty.w)
+        })
+    }
+
+    /// `[ψ, ∂ψ/∂dx, ∂ψ/∂dy]` at pixel (i, j), as [`Epsf::value_and_gradient`].
+    #[inline]
+    fn value_and_gradient(&self, i: usize, j: usize) -> [f64; 3] {
+        let Some(flat) = self.flat else {
+            return self
+                .psf
+                .value_and_gradient(i as f64 - self.at.0, j as f64 - self.at.1);
+        };
+        let nx = self.psf.coef.ncols();
+        let Some((tx, ty)) = self.at(i, j) else {
+            return [0.0; 3];
+        };
+        let rows = ty.rows(nx, tx);
+        let [p, gu, gv] =
+            spline::interior_sum_with_gradient(flat, rows, (&tx.w, &tx.dw), (&ty.w, &ty.dw));
+        let os = self.psf.oversampling as f64;
+        [p, gu * os, gv * os]
+    }
 }
 
 fn samples(
@@ -336,7 +436,12 @@ fn samples(
             }
         }
     }
-    (px.len() > 9).then_some(Samples { px })
+    (px.len() > 9).then_some(Samples {
+        px,
+        i0: (cx - r) as usize,
+        j0: (cy - r) as usize,
+        side: (2 * r + 1) as usize,
+    })
 }
 
 /// Weighted least-squares fit of (F, x, y) of one star to ψ: three Gauss–Newton steps from
@@ -350,8 +455,9 @@ fn fit_star(psf: &Epsf, s: &Samples, x: f64, y: f64) -> (f64, f64, f64, f64) {
         // Normal equations for (dF, −dx, −dy).
         let mut a = [[0.0f64; 3]; 3];
         let mut b = [0.0f64; 3];
+        let taps = StampTaps::new(psf, s, (x, y));
         for &(i, j, v, var) in &s.px {
-            let [p, px, py] = psf.value_and_gradient(i as f64 - x, j as f64 - y);
+            let [p, px, py] = taps.value_and_gradient(i, j);
             let jrow = [p, flux * px, flux * py];
             let r = v - flux * p;
             let w = 1.0 / var;
@@ -367,10 +473,11 @@ fn fit_star(psf: &Epsf, s: &Samples, x: f64, y: f64) -> (f64, f64, f64, f64) {
         x -= d[1].clamp(-1.0, 1.0);
         y -= d[2].clamp(-1.0, 1.0);
     }
+    let taps = StampTaps::new(psf, s, (x, y));
     let chi2: f64 =
         s.px.iter()
             .map(|&(i, j, v, var)| {
-                let r = v - flux * psf.value(i as f64 - x, j as f64 - y);
+                let r = v - flux * taps.value(i, j);
                 r * r / var
             })
             .sum();
@@ -385,8 +492,9 @@ fn fit_star(psf: &Epsf, s: &Samples, x: f64, y: f64) -> (f64, f64, f64, f64) {
 /// The weighted least-squares flux of ψ at (x, y).
 fn linear_flux(psf: &Epsf, s: &Samples, x: f64, y: f64) -> f64 {
     let (mut num, mut den) = (0.0, 0.0);
+    let taps = StampTaps::new(psf, s, (x, y));
     for &(i, j, v, var) in &s.px {
-        let p = psf.value(i as f64 - x, j as f64 - y);
+        let p = taps.value(i, j);
         num += p * v / var;
         den += p * p / var;
     }
@@ -541,18 +649,19 @@ pub fn build_epsf(
 
 /// The model as each star sees it: ψ + dₓ·∂ₓψ + d_y·∂_yψ at the star's offset d from `at`
 /// with `linear`, else ψ itself.
-fn star_models(
-    psf: &Epsf,
+fn star_models<'a>(
+    psf: &'a Epsf,
     grad: &(Array2<f64>, Array2<f64>),
     stars: &[EpsfStar],
     at: (f64, f64),
     linear: bool,
-) -> Vec<Epsf> {
+) -> Vec<Cow<'a, Epsf>> {
     stars
         .iter()
         .map(|st| {
             if !linear {
-                return psf.clone();
+                // Every star sees the model itself: borrowed, not copied per star.
+                return Cow::Borrowed(psf);
             }
             let (dx, dy) = (
                 (st.x - at.0) / OFFSET_UNIT_PX,
@@ -561,7 +670,7 @@ fn star_models(
             let mut v = psf.values.clone();
             v.scaled_add(dx, &grad.0);
             v.scaled_add(dy, &grad.1);
-            Epsf::from_nodes(v, psf.sigma.clone(), psf.oversampling)
+            Cow::Owned(Epsf::from_nodes(v, psf.sigma.clone(), psf.oversampling))
         })
         .collect()
 }
@@ -569,7 +678,7 @@ fn star_models(
 /// Each kept star's residual sums per node against its model (`models`, one per star) and
 /// its offset from `at`.
 fn star_residuals(
-    models: &[Epsf],
+    models: &[Cow<Epsf>],
     stamps: &[Option<Samples>],
     stars: &[EpsfStar],
     at: (f64, f64),
@@ -748,13 +857,14 @@ fn residual_samples<'a>(
     let n = psf.values.nrows() as f64;
     let os = psf.oversampling as f64;
     let c = psf.centre();
+    let taps = StampTaps::new(psf, s, (st.x, st.y));
     s.px.iter().filter_map(move |&(i, j, v, var)| {
         let (dx, dy) = (i as f64 - st.x, j as f64 - st.y);
         let (u, q) = ((dx * os + c).round(), (dy * os + c).round());
         if u < 0.0 || q < 0.0 || u >= n || q >= n {
             return None;
         }
-        let r = v / st.flux - psf.value(dx, dy);
+        let r = v / st.flux - taps.value(i, j);
         let wt = st.flux * st.flux / var;
         (r * r * wt <= pixel_clip * pixel_clip).then_some(([q as usize, u as usize], wt, r))
     })
@@ -813,7 +923,7 @@ fn check_params(
 /// Fits every usable star to `psf`, then removes the stars' mean shift from their windowed
 /// centroids (the model's gauge).
 fn refit_stars(
-    models: &[Epsf],
+    models: &[Cow<Epsf>],
     stamps: &[Option<Samples>],
     stars: &mut [EpsfStar],
     centres: &[(f64, f64)],
@@ -875,7 +985,7 @@ fn reject_stars(stars: &mut [EpsfStar], clip: f64) {
 /// The correction per node ([`correction`]) and the per-node standard error of its
 /// intercept, both in units of ψ, from the kept stars' residuals against their `models`.
 fn node_update(
-    models: &[Epsf],
+    models: &[Cow<Epsf>],
     stamps: &[Option<Samples>],
     stars: &[EpsfStar],
     at: (f64, f64),
@@ -957,6 +1067,35 @@ mod tests {
             outside > 0 && outside < 43 * 57 / 2,
             "{outside} points outside"
         );
+    }
+
+    /// The builder's stamp evaluation gives `Epsf::value` and `Epsf::value_and_gradient` at
+    /// every pixel bit for bit, also where the stamp's corners lie outside the model, on a
+    /// lopsided model (a column/row mix-up would show) and around a bad pixel.
+    #[test]
+    fn the_stamp_taps_are_the_pointwise_evaluation_bit_for_bit() {
+        let mut nodes = gaussian_nodes(4.0, 10, 2);
+        for ((j, i), v) in nodes.indexed_iter_mut() {
+            *v *= 1.0 + 0.3 * (i as f64 / 41.0) - 0.1 * (j as f64 / 41.0).powi(2);
+        }
+        let e = Epsf::from_nodes(nodes, Array2::zeros((41, 41)), 2);
+        let img = Array2::from_shape_fn((60, 70), |(j, i)| (i * 3 + j * 7) as f64 % 11.0 + 1.0);
+        let mut bad = Array2::from_elem((60, 70), false);
+        bad[[30, 33]] = true;
+        let var = PixelVariance::Map(img.view());
+        let (x, y) = (33.37, 29.71);
+        let s = samples(&img.view(), &var, &bad.view(), x, y, 10).unwrap();
+        assert_eq!(s.px.len(), 21 * 21 - 1);
+        let taps = StampTaps::new(&e, &s, (x, y));
+        let mut outside = 0;
+        for &(i, j, _, _) in &s.px {
+            let (dx, dy) = (i as f64 - x, j as f64 - y);
+            assert_eq!(taps.value(i, j), e.value(dx, dy), "ψ at ({i}, {j})");
+            let got = taps.value_and_gradient(i, j);
+            assert_eq!(got, e.value_and_gradient(dx, dy), "∇ψ at ({i}, {j})");
+            outside += usize::from(got == [0.0; 3]);
+        }
+        assert!(outside > 0, "no pixel outside the model");
     }
 
     #[test]

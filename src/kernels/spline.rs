@@ -214,6 +214,38 @@ pub fn taps(x: f64) -> (isize, [f64; 4]) {
     (fx - 1, bspline_weights(x - fx as f64))
 }
 
+/// [`taps`] with the derivative weights ([`bspline_derivative_weights`]) at the same phase:
+/// what [`interpolate_with_gradient`] computes per axis.
+#[inline]
+pub fn taps_with_derivative(x: f64) -> (isize, [f64; 4], [f64; 4]) {
+    let fx = fast_floor(x);
+    let t = x - fx as f64;
+    (fx - 1, bspline_weights(t), bspline_derivative_weights(t))
+}
+
+/// The interior sum of [`interpolate_with_gradient`]: value and derivatives (per coefficient
+/// sample) from the four rows starting at `rows[a]` of the flat row-major `flat`, weights
+/// `wx`, `wy` and derivative weights `dwx`, `dwy` (the same products in the same order as
+/// that function, so the same numbers to the last bit).
+#[inline]
+pub fn interior_sum_with_gradient(
+    flat: &[f64],
+    rows: [usize; 4],
+    (wx, dwx): (&[f64; 4], &[f64; 4]),
+    (wy, dwy): (&[f64; 4], &[f64; 4]),
+) -> [f64; 3] {
+    let (mut v, mut gx, mut gy) = (0.0, 0.0, 0.0);
+    for a in 0..4 {
+        let c = &flat[rows[a]..rows[a] + 4];
+        let r = wx[0] * c[0] + wx[1] * c[1] + wx[2] * c[2] + wx[3] * c[3];
+        let dr = dwx[0] * c[0] + dwx[1] * c[1] + dwx[2] * c[2] + dwx[3] * c[3];
+        v += wy[a] * r;
+        gx += wy[a] * dr;
+        gy += dwy[a] * r;
+    }
+    [v, gx, gy]
+}
+
 /// The interior sum of [`interpolate`]: Σₐ wyₐ·Σ_b wx_b·c[iy + a, ix + b], with the four
 /// rows starting at `rows[a]` in the flat row-major coefficients `flat` (the same products
 /// in the same order, so the same value to the last bit).
@@ -287,13 +319,13 @@ pub fn interpolate(coef: &ArrayView2<f64>, x: f64, y: f64) -> f64 {
 #[inline]
 pub fn interpolate_with_gradient(coef: &ArrayView2<f64>, x: f64, y: f64) -> [f64; 3] {
     let (ny, nx) = coef.dim();
-    let fx = fast_floor(x);
-    let fy = fast_floor(y);
-    let (tx, ty) = (x - fx as f64, y - fy as f64);
-    let (wx, dwx) = (bspline_weights(tx), bspline_derivative_weights(tx));
-    let (wy, dwy) = (bspline_weights(ty), bspline_derivative_weights(ty));
-    let (ix, iy) = (fx - 1, fy - 1);
+    let (ix, wx, dwx) = taps_with_derivative(x);
+    let (iy, wy, dwy) = taps_with_derivative(y);
     let interior = ix >= 0 && iy >= 0 && (ix as usize) + 3 < nx && (iy as usize) + 3 < ny;
+    if let (true, Some(flat)) = (interior, coef.as_slice()) {
+        let rows = [0, 1, 2, 3].map(|a| (iy as usize + a) * nx + ix as usize);
+        return interior_sum_with_gradient(flat, rows, (&wx, &dwx), (&wy, &dwy));
+    }
     let index = |i: isize, k: usize, n: usize| {
         if interior {
             i as usize + k
