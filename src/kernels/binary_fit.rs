@@ -139,11 +139,27 @@ impl TrailedPsf {
         }
         let (iu, iv) = (u as usize, v as usize);
         let (fu, fv) = (u - iu as f64, v - iv as f64);
-        let a00 = a[[iv, iu]];
-        let a01 = a[[iv, iu + 1]];
-        let a10 = a[[iv + 1, iu]];
-        let a11 = a[[iv + 1, iu + 1]];
+        let [a00, a01, a10, a11] = Self::cell(a, iu, iv);
         (a00 * (1.0 - fu) + a01 * fu) * (1.0 - fv) + (a10 * (1.0 - fu) + a11 * fu) * fv
+    }
+
+    /// The four nodes of the cell whose low corner is (`iu`, `iv`), inside the square grid
+    /// `a`: [a₀₀, a₀₁, a₁₀, a₁₁] (row, column), read from the flat storage where it is
+    /// row-major (every template is: built by `Array2::zeros`).
+    #[inline]
+    fn cell(a: &Array2<f64>, iu: usize, iv: usize) -> [f64; 4] {
+        match a.as_slice() {
+            Some(flat) => {
+                let (n, k) = (a.ncols(), iv * a.ncols() + iu);
+                [flat[k], flat[k + 1], flat[k + n], flat[k + n + 1]]
+            }
+            None => [
+                a[[iv, iu]],
+                a[[iv, iu + 1]],
+                a[[iv + 1, iu]],
+                a[[iv + 1, iu + 1]],
+            ],
+        }
     }
 
     /// T(dx, dy): the fraction of a unit-flux trailed source in a pixel at offset (dx, dy)
@@ -168,8 +184,7 @@ impl TrailedPsf {
         }
         let (iu, iv) = (u as usize, v as usize);
         let (fu, fv) = (u - iu as f64, v - iv as f64);
-        let (a00, a01) = (a[[iv, iu]], a[[iv, iu + 1]]);
-        let (a10, a11) = (a[[iv + 1, iu]], a[[iv + 1, iu + 1]]);
+        let [a00, a01, a10, a11] = Self::cell(a, iu, iv);
         let value = (a00 * (1.0 - fu) + a01 * fu) * (1.0 - fv) + (a10 * (1.0 - fu) + a11 * fu) * fv;
         let gx = ((a01 - a00) * (1.0 - fv) + (a11 - a10) * fv) * steps;
         let gy = ((a10 - a00) * (1.0 - fu) + (a11 - a01) * fu) * steps;
@@ -179,6 +194,111 @@ impl TrailedPsf {
     /// σ_T(dx, dy), the template's own uncertainty.
     pub fn sigma_at(&self, dx: f64, dy: f64) -> f64 {
         Self::bilinear(&self.sigma, self.centre_px, dx, dy)
+    }
+}
+
+/// One axis of the bilinear lookup at a pixel column (or row): the cell's first node and
+/// the fraction f across it, with 1 − f.
+#[derive(Debug, Clone, Copy)]
+struct Cell {
+    node: usize,
+    f: f64,
+    one_minus_f: f64,
+}
+
+/// [`TrailedPsf::value`] and [`TrailedPsf::value_and_gradient`] at every pixel of a fit box
+/// for a source at (x, y), the per-axis part (cell and fraction) computed once per column
+/// and per row: the pixels share their columns and rows, so a template costs a cell read
+/// per pixel — the inner loop of every trial position and every Levenberg–Marquardt step.
+/// The same numbers as the pointwise methods, bit for bit.
+struct TemplateLookup<'a> {
+    model: &'a TrailedPsf,
+    /// The template's nodes row-major (`None`: not so laid out, point by point).
+    flat: Option<&'a [f64]>,
+    at: (f64, f64),
+    origin: (f64, f64),
+    cols: Vec<Option<Cell>>,
+    rows: Vec<Option<Cell>>,
+}
+
+impl<'a> TemplateLookup<'a> {
+    fn new(model: &'a TrailedPsf, px: &Pixels, (x, y): (f64, f64)) -> Self {
+        let steps = TEMPLATE_STEPS_PER_PX as f64;
+        let last = (model.values.nrows() - 1) as f64;
+        // As `TrailedPsf::bilinear` per pixel: offset, node coordinate, inside, cell.
+        let axis = |first: f64, n: usize, c: f64| -> Vec<Option<Cell>> {
+            (0..n)
+                .map(|k| {
+                    let u = (first + k as f64 - c + model.centre_px) * steps;
+                    (u >= 0.0 && u < last).then(|| {
+                        let node = u as usize;
+                        let f = u - node as f64;
+                        Cell {
+                            node,
+                            f,
+                            one_minus_f: 1.0 - f,
+                        }
+                    })
+                })
+                .collect()
+        };
+        TemplateLookup {
+            model,
+            flat: model.values.as_slice(),
+            at: (x, y),
+            origin: px.origin,
+            cols: axis(px.origin.0, px.extent.0, x),
+            rows: axis(px.origin.1, px.extent.1, y),
+        }
+    }
+
+    /// The four nodes of pixel (`col`, `row`)'s cell and its cells, `None` outside.
+    #[inline]
+    fn cell(&self, flat: &[f64], col: usize, row: usize) -> Option<([f64; 4], Cell, Cell)> {
+        let (cu, cv) = (self.cols[col]?, self.rows[row]?);
+        let n = self.model.values.ncols();
+        let k = cv.node * n + cu.node;
+        Some(([flat[k], flat[k + 1], flat[k + n], flat[k + n + 1]], cu, cv))
+    }
+
+    /// The pixel's offset from the source, for the pointwise fallback.
+    fn offset(&self, col: usize, row: usize) -> (f64, f64) {
+        (
+            self.origin.0 + col as f64 - self.at.0,
+            self.origin.1 + row as f64 - self.at.1,
+        )
+    }
+
+    /// T at pixel (`col`, `row`) of the box, as [`TrailedPsf::value`].
+    #[inline]
+    fn value(&self, col: usize, row: usize) -> f64 {
+        let Some(flat) = self.flat else {
+            let (dx, dy) = self.offset(col, row);
+            return self.model.value(dx, dy);
+        };
+        let Some(([a00, a01, a10, a11], cu, cv)) = self.cell(flat, col, row) else {
+            return 0.0;
+        };
+        let (fu, fv) = (cu.f, cv.f);
+        (a00 * cu.one_minus_f + a01 * fu) * cv.one_minus_f + (a10 * cu.one_minus_f + a11 * fu) * fv
+    }
+
+    /// T and its gradient at pixel (`col`, `row`), as [`TrailedPsf::value_and_gradient`].
+    #[inline]
+    fn value_and_gradient(&self, col: usize, row: usize) -> (f64, f64, f64) {
+        let Some(flat) = self.flat else {
+            let (dx, dy) = self.offset(col, row);
+            return self.model.value_and_gradient(dx, dy);
+        };
+        let Some(([a00, a01, a10, a11], cu, cv)) = self.cell(flat, col, row) else {
+            return (0.0, 0.0, 0.0);
+        };
+        let steps = TEMPLATE_STEPS_PER_PX as f64;
+        let (fu, fv, gu, gv) = (cu.f, cv.f, cu.one_minus_f, cv.one_minus_f);
+        let value = (a00 * gu + a01 * fu) * gv + (a10 * gu + a11 * fu) * fv;
+        let gx = ((a01 - a00) * gv + (a11 - a10) * fv) * steps;
+        let gy = ((a10 - a00) * gu + (a11 - a01) * fu) * steps;
+        (value, gx, gy)
     }
 }
 
@@ -257,6 +377,12 @@ impl Plane {
 struct Pixels {
     x: Vec<f64>,
     y: Vec<f64>,
+    /// Each pixel's column and row counted from `origin`, for [`TemplateLookup`].
+    col: Vec<usize>,
+    row: Vec<usize>,
+    /// The first column and row of the fit box, and its width and height.
+    origin: (f64, f64),
+    extent: (usize, usize),
     v: Vec<f64>,
     w: Vec<f64>,
     centre: (f64, f64),
@@ -437,9 +563,11 @@ fn solve_leading<const N: usize>(
 }
 
 fn template(model: &TrailedPsf, px: &Pixels, x: f64, y: f64) -> Vec<f64> {
-    px.x.iter()
-        .zip(&px.y)
-        .map(|(&i, &j)| model.value(i - x, j - y))
+    let at = TemplateLookup::new(model, px, (x, y));
+    px.col
+        .iter()
+        .zip(&px.row)
+        .map(|(&i, &j)| at.value(i, j))
         .collect()
 }
 
@@ -575,14 +703,36 @@ fn normal_equations(
     let ns = q.len() / 2;
     let nb = px.n_background();
     let k = 3 * ns + nb;
+    // The size as a constant, so the per-pixel rank-one update unrolls (same sums, same order).
+    let (a, g) = match k {
+        4 => accumulate::<4>(model, px, q, c),
+        6 => accumulate::<6>(model, px, q, c),
+        7 => accumulate::<7>(model, px, q, c),
+        _ => accumulate::<9>(model, px, q, c),
+    };
+    (a, g, k)
+}
+
+/// The upper triangle of [`normal_equations`] for `K` = 3·sources + background parameters,
+/// mirrored into the lower and padded to 9.
+fn accumulate<const K: usize>(
+    model: &TrailedPsf,
+    px: &Pixels,
+    q: &[f64],
+    c: &Linear,
+) -> ([[f64; 9]; 9], [f64; 9]) {
+    let ns = q.len() / 2;
+    let nb = px.n_background();
     let flux = [c.f1, c.f2];
     let bg = [c.bg.level, c.bg.slope_x, c.bg.slope_y];
-    let (mut a, mut g, mut row) = ([[0.0f64; 9]; 9], [0.0f64; 9], [0.0f64; 9]);
+    let (mut a, mut g, mut row) = ([[0.0f64; K]; K], [0.0f64; K], [0.0f64; K]);
+    let at: Vec<TemplateLookup> = (0..ns)
+        .map(|s| TemplateLookup::new(model, px, (q[2 * s], q[2 * s + 1])))
+        .collect();
     for p in 0..px.len() {
-        let (i, j) = (px.x[p], px.y[p]);
         let mut m = 0.0;
         for s in 0..ns {
-            let (t, tx, ty) = model.value_and_gradient(i - q[2 * s], j - q[2 * s + 1]);
+            let (t, tx, ty) = at[s].value_and_gradient(px.col[p], px.row[p]);
             row[2 * s] = -flux[s] * tx;
             row[2 * s + 1] = -flux[s] * ty;
             row[2 * ns + s] = t;
@@ -594,22 +744,23 @@ fn normal_equations(
             m += bg[u] * b[u];
         }
         let (w, r) = (px.w[p], px.v[p] - m);
-        for u in 0..k {
+        for u in 0..K {
             let wu = w * row[u];
             g[u] += wu * r;
-            for v in u..k {
+            for v in u..K {
                 a[u][v] += wu * row[v];
             }
         }
     }
-    // Mirror the upper triangle into the lower.
-    let upper = a;
-    for (u, row) in a.iter_mut().enumerate().take(k) {
-        for (v, x) in row.iter_mut().enumerate().take(u) {
-            *x = upper[v][u];
+    let (mut full, mut grad) = ([[0.0f64; 9]; 9], [0.0f64; 9]);
+    for u in 0..K {
+        grad[u] = g[u];
+        for v in 0..K {
+            // Mirror the upper triangle into the lower.
+            full[u][v] = if v >= u { a[u][v] } else { a[v][u] };
         }
     }
-    (a, g, k)
+    (full, grad)
 }
 
 /// A refinement has converged when a step lowers χ² by less than this: far below the
@@ -690,9 +841,15 @@ fn gather(
     let (ny, nx) = image.dim();
     let r = radius.ceil() as isize;
     let (cx, cy) = (x0.round() as isize, y0.round() as isize);
+    let (i0, i1) = ((cx - r).max(0), (cx + r).min(nx as isize - 1));
+    let (j0, j1) = ((cy - r).max(0), (cy + r).min(ny as isize - 1));
     let mut px = Pixels {
         x: vec![],
         y: vec![],
+        col: vec![],
+        row: vec![],
+        origin: (i0 as f64, j0 as f64),
+        extent: ((i1 - i0 + 1).max(0) as usize, (j1 - j0 + 1).max(0) as usize),
         v: vec![],
         w: vec![],
         centre: (0.0, 0.0),
@@ -701,8 +858,8 @@ fn gather(
         bv: [0.0; 3],
         vv: 0.0,
     };
-    for j in (cy - r).max(0)..=(cy + r).min(ny as isize - 1) {
-        for i in (cx - r).max(0)..=(cx + r).min(nx as isize - 1) {
+    for j in j0..=j1 {
+        for i in i0..=i1 {
             let (ju, iu) = (j as usize, i as usize);
             let v = image[[ju, iu]];
             let var = variance.at(ju, iu, v);
@@ -720,6 +877,8 @@ fn gather(
             {
                 px.x.push(i as f64);
                 px.y.push(j as f64);
+                px.col.push((i - i0) as usize);
+                px.row.push((j - j0) as usize);
                 px.v.push(v);
                 px.w.push(1.0 / var);
             }
@@ -1187,6 +1346,37 @@ mod tests {
         );
         let sig = Array2::from_shape_fn((n, n), |(j, i)| sigma(j, i));
         Epsf::from_nodes(nodes, sig, os)
+    }
+
+    /// The fit's lookup gives the trailed template and its gradient at every fitted pixel bit
+    /// for bit as the pointwise methods, for a box cut by the image's corner and reaching
+    /// past the template, a source off the box, and a pixel left out.
+    #[test]
+    fn the_template_lookup_is_the_pointwise_evaluation_bit_for_bit() {
+        let psf = gaussian_epsf(|_, _| 0.0);
+        let model = TrailedPsf::new(&psf, 3.1, 0.7);
+        let img = Array2::from_elem((40, 50), 1.0);
+        let mut bad = Array2::from_elem((40, 50), false);
+        bad[[3, 4]] = true;
+        let var = PixelVariance::Map(img.view());
+        let px = gather(&img.view(), &var, &bad.view(), (4.3, 2.8), 14.0, &[], true);
+        assert_eq!(px.origin, (0.0, 0.0));
+        for at in [(4.3, 2.8), (-3.6, 9.2)] {
+            let look = TemplateLookup::new(&model, &px, at);
+            let t = template(&model, &px, at.0, at.1);
+            let mut outside = 0;
+            for p in 0..px.len() {
+                let (dx, dy) = (px.x[p] - at.0, px.y[p] - at.1);
+                assert_eq!(t[p], model.value(dx, dy));
+                let got = look.value_and_gradient(px.col[p], px.row[p]);
+                assert_eq!(got, model.value_and_gradient(dx, dy));
+                outside += usize::from(t[p] == 0.0);
+            }
+            assert!(
+                outside > 0 && outside < px.len(),
+                "{outside} outside at {at:?}"
+            );
+        }
     }
 
     #[test]

@@ -548,26 +548,37 @@ fn taps(os: usize) -> Vec<f64> {
 
 /// `a` convolved separably with `taps` (zero outside the grid).
 fn convolve(a: &Array2<f64>, taps: &[f64]) -> Array2<f64> {
-    let half = (taps.len() / 2) as isize;
+    let half = taps.len() / 2;
     let (ny, nx) = a.dim();
-    let pass = |src: &Array2<f64>, along_x: bool| {
-        Array2::from_shape_fn((ny, nx), |(j, i)| {
+    if ny == 0 || nx == 0 {
+        return Array2::zeros((ny, nx));
+    }
+    // Output sample i reads input i + k − half for the taps k that land inside, in k order.
+    let line = |src: &[f64], stride: usize, n: usize, out: &mut [f64]| {
+        for (i, o) in out.iter_mut().enumerate() {
+            let (k0, k1) = (half.saturating_sub(i), taps.len().min(n + half - i));
             let mut acc = 0.0;
-            for (k, t) in taps.iter().enumerate() {
-                let o = k as isize - half;
-                let (jj, ii) = if along_x {
-                    (j as isize, i as isize + o)
-                } else {
-                    (j as isize + o, i as isize)
-                };
-                if jj >= 0 && ii >= 0 && (jj as usize) < ny && (ii as usize) < nx {
-                    acc += t * src[[jj as usize, ii as usize]];
-                }
+            for k in k0..k1 {
+                acc += taps[k] * src[(i + k - half) * stride];
             }
-            acc
-        })
+            *o = acc;
+        }
     };
-    pass(&pass(a, true), false)
+    let a = a.as_standard_layout();
+    let flat = a.as_slice().unwrap_or_default();
+    let mut rows = vec![0.0; ny * nx];
+    for (src, out) in flat.chunks_exact(nx).zip(rows.chunks_exact_mut(nx)) {
+        line(src, 1, nx, out);
+    }
+    let mut out = vec![0.0; ny * nx];
+    let mut column = vec![0.0; ny];
+    for i in 0..nx {
+        line(&rows[i..], nx, ny, &mut column);
+        for (j, v) in column.iter().enumerate() {
+            out[j * nx + i] = *v;
+        }
+    }
+    Array2::from_shape_vec((ny, nx), out).unwrap_or_else(|_| Array2::zeros((ny, nx)))
 }
 
 /// Builds the ePSF of the stars at `centres` (windowed centroids, px) on the
@@ -1096,6 +1107,45 @@ mod tests {
             outside += usize::from(got == [0.0; 3]);
         }
         assert!(outside > 0, "no pixel outside the model");
+    }
+
+    /// The separable smoothing equals the definition — every tap that lands inside the
+    /// grid, in tap order, along x then along y — bit for bit, on a grid narrower than the
+    /// kernel in one direction.
+    #[test]
+    fn convolve_is_the_direct_sum_bit_for_bit() {
+        let direct = |a: &Array2<f64>, t: &[f64]| {
+            let half = (t.len() / 2) as isize;
+            let (ny, nx) = a.dim();
+            let pass = |src: &Array2<f64>, along_x: bool| {
+                Array2::from_shape_fn((ny, nx), |(j, i)| {
+                    let mut acc = 0.0;
+                    for (k, w) in t.iter().enumerate() {
+                        let o = k as isize - half;
+                        let (jj, ii) = if along_x {
+                            (j as isize, i as isize + o)
+                        } else {
+                            (j as isize + o, i as isize)
+                        };
+                        if jj >= 0 && ii >= 0 && (jj as usize) < ny && (ii as usize) < nx {
+                            acc += w * src[[jj as usize, ii as usize]];
+                        }
+                    }
+                    acc
+                })
+            };
+            pass(&pass(a, true), false)
+        };
+        for (ny, nx, os) in [(41, 41, 2), (9, 3, 4), (1, 7, 2)] {
+            let a = Array2::from_shape_fn((ny, nx), |(j, i)| {
+                ((i * 13 + j * 7) % 10) as f64 * 0.1 - 0.3
+            });
+            let t = taps(os);
+            let (got, want) = (convolve(&a, &t), direct(&a, &t));
+            let bits = |m: &Array2<f64>| m.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&got), bits(&want), "{ny}×{nx}, os {os}");
+        }
+        assert_eq!(convolve(&Array2::zeros((0, 4)), &taps(2)).dim(), (0, 4));
     }
 
     #[test]
