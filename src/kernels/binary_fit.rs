@@ -1365,12 +1365,12 @@ mod tests {
             let look = TemplateLookup::new(&model, &px, at);
             let t = template(&model, &px, at.0, at.1);
             let mut outside = 0;
-            for p in 0..px.len() {
+            for (p, &tp) in t.iter().enumerate() {
                 let (dx, dy) = (px.x[p] - at.0, px.y[p] - at.1);
-                assert_eq!(t[p], model.value(dx, dy));
+                assert_eq!(tp, model.value(dx, dy));
                 let got = look.value_and_gradient(px.col[p], px.row[p]);
                 assert_eq!(got, model.value_and_gradient(dx, dy));
-                outside += usize::from(t[p] == 0.0);
+                outside += usize::from(tp == 0.0);
             }
             assert!(
                 outside > 0 && outside < px.len(),
