@@ -33,7 +33,7 @@ use ndarray::{Array2, ArrayView2, s};
 use serde::Serialize;
 
 use super::KernelError;
-use super::spline::{interpolate, prefilter};
+use super::spline::{Interpolator, prefilter};
 use super::stats::{mean_std_finite, median_finite, quantile_finite};
 use crate::core::config::CrossTrackParams;
 
@@ -132,9 +132,22 @@ pub fn crosstrack_profile(
     }
     let u = p.upscale.max(1);
     let n_in = cut.nrows() * u;
-    let up = Array2::from_shape_fn((n_in, n_in), |(i, j)| cut[[i / u, j / u]]);
+    // Each pixel replicated u × u: one upsampled row per input row, copied u times (no
+    // per-sample division, which cost more than the spline's prefilter).
+    let mut up_flat = Vec::with_capacity(n_in * n_in);
+    for row in cut.rows() {
+        let start = up_flat.len();
+        for &v in row {
+            up_flat.extend(std::iter::repeat_n(v, u));
+        }
+        for _ in 1..u {
+            up_flat.extend_from_within(start..start + n_in);
+        }
+    }
+    let up = Array2::from_shape_vec((n_in, n_in), up_flat)
+        .unwrap_or_else(|_| Array2::from_shape_fn((n_in, n_in), |(i, j)| cut[[i / u, j / u]]));
     let coef = prefilter(up.view());
-    let coef = coef.view();
+    let spline = Interpolator::new(coef.view());
 
     let n = side * u;
     let c_in = 0.5 * (n_in as f64 - 1.0);
@@ -147,7 +160,7 @@ pub fn crosstrack_profile(
         for (q, slot) in row.iter_mut().enumerate() {
             let uu = q as f64 - c;
             // Output (u along the motion, v across it) ← position in the upscaled cutout.
-            *slot = interpolate(&coef, c_in + uu * cs - v * sn, c_in + uu * sn + v * cs);
+            *slot = spline.at(c_in + uu * cs - v * sn, c_in + uu * sn + v * cs);
         }
         *raw_r = median_in_place(&mut row);
     }

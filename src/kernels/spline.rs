@@ -312,6 +312,40 @@ pub fn interpolate(coef: &ArrayView2<f64>, x: f64, y: f64) -> f64 {
     acc
 }
 
+/// [`interpolate`] at many points of one coefficient grid, its memory layout looked up once
+/// instead of per point: the same numbers, bit for bit.
+pub struct Interpolator<'a> {
+    coef: ArrayView2<'a, f64>,
+    flat: Option<&'a [f64]>,
+}
+
+impl<'a> Interpolator<'a> {
+    /// The interpolator of the coefficients `coef` (from [`prefilter`]).
+    pub fn new(coef: ArrayView2<'a, f64>) -> Self {
+        Interpolator {
+            flat: coef.to_slice(),
+            coef,
+        }
+    }
+
+    /// [`interpolate`] at (x, y).
+    #[inline]
+    pub fn at(&self, x: f64, y: f64) -> f64 {
+        let (ny, nx) = self.coef.dim();
+        let (ix, wx) = taps(x);
+        let (iy, wy) = taps(y);
+        match self.flat {
+            Some(flat)
+                if ix >= 0 && iy >= 0 && (ix as usize) + 3 < nx && (iy as usize) + 3 < ny =>
+            {
+                let rows = [0, 1, 2, 3].map(|a| (iy as usize + a) * nx + ix as usize);
+                interior_sum(flat, rows, &wx, &wy)
+            }
+            _ => interpolate(&self.coef, x, y),
+        }
+    }
+}
+
 /// Value and gradient `[s, ∂s/∂x, ∂s/∂y]` at (x, y) of the spline of [`interpolate`] (same
 /// conventions; derivatives per coefficient-grid sample). One pass over the 4×4
 /// coefficients serves all three: about the cost of two [`interpolate`] calls, where central
@@ -351,6 +385,23 @@ pub fn interpolate_with_gradient(coef: &ArrayView2<f64>, x: f64, y: f64) -> [f64
 mod tests {
     use super::*;
     use ndarray::Array2;
+
+    /// The interpolator gives `interpolate`'s numbers bit for bit, inside the grid and near
+    /// or past its edges (the mirrored extension), on a standard and a transposed layout.
+    #[test]
+    fn the_interpolator_is_interpolate_bit_for_bit() {
+        let img = Array2::from_shape_fn((13, 17), |(i, j)| ((i * 31 + j * 17) % 11) as f64 - 3.0);
+        let c = prefilter(img.view());
+        let t = c.t();
+        for coef in [c.view(), t] {
+            let fast = Interpolator::new(coef);
+            for k in 0..400 {
+                let (x, y) = (-2.3 + 0.0537 * k as f64, 15.1 - 0.0419 * k as f64);
+                let (got, want) = (fast.at(x, y), interpolate(&coef, x, y));
+                assert_eq!(got.to_bits(), want.to_bits(), "({x}, {y})");
+            }
+        }
+    }
 
     #[test]
     fn interpolates_the_samples_exactly() {
