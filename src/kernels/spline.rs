@@ -234,9 +234,24 @@ pub fn interior_sum_with_gradient(
     (wx, dwx): (&[f64; 4], &[f64; 4]),
     (wy, dwy): (&[f64; 4], &[f64; 4]),
 ) -> [f64; 3] {
+    let row = |a: usize| -> [f64; 4] {
+        let c = &flat[rows[a]..rows[a] + 4];
+        [c[0], c[1], c[2], c[3]]
+    };
+    sum_with_gradient(row, (wx, dwx), (wy, dwy))
+}
+
+/// Σₐ over the four coefficient rows `row(a)` of the value and both derivatives, in the
+/// order every gradient evaluation uses (one rule for the interior and the mirrored edge).
+#[inline]
+fn sum_with_gradient(
+    row: impl Fn(usize) -> [f64; 4],
+    (wx, dwx): (&[f64; 4], &[f64; 4]),
+    (wy, dwy): (&[f64; 4], &[f64; 4]),
+) -> [f64; 3] {
     let (mut v, mut gx, mut gy) = (0.0, 0.0, 0.0);
     for a in 0..4 {
-        let c = &flat[rows[a]..rows[a] + 4];
+        let c = row(a);
         let r = wx[0] * c[0] + wx[1] * c[1] + wx[2] * c[2] + wx[3] * c[3];
         let dr = dwx[0] * c[0] + dwx[1] * c[1] + dwx[2] * c[2] + dwx[3] * c[3];
         v += wy[a] * r;
@@ -277,16 +292,20 @@ pub fn mirror_index(i: isize, n: usize) -> usize {
 /// extension is evaluated, so callers decide what lies "inside".
 #[inline]
 pub fn interpolate(coef: &ArrayView2<f64>, x: f64, y: f64) -> f64 {
+    Interpolator::new(coef.view()).at(x, y)
+}
+
+/// [`interpolate`]'s sum where the flat interior sum does not apply: the interior of a grid
+/// not laid out row-major, or any grid's mirrored extension.
+fn strided_sum(
+    coef: &ArrayView2<f64>,
+    (ix, wx): (isize, [f64; 4]),
+    (iy, wy): (isize, [f64; 4]),
+    interior: bool,
+) -> f64 {
     let (ny, nx) = coef.dim();
-    let (ix, wx) = taps(x);
-    let (iy, wy) = taps(y);
-    if ix >= 0 && iy >= 0 && (ix as usize) + 3 < nx && (iy as usize) + 3 < ny {
-        // Interior: no boundary handling needed.
+    if interior {
         let (ix, iy) = (ix as usize, iy as usize);
-        if let Some(flat) = coef.as_slice() {
-            let rows = [0, 1, 2, 3].map(|a| (iy + a) * nx + ix);
-            return interior_sum(flat, rows, &wx, &wy);
-        }
         let mut acc = 0.0;
         for (a, &wya) in wy.iter().enumerate() {
             let row = coef.row(iy + a);
@@ -313,7 +332,7 @@ pub fn interpolate(coef: &ArrayView2<f64>, x: f64, y: f64) -> f64 {
 }
 
 /// [`interpolate`] at many points of one coefficient grid, its memory layout looked up once
-/// instead of per point: the same numbers, bit for bit.
+/// instead of per point (`interpolate` is one point of it).
 pub struct Interpolator<'a> {
     coef: ArrayView2<'a, f64>,
     flat: Option<&'a [f64]>,
@@ -334,14 +353,14 @@ impl<'a> Interpolator<'a> {
         let (ny, nx) = self.coef.dim();
         let (ix, wx) = taps(x);
         let (iy, wy) = taps(y);
+        // Interior: no boundary handling needed.
+        let interior = ix >= 0 && iy >= 0 && (ix as usize) + 3 < nx && (iy as usize) + 3 < ny;
         match self.flat {
-            Some(flat)
-                if ix >= 0 && iy >= 0 && (ix as usize) + 3 < nx && (iy as usize) + 3 < ny =>
-            {
+            Some(flat) if interior => {
                 let rows = [0, 1, 2, 3].map(|a| (iy as usize + a) * nx + ix as usize);
                 interior_sum(flat, rows, &wx, &wy)
             }
-            _ => interpolate(&self.coef, x, y),
+            _ => strided_sum(&self.coef, (ix, wx), (iy, wy), interior),
         }
     }
 }
@@ -368,17 +387,11 @@ pub fn interpolate_with_gradient(coef: &ArrayView2<f64>, x: f64, y: f64) -> [f64
         }
     };
     let cols: [usize; 4] = std::array::from_fn(|k| index(ix, k, nx));
-    let (mut v, mut gx, mut gy) = (0.0, 0.0, 0.0);
-    for a in 0..4 {
-        let row = coef.row(index(iy, a, ny));
-        let c = [row[cols[0]], row[cols[1]], row[cols[2]], row[cols[3]]];
-        let r = wx[0] * c[0] + wx[1] * c[1] + wx[2] * c[2] + wx[3] * c[3];
-        let dr = dwx[0] * c[0] + dwx[1] * c[1] + dwx[2] * c[2] + dwx[3] * c[3];
-        v += wy[a] * r;
-        gx += wy[a] * dr;
-        gy += dwy[a] * r;
-    }
-    [v, gx, gy]
+    let row = |a: usize| -> [f64; 4] {
+        let r = coef.row(index(iy, a, ny));
+        [r[cols[0]], r[cols[1]], r[cols[2]], r[cols[3]]]
+    };
+    sum_with_gradient(row, (&wx, &dwx), (&wy, &dwy))
 }
 
 #[cfg(test)]
@@ -386,19 +399,40 @@ mod tests {
     use super::*;
     use ndarray::Array2;
 
-    /// The interpolator gives `interpolate`'s numbers bit for bit, inside the grid and near
-    /// or past its edges (the mirrored extension), on a standard and a transposed layout.
+    /// The interpolator (and so `interpolate`, one point of it) is the B-spline sum
+    /// Σᵢⱼ c[j, i]·β(x − i)·β(y − j) with the centred cubic β and mirrored indices, written
+    /// out directly: inside the grid, near and past its edges, on a row-major and a transposed
+    /// layout (the flat and the strided paths).
     #[test]
-    fn the_interpolator_is_interpolate_bit_for_bit() {
+    fn the_interpolator_is_the_bspline_sum() {
+        let beta = |t: f64| {
+            let a = t.abs();
+            if a < 1.0 {
+                2.0 / 3.0 - a * a + 0.5 * a * a * a
+            } else if a < 2.0 {
+                (2.0 - a).powi(3) / 6.0
+            } else {
+                0.0
+            }
+        };
         let img = Array2::from_shape_fn((13, 17), |(i, j)| ((i * 31 + j * 17) % 11) as f64 - 3.0);
         let c = prefilter(img.view());
         let t = c.t();
         for coef in [c.view(), t] {
+            let (ny, nx) = coef.dim();
             let fast = Interpolator::new(coef);
             for k in 0..400 {
                 let (x, y) = (-2.3 + 0.0537 * k as f64, 15.1 - 0.0419 * k as f64);
-                let (got, want) = (fast.at(x, y), interpolate(&coef, x, y));
-                assert_eq!(got.to_bits(), want.to_bits(), "({x}, {y})");
+                let (fx, fy) = (x.floor() as isize, y.floor() as isize);
+                let mut want = 0.0;
+                for j in fy - 1..=fy + 2 {
+                    for i in fx - 1..=fx + 2 {
+                        let v = coef[[mirror_index(j, ny), mirror_index(i, nx)]];
+                        want += v * beta(x - i as f64) * beta(y - j as f64);
+                    }
+                }
+                let got = fast.at(x, y);
+                assert!((got - want).abs() < 1e-12, "({x}, {y}): {got} vs {want}");
             }
         }
     }
