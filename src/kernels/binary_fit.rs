@@ -128,31 +128,30 @@ impl TrailedPsf {
         }
     }
 
+    /// The cells of offset (dx, dy) on grid `a`, `None` outside.
+    #[inline]
+    fn cells(a: &Array2<f64>, centre_px: f64, dx: f64, dy: f64) -> Option<(Cell, Cell)> {
+        let steps = TEMPLATE_STEPS_PER_PX as f64;
+        let n = a.nrows();
+        let cu = Cell::of((dx + centre_px) * steps, n)?;
+        let cv = Cell::of((dy + centre_px) * steps, n)?;
+        Some((cu, cv))
+    }
+
     #[inline]
     fn bilinear(a: &Array2<f64>, centre_px: f64, dx: f64, dy: f64) -> f64 {
-        let steps = TEMPLATE_STEPS_PER_PX as f64;
-        let u = (dx + centre_px) * steps;
-        let v = (dy + centre_px) * steps;
-        let n = a.nrows();
-        if !(u >= 0.0 && v >= 0.0) || u >= (n - 1) as f64 || v >= (n - 1) as f64 {
-            return 0.0;
-        }
-        let (iu, iv) = (u as usize, v as usize);
-        let (fu, fv) = (u - iu as f64, v - iv as f64);
-        let [a00, a01, a10, a11] = Self::cell(a, iu, iv);
-        (a00 * (1.0 - fu) + a01 * fu) * (1.0 - fv) + (a10 * (1.0 - fu) + a11 * fu) * fv
+        Self::cells(a, centre_px, dx, dy).map_or(0.0, |(cu, cv)| {
+            Cell::interpolate(Self::corners(a, cu.node, cv.node), cu, cv)
+        })
     }
 
     /// The four nodes of the cell whose low corner is (`iu`, `iv`), inside the square grid
     /// `a`: [a₀₀, a₀₁, a₁₀, a₁₁] (row, column), read from the flat storage where it is
     /// row-major (every template is: built by `Array2::zeros`).
     #[inline]
-    fn cell(a: &Array2<f64>, iu: usize, iv: usize) -> [f64; 4] {
+    fn corners(a: &Array2<f64>, iu: usize, iv: usize) -> [f64; 4] {
         match a.as_slice() {
-            Some(flat) => {
-                let (n, k) = (a.ncols(), iv * a.ncols() + iu);
-                [flat[k], flat[k + 1], flat[k + n], flat[k + n + 1]]
-            }
+            Some(flat) => Cell::corners_in(flat, a.ncols(), iu, iv),
             None => [
                 a[[iv, iu]],
                 a[[iv, iu + 1]],
@@ -174,21 +173,10 @@ impl TrailedPsf {
     /// zeros outside the template.
     #[inline]
     pub fn value_and_gradient(&self, dx: f64, dy: f64) -> (f64, f64, f64) {
-        let steps = TEMPLATE_STEPS_PER_PX as f64;
         let a = &self.values;
-        let u = (dx + self.centre_px) * steps;
-        let v = (dy + self.centre_px) * steps;
-        let n = a.nrows();
-        if !(u >= 0.0 && v >= 0.0) || u >= (n - 1) as f64 || v >= (n - 1) as f64 {
-            return (0.0, 0.0, 0.0);
-        }
-        let (iu, iv) = (u as usize, v as usize);
-        let (fu, fv) = (u - iu as f64, v - iv as f64);
-        let [a00, a01, a10, a11] = Self::cell(a, iu, iv);
-        let value = (a00 * (1.0 - fu) + a01 * fu) * (1.0 - fv) + (a10 * (1.0 - fu) + a11 * fu) * fv;
-        let gx = ((a01 - a00) * (1.0 - fv) + (a11 - a10) * fv) * steps;
-        let gy = ((a10 - a00) * (1.0 - fu) + (a11 - a01) * fu) * steps;
-        (value, gx, gy)
+        Self::cells(a, self.centre_px, dx, dy).map_or((0.0, 0.0, 0.0), |(cu, cv)| {
+            Cell::interpolate_with_gradient(Self::corners(a, cu.node, cv.node), cu, cv)
+        })
     }
 
     /// σ_T(dx, dy), the template's own uncertainty.
@@ -198,12 +186,55 @@ impl TrailedPsf {
 }
 
 /// One axis of the bilinear lookup at a pixel column (or row): the cell's first node and
-/// the fraction f across it, with 1 − f.
+/// the fraction f across it, with 1 − f. The template's one bilinear rule: the pointwise
+/// methods and [`TemplateLookup`] both evaluate through it.
 #[derive(Debug, Clone, Copy)]
 struct Cell {
     node: usize,
     f: f64,
     one_minus_f: f64,
+}
+
+impl Cell {
+    /// The cell of node coordinate `u` on an axis of `n` nodes, `None` outside (NaN too).
+    #[inline]
+    fn of(u: f64, n: usize) -> Option<Cell> {
+        (u >= 0.0 && u < (n - 1) as f64).then(|| {
+            let node = u as usize;
+            let f = u - node as f64;
+            Cell {
+                node,
+                f,
+                one_minus_f: 1.0 - f,
+            }
+        })
+    }
+
+    /// The corners [a₀₀, a₀₁, a₁₀, a₁₁] of the cell at (`iu`, `iv`) in the row-major `flat`
+    /// of row length `n`.
+    #[inline]
+    fn corners_in(flat: &[f64], n: usize, iu: usize, iv: usize) -> [f64; 4] {
+        let k = iv * n + iu;
+        [flat[k], flat[k + 1], flat[k + n], flat[k + n + 1]]
+    }
+
+    /// The bilinear interpolant of corners `a` at cells `cu` (across) and `cv` (down).
+    #[inline]
+    fn interpolate([a00, a01, a10, a11]: [f64; 4], cu: Cell, cv: Cell) -> f64 {
+        let (fu, fv, gu, gv) = (cu.f, cv.f, cu.one_minus_f, cv.one_minus_f);
+        (a00 * gu + a01 * fu) * gv + (a10 * gu + a11 * fu) * fv
+    }
+
+    /// [`Cell::interpolate`] and its derivatives per px.
+    #[inline]
+    fn interpolate_with_gradient(a: [f64; 4], cu: Cell, cv: Cell) -> (f64, f64, f64) {
+        let [a00, a01, a10, a11] = a;
+        let steps = TEMPLATE_STEPS_PER_PX as f64;
+        let (fu, fv, gu, gv) = (cu.f, cv.f, cu.one_minus_f, cv.one_minus_f);
+        let gx = ((a01 - a00) * gv + (a11 - a10) * fv) * steps;
+        let gy = ((a10 - a00) * gu + (a11 - a01) * fu) * steps;
+        (Cell::interpolate(a, cu, cv), gx, gy)
+    }
 }
 
 /// [`TrailedPsf::value`] and [`TrailedPsf::value_and_gradient`] at every pixel of a fit box
@@ -213,10 +244,8 @@ struct Cell {
 /// The same numbers as the pointwise methods, bit for bit.
 struct TemplateLookup<'a> {
     model: &'a TrailedPsf,
-    /// The template's nodes row-major (`None`: not so laid out, point by point).
+    /// The template's nodes row-major (`None`: not so laid out, read by index).
     flat: Option<&'a [f64]>,
-    at: (f64, f64),
-    origin: (f64, f64),
     cols: Vec<Option<Cell>>,
     rows: Vec<Option<Cell>>,
 }
@@ -224,81 +253,46 @@ struct TemplateLookup<'a> {
 impl<'a> TemplateLookup<'a> {
     fn new(model: &'a TrailedPsf, px: &Pixels, (x, y): (f64, f64)) -> Self {
         let steps = TEMPLATE_STEPS_PER_PX as f64;
-        let last = (model.values.nrows() - 1) as f64;
-        // As `TrailedPsf::bilinear` per pixel: offset, node coordinate, inside, cell.
-        let axis = |first: f64, n: usize, c: f64| -> Vec<Option<Cell>> {
-            (0..n)
-                .map(|k| {
-                    let u = (first + k as f64 - c + model.centre_px) * steps;
-                    (u >= 0.0 && u < last).then(|| {
-                        let node = u as usize;
-                        let f = u - node as f64;
-                        Cell {
-                            node,
-                            f,
-                            one_minus_f: 1.0 - f,
-                        }
-                    })
-                })
+        let n = model.values.nrows();
+        // As `TrailedPsf::cells` per pixel: the pixel's offset, then its node coordinate.
+        let axis = |first: f64, len: usize, c: f64| -> Vec<Option<Cell>> {
+            (0..len)
+                .map(|k| Cell::of((first + k as f64 - c + model.centre_px) * steps, n))
                 .collect()
         };
         TemplateLookup {
             model,
             flat: model.values.as_slice(),
-            at: (x, y),
-            origin: px.origin,
             cols: axis(px.origin.0, px.extent.0, x),
             rows: axis(px.origin.1, px.extent.1, y),
         }
     }
 
-    /// The four nodes of pixel (`col`, `row`)'s cell and its cells, `None` outside.
-    #[inline]
-    fn cell(&self, flat: &[f64], col: usize, row: usize) -> Option<([f64; 4], Cell, Cell)> {
+    /// The corners and cells of pixel (`col`, `row`) of the box, `None` outside. Always
+    /// inlined: once per pixel and trial, and left a call by `#[inline]` (callgrind).
+    #[inline(always)]
+    fn cell(&self, col: usize, row: usize) -> Option<([f64; 4], Cell, Cell)> {
         let (cu, cv) = (self.cols[col]?, self.rows[row]?);
-        let n = self.model.values.ncols();
-        let k = cv.node * n + cu.node;
-        Some(([flat[k], flat[k + 1], flat[k + n], flat[k + n + 1]], cu, cv))
-    }
-
-    /// The pixel's offset from the source, for the pointwise fallback.
-    fn offset(&self, col: usize, row: usize) -> (f64, f64) {
-        (
-            self.origin.0 + col as f64 - self.at.0,
-            self.origin.1 + row as f64 - self.at.1,
-        )
+        let corners = match self.flat {
+            Some(flat) => Cell::corners_in(flat, self.model.values.ncols(), cu.node, cv.node),
+            None => TrailedPsf::corners(&self.model.values, cu.node, cv.node),
+        };
+        Some((corners, cu, cv))
     }
 
     /// T at pixel (`col`, `row`) of the box, as [`TrailedPsf::value`].
     #[inline]
     fn value(&self, col: usize, row: usize) -> f64 {
-        let Some(flat) = self.flat else {
-            let (dx, dy) = self.offset(col, row);
-            return self.model.value(dx, dy);
-        };
-        let Some(([a00, a01, a10, a11], cu, cv)) = self.cell(flat, col, row) else {
-            return 0.0;
-        };
-        let (fu, fv) = (cu.f, cv.f);
-        (a00 * cu.one_minus_f + a01 * fu) * cv.one_minus_f + (a10 * cu.one_minus_f + a11 * fu) * fv
+        self.cell(col, row)
+            .map_or(0.0, |(a, cu, cv)| Cell::interpolate(a, cu, cv))
     }
 
     /// T and its gradient at pixel (`col`, `row`), as [`TrailedPsf::value_and_gradient`].
     #[inline]
     fn value_and_gradient(&self, col: usize, row: usize) -> (f64, f64, f64) {
-        let Some(flat) = self.flat else {
-            let (dx, dy) = self.offset(col, row);
-            return self.model.value_and_gradient(dx, dy);
-        };
-        let Some(([a00, a01, a10, a11], cu, cv)) = self.cell(flat, col, row) else {
-            return (0.0, 0.0, 0.0);
-        };
-        let steps = TEMPLATE_STEPS_PER_PX as f64;
-        let (fu, fv, gu, gv) = (cu.f, cv.f, cu.one_minus_f, cv.one_minus_f);
-        let value = (a00 * gu + a01 * fu) * gv + (a10 * gu + a11 * fu) * fv;
-        let gx = ((a01 - a00) * gv + (a11 - a10) * fv) * steps;
-        let gy = ((a10 - a00) * gu + (a11 - a01) * fu) * steps;
-        (value, gx, gy)
+        self.cell(col, row).map_or((0.0, 0.0, 0.0), |(a, cu, cv)| {
+            Cell::interpolate_with_gradient(a, cu, cv)
+        })
     }
 }
 
