@@ -339,6 +339,11 @@ pub struct FitParams {
     /// Levenberg–Marquardt steps per refinement, at most (a refinement usually converges
     /// in under 20).
     pub max_iterations: u64,
+    /// Steps every binary start is given before only the one of lowest χ² goes on to
+    /// convergence (0: every start converges). The starts usually meet at one minimum, and
+    /// the symmetric starts spend their first steps undoing the split (see
+    /// `kernels::binary_fit`).
+    pub race_steps: u64,
     /// The residual background fitted with the fluxes.
     pub background: FitBackground,
 }
@@ -373,6 +378,7 @@ impl Default for FitParams {
             min_separation_px: 0.5,
             starts: 2,
             max_iterations: 50,
+            race_steps: 4,
             background: FitBackground::Plane,
         }
     }

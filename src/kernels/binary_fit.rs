@@ -21,7 +21,11 @@
 //! companion on a square grid (step `grid_step_px`) over the disk of radius
 //! `search_radius_fwhm` × FWHM around the single fit, primary held at the single fit; the
 //! best `starts` grid points, each also tried with the pair placed symmetrically about the
-//! photocentre, are refined by Levenberg–Marquardt over all four coordinates. Statistic
+//! photocentre, are refined by Levenberg–Marquardt over all four coordinates, raced by
+//! successive halving: every start `race_steps` steps, then the better half as many more,
+//! until one is left to converge. (Run to convergence, the starts meet at one minimum in
+//! most fits, and the symmetric ones spend their first steps undoing the split.)
+//! Statistic
 //! Δχ² = χ²_single − χ²_binary (≥ 0 up to the optimiser).
 //!
 //! **Uncertainties** come from the inverse Fisher matrix (JᵀV⁻¹J)⁻¹ of all the binary's
@@ -762,16 +766,7 @@ fn accumulate<const K: usize>(
 const LM_TOLERANCE: f64 = 1e-4;
 
 /// Levenberg–Marquardt (Marquardt 1963, J. SIAM 11, 431) over the positions `start` (one
-/// source or two): each step solves the damped normal equations of all parameters
-/// (positions, fluxes, background; [`normal_equations`]), moves the positions only, and
-/// re-solves the linear parameters exactly there ([`chi2_at`]: variable projection, with
-/// the full Jacobian giving the positions' Schur-complement step, as in Kaufman 1975). A
-/// step is taken only when it lowers χ²; the damping λ falls tenfold after a success and
-/// rises tenfold after a failure. Stops after `max_steps` steps, when a step gains less than
-/// [`LM_TOLERANCE`], or when no damping helps. Returns (positions, χ²).
-///
-/// Written here, not taken from a crate: the residuals are re-solved linearly inside each
-/// trial and the parameter count is tiny and fixed, so a stack-sized solver is all it needs.
+/// source or two), run to convergence: [`Refinement`]. Returns (positions, χ²).
 fn refine(
     model: &TrailedPsf,
     px: &Pixels,
@@ -779,47 +774,92 @@ fn refine(
     limit: Option<(f64, f64, f64)>,
     max_steps: u64,
 ) -> (Vec<f64>, f64) {
-    let n = start.len();
-    let mut q = start.to_vec();
-    let (mut chi2, mut c) = chi2_at(model, px, &q, limit);
-    if !chi2.is_finite() {
-        return (q, chi2);
+    let mut r = Refinement::start(model, px, start, limit);
+    r.advance(model, px, limit, max_steps);
+    (r.q, r.chi2)
+}
+
+/// A Levenberg–Marquardt refinement that can be paused and resumed (the binary search races
+/// its starts). Each step solves the damped normal equations of all parameters (positions,
+/// fluxes, background; [`normal_equations`]), moves the positions only, and re-solves the
+/// linear parameters exactly there ([`chi2_at`]: variable projection, with the full Jacobian
+/// giving the positions' Schur-complement step, as in Kaufman 1975). A step is taken only
+/// when it lowers χ²; the damping λ falls tenfold after a success and rises tenfold after a
+/// failure. It is done when a step gains less than [`LM_TOLERANCE`] or when no damping
+/// helps.
+///
+/// Written here, not taken from a crate: the residuals are re-solved linearly inside each
+/// trial and the parameter count is tiny and fixed, so a stack-sized solver is all it needs.
+struct Refinement {
+    q: Vec<f64>,
+    chi2: f64,
+    c: Linear,
+    lambda: f64,
+    steps: u64,
+    done: bool,
+}
+
+impl Refinement {
+    fn start(
+        model: &TrailedPsf,
+        px: &Pixels,
+        start: &[f64],
+        limit: Option<(f64, f64, f64)>,
+    ) -> Refinement {
+        let (chi2, c) = chi2_at(model, px, start, limit);
+        Refinement {
+            q: start.to_vec(),
+            chi2,
+            c,
+            lambda: 1e-3,
+            steps: 0,
+            done: !chi2.is_finite(),
+        }
     }
-    let mut lambda = 1e-3;
-    for _ in 0..max_steps {
-        let (a, g, k) = normal_equations(model, px, &q, &c);
-        let mut taken = None;
-        while lambda < 1e8 {
+
+    /// Steps until done or until `max_steps` steps in all.
+    fn advance(
+        &mut self,
+        model: &TrailedPsf,
+        px: &Pixels,
+        limit: Option<(f64, f64, f64)>,
+        max_steps: u64,
+    ) {
+        while !self.done && self.steps < max_steps {
+            self.steps += 1;
+            self.done = !self.step(model, px, limit);
+        }
+    }
+
+    /// One step; false when it is the last (no damping helps, or the gain is below
+    /// [`LM_TOLERANCE`]).
+    fn step(&mut self, model: &TrailedPsf, px: &Pixels, limit: Option<(f64, f64, f64)>) -> bool {
+        let n = self.q.len();
+        let (a, g, k) = normal_equations(model, px, &self.q, &self.c);
+        while self.lambda < 1e8 {
             let mut d = a;
             for u in 0..k {
                 // A parameter the pixels do not constrain (a component with no flux) stays put.
                 d[u][u] = if a[u][u] > 0.0 {
-                    a[u][u] * (1.0 + lambda)
+                    a[u][u] * (1.0 + self.lambda)
                 } else {
                     1.0
                 };
             }
             if let Some(step) = solve_leading(d, g, k) {
-                let trial: Vec<f64> = (0..n).map(|u| q[u] + step[u]).collect();
+                let trial: Vec<f64> = (0..n).map(|u| self.q[u] + step[u]).collect();
                 let (t_chi2, t_c) = chi2_at(model, px, &trial, limit);
-                if t_chi2 < chi2 {
-                    taken = Some((trial, t_chi2, t_c));
-                    lambda = (0.1 * lambda).max(1e-9);
-                    break;
+                if t_chi2 < self.chi2 {
+                    self.lambda = (0.1 * self.lambda).max(1e-9);
+                    let gain = self.chi2 - t_chi2;
+                    (self.q, self.chi2, self.c) = (trial, t_chi2, t_c);
+                    return gain >= LM_TOLERANCE;
                 }
             }
-            lambda *= 10.0;
+            self.lambda *= 10.0;
         }
-        let Some((trial, t_chi2, t_c)) = taken else {
-            break;
-        };
-        let gain = chi2 - t_chi2;
-        (q, chi2, c) = (trial, t_chi2, t_c);
-        if gain < LM_TOLERANCE {
-            break;
-        }
+        false
     }
-    (q, chi2)
 }
 
 /// The pixels of the fit box around (x0, y0) with finite values and positive variance.
@@ -996,20 +1036,48 @@ fn search_binary(
         }
     }
     grid.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let mut best = (vec![xs, ys, xs, ys], f64::INFINITY);
     // Both components stay within the search region (plus a pixel for the primary's shift).
     let limit = Some((xs, ys, rmax + 1.0));
+    let mut runs: Vec<Refinement> = Vec::with_capacity(2 * p.starts.max(1));
     for (_, q) in grid.iter().take(p.starts.max(1)) {
         let (dx, dy) = (q[2] - q[0], q[3] - q[1]);
         let symmetric = [xs - 0.5 * dx, ys - 0.5 * dy, xs + 0.5 * dx, ys + 0.5 * dy];
         for start in [q.as_slice(), symmetric.as_slice()] {
-            let (b, c) = refine(model, px, start, limit, p.max_iterations);
-            if c < best.1 {
-                best = (b, c);
-            }
+            runs.push(Refinement::start(model, px, start, limit));
         }
     }
-    best
+    // The race (successive halving): every start `race_steps` steps, then the better half
+    // (lower χ², the first of equals) as many more, until one is left to converge; with
+    // `race_steps` 0 every start converges and the best is kept.
+    let race = if p.race_steps == 0 {
+        p.max_iterations
+    } else {
+        p.race_steps.min(p.max_iterations)
+    };
+    let mut budget = 0;
+    while runs.len() > 1 {
+        budget = (budget + race).min(p.max_iterations);
+        for r in runs.iter_mut() {
+            r.advance(model, px, limit, budget);
+        }
+        runs.sort_by(|a, b| a.chi2.total_cmp(&b.chi2));
+        let keep = if budget == p.max_iterations {
+            1
+        } else {
+            runs.len().div_ceil(2)
+        };
+        runs.truncate(keep);
+    }
+    let no_fit = || (vec![xs, ys, xs, ys], f64::INFINITY);
+    let Some(mut best) = runs.pop() else {
+        return no_fit();
+    };
+    best.advance(model, px, limit, p.max_iterations);
+    if best.chi2.is_finite() {
+        (best.q, best.chi2)
+    } else {
+        no_fit()
+    }
 }
 
 /// Orders the components (brighter first), computes Δχ², separation, angle and Δm with their

@@ -901,3 +901,71 @@ fn star_replicates_carry_the_psf_variation_not_the_stars_noise() {
         "one PSF, faint stars: star replicates {s_star:.4} px², bootstrap {s_boot:.4}"
     );
 }
+
+/// Racing the binary starts (`race_steps`, successive halving) ends at the minimum that
+/// converging every start finds for binaries the fit can see, and never below it (a raced
+/// fit converges one of the same starts).
+#[test]
+fn racing_the_starts_ends_where_converging_them_all_does() {
+    let (l, phi) = (1.5, 2.2);
+    let model = trailed_model(21, l, phi);
+    let full = FitParams {
+        race_steps: 0,
+        ..FitParams::default()
+    };
+    let raced = FitParams::default();
+    assert!(raced.race_steps > 0, "the default races");
+    let fit = |img: &Array2<f64>, p: &FitParams| {
+        let bad = Array2::from_elem(img.dim(), false);
+        let frame = Frame {
+            image: img.view(),
+            variance: variance(),
+            bad: bad.view(),
+        };
+        fit_single_and_binary(&frame, &model, (30.0, 30.0), &[], 4.6, p).unwrap()
+    };
+    let mut cases = 0;
+    for (k, &(sep, pa, dm)) in [
+        (2.0, 0.3, 0.0),
+        (2.5, 1.2, 0.5),
+        (3.5, 2.6, 1.0),
+        (5.0, 4.0, 0.3),
+    ]
+    .iter()
+    .enumerate()
+    {
+        for stream in 0..3u64 {
+            let p1 = (30.3, 29.6);
+            let p2 = (p1.0 + sep * f64::cos(pa), p1.1 + sep * f64::sin(pa));
+            let f2 = 2e5 * 10f64.powf(-0.4 * dm);
+            let img = target(
+                p1,
+                2e5,
+                Some((p2, f2)),
+                (l, phi),
+                100 + 10 * k as u64 + stream,
+            );
+            let (a, b) = (fit(&img, &full), fit(&img, &raced));
+            assert!(a.delta_chi2 > 50.0, "a visible binary: {a:?}");
+            assert!(
+                (a.chi2_binary - b.chi2_binary).abs() < 1e-3,
+                "sep {sep}, stream {stream}: converged {} raced {}",
+                a.chi2_binary,
+                b.chi2_binary
+            );
+            cases += 1;
+        }
+    }
+    for stream in 0..6u64 {
+        let img = target((30.3, 29.6), 2e5, None, (l, phi), 200 + stream);
+        let (a, b) = (fit(&img, &full), fit(&img, &raced));
+        assert!(
+            b.chi2_binary >= a.chi2_binary - 1e-9,
+            "a raced fit below every converged start: {} < {}",
+            b.chi2_binary,
+            a.chi2_binary
+        );
+        cases += 1;
+    }
+    assert_eq!(cases, 18);
+}
