@@ -98,4 +98,5 @@ pub mod pipeline;
 pub mod query;
 pub mod report;
 pub mod sim;
+pub mod store;
 pub mod table;

@@ -7,8 +7,10 @@ use std::time::Instant;
 
 use anyhow::Context;
 use binast::core::Config;
-use binast::pipeline::{Manifest, RunInputs, RunOptions, StaticSources, run};
+use binast::pipeline::{Manifest, RunInputs, RunOptions, StaticSources, run, run_into_store};
+use binast::store::{Location, Mirror};
 use binast::table::baselines;
+use binast::table::measurements::ImageRow;
 use clap::Args;
 
 use super::progress::{bar, with_threads};
@@ -18,9 +20,15 @@ pub struct MeasureArgs {
     /// Manifest (CSV or Parquet), one row per image.
     #[arg(long)]
     manifest: PathBuf,
-    /// Output folder for the tables (Hive-partitioned by shard).
+    /// Output folder for the tables (Hive-partitioned by shard), or an object store's prefix
+    /// (`s3://bucket/prefix`: staged in --staging and uploaded chunk by chunk).
+    #[arg(long, value_name = "DIR|URL")]
+    out: String,
+    /// With --out in an object store, the local staging folder (default: one per store
+    /// prefix and shard in the system's temporary folder, so that a resumed run on the same
+    /// machine finds the parts it had not uploaded).
     #[arg(long)]
-    out: PathBuf,
+    staging: Option<PathBuf>,
     /// Static-source catalogue (CSV: ra, dec, mag, flags) for the contamination check.
     #[arg(long)]
     catalog: Option<PathBuf>,
@@ -109,7 +117,20 @@ pub fn run_cmd(a: MeasureArgs) -> anyhow::Result<()> {
         catalog_source: catalog_source.as_deref(),
         baselines_source: baselines_source.as_deref(),
     };
-    let opts = RunOptions::new(&a.out)
+    let location = Location::parse(&a.out)?;
+    let (mirror, out_dir) = match &location {
+        Location::Local(p) => (None, p.clone()),
+        Location::Remote(r) => {
+            let staging = a
+                .staging
+                .clone()
+                .unwrap_or_else(|| default_staging(&a.out, a.shard));
+            let m = Mirror::new(r.clone(), staging)?;
+            let dir = m.local.clone();
+            (Some(m), dir)
+        }
+    };
+    let opts = RunOptions::new(out_dir)
         .shard(a.shard.0, a.shard.1)
         .resume(a.resume)
         .chunk_rows(a.chunk_rows)
@@ -120,17 +141,19 @@ pub fn run_cmd(a: MeasureArgs) -> anyhow::Result<()> {
     let pb = bar(n_shard as u64, "measuring");
     let rejected: Mutex<BTreeMap<&str, usize>> = Mutex::new(BTreeMap::new());
     let t0 = Instant::now();
-    let summary = with_threads(a.threads, || {
-        run(&manifest, &cfg, &inputs, &opts, &|row| {
-            pb.inc(1);
-            if !row.status.is_ok() {
-                if let Ok(mut m) = rejected.lock() {
-                    *m.entry(row.status.code()).or_default() += 1;
-                    let total: usize = m.values().sum();
-                    pb.set_message(format!("measuring ({total} rejected)"));
-                }
+    let on_image = |row: &ImageRow| {
+        pb.inc(1);
+        if !row.status.is_ok() {
+            if let Ok(mut m) = rejected.lock() {
+                *m.entry(row.status.code()).or_default() += 1;
+                let total: usize = m.values().sum();
+                pb.set_message(format!("measuring ({total} rejected)"));
             }
-        })
+        }
+    };
+    let summary = with_threads(a.threads, || match &mirror {
+        Some(m) => run_into_store(&manifest, &cfg, &inputs, &opts, m, &on_image),
+        None => run(&manifest, &cfg, &inputs, &opts, &on_image),
     })??;
     pb.finish_and_clear();
     let dt = t0.elapsed().as_secs_f64();
@@ -161,8 +184,19 @@ pub fn run_cmd(a: MeasureArgs) -> anyhow::Result<()> {
     for (t, k) in &summary.written {
         println!("  {t:24} {k}");
     }
-    println!("tables in {}", a.out.display());
+    println!("tables in {}", location.display());
     Ok(())
+}
+
+/// The staging folder of a run into a store when none is given: one per prefix and shard.
+fn default_staging(url: &str, (i, n): (usize, usize)) -> PathBuf {
+    let name: String = url
+        .chars()
+        .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })
+        .collect();
+    std::env::temp_dir()
+        .join("binast-staging")
+        .join(format!("{name}-shard-{i}-of-{n}"))
 }
 
 /// How an input file is named in the run record: its path and size in bytes.

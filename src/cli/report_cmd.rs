@@ -5,6 +5,7 @@ use std::path::PathBuf;
 use anyhow::Context;
 use binast::query::Session;
 use binast::report::build;
+use binast::store::Location;
 use binast::table::baselines;
 use clap::Args;
 
@@ -12,13 +13,15 @@ use super::sql_cmd::load_catalog;
 
 #[derive(Debug, Args)]
 pub struct ReportArgs {
-    /// Data folder (the tables of `measure`, and optionally baselines.parquet, truth.parquet).
-    #[arg(long)]
-    data: PathBuf,
+    /// Data folder or object store prefix (`s3://bucket/prefix`): the tables of `measure`,
+    /// and optionally baselines.parquet, truth.parquet.
+    #[arg(long, value_name = "DIR|URL")]
+    data: String,
     /// Output folder: report.html, tables/*.csv|md, figures/*.svg.
     #[arg(long)]
     out: PathBuf,
-    /// Baselines table for the hex-bin figure (default: DATA/baselines.parquet if present).
+    /// Baselines table for the hex-bin figure (default: DATA/baselines.parquet if present in
+    /// a local data folder).
     #[arg(long)]
     baselines: Option<PathBuf>,
     /// Catalog folder (default: the built-in catalog).
@@ -28,10 +31,12 @@ pub struct ReportArgs {
 
 pub fn run(a: ReportArgs) -> anyhow::Result<()> {
     let catalog = load_catalog(a.catalog.as_ref())?;
-    let bpath = a
-        .baselines
-        .clone()
-        .or_else(|| Some(a.data.join("baselines.parquet")).filter(|p| p.is_file()));
+    let location = Location::parse(&a.data)?;
+    let local_baselines = match &location {
+        Location::Local(dir) => Some(dir.join("baselines.parquet")).filter(|p| p.is_file()),
+        Location::Remote(_) => None,
+    };
+    let bpath = a.baselines.clone().or(local_baselines);
     let maps = bpath
         .as_ref()
         .map(|p| baselines::read(p).map(|(m, _)| m))
@@ -43,7 +48,7 @@ pub fn run(a: ReportArgs) -> anyhow::Result<()> {
         .enable_all()
         .build()?;
     let summary = rt.block_on(async {
-        let s = Session::open(&a.data, false).await?;
+        let s = Session::open_at(&location, false).await?;
         super::session_notes(&s);
         anyhow::Ok(build(&s, &catalog, maps.as_deref(), &a.out).await?)
     })?;

@@ -5,6 +5,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use binast::query::{QueryCatalog, Session};
+use binast::store::Location;
 use binast::table::write_parquet_atomic;
 use clap::{Args, ValueEnum};
 use datafusion::arrow::array::RecordBatch;
@@ -26,9 +27,10 @@ enum Format {
 #[derive(Debug, Args)]
 #[command(group = clap::ArgGroup::new("what").args(["query", "file", "name", "list"]))]
 pub struct SqlArgs {
-    /// Data folder: every table folder (e.g. `images/`) and `NAME.parquet`/`NAME.csv` file.
-    #[arg(long)]
-    data: Option<PathBuf>,
+    /// Data folder, or an object store's prefix (`s3://bucket/prefix`, read-only): every
+    /// table folder (e.g. `images/`) and `NAME.parquet`/`NAME.csv` file.
+    #[arg(long, value_name = "DIR|URL")]
+    data: Option<String>,
     /// The SQL text (one or more statements). With none of a query, --file, --name and
     /// --list, `--data DIR` opens an interactive prompt (statements read from standard input
     /// when it is not a terminal).
@@ -131,7 +133,7 @@ fn prompt(a: &SqlArgs) -> anyhow::Result<()> {
         .context("give a query, --file, --name or --list, or --data DIR alone for the prompt")?;
     let catalog = load_catalog(a.catalog.as_ref())?;
     let rt = runtime()?;
-    let session = rt.block_on(Session::open(data, a.allow_write))?;
+    let session = rt.block_on(Session::open_at(&Location::parse(data)?, a.allow_write))?;
     super::session_notes(&session);
     super::sql_prompt::run(&session, &catalog, &rt, format_name(a.format))
 }
@@ -179,10 +181,11 @@ pub fn run(a: SqlArgs) -> anyhow::Result<()> {
         .data
         .as_ref()
         .context("--data is required to run a query")?;
+    let location = Location::parse(data)?;
     let rt = runtime()?;
     let repeat = a.repeat.max(1);
     let batches = rt.block_on(async {
-        let s = Session::open(data, a.allow_write).await?;
+        let s = Session::open_at(&location, a.allow_write).await?;
         super::session_notes(&s);
         let mut best = f64::INFINITY;
         let mut out = Vec::new();

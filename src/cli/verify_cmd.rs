@@ -4,14 +4,17 @@
 use std::path::PathBuf;
 
 use anyhow::bail;
-use binast::pipeline::{Manifest, verify};
+use binast::pipeline::{Manifest, verify, verify_store};
+use binast::store::{Location, Mirror};
 use clap::Args;
 
 #[derive(Debug, Args)]
 pub struct VerifyArgs {
-    /// Measurement folder (`binast measure --out`, or shards copied together).
-    #[arg(long)]
-    data: PathBuf,
+    /// Measurement folder (`binast measure --out`, or shards copied together), or an object
+    /// store's prefix (`s3://bucket/prefix`: copied into a temporary folder and checked
+    /// there by the same rules).
+    #[arg(long, value_name = "DIR|URL")]
+    data: String,
     /// Check against this manifest's row count instead of the one the run records declare.
     #[arg(long)]
     manifest: Option<PathBuf>,
@@ -23,11 +26,22 @@ pub fn run(a: VerifyArgs) -> anyhow::Result<()> {
         .as_ref()
         .map(|p| Manifest::read(p).map(|m| m.rows.len()))
         .transpose()?;
-    let v = verify(&a.data, rows)?;
+    let v = match Location::parse(&a.data)? {
+        Location::Local(dir) => verify(&dir, rows)?,
+        Location::Remote(r) => {
+            let copy = std::env::temp_dir().join(format!("binast-verify-{}", std::process::id()));
+            let _ = std::fs::remove_dir_all(&copy);
+            let found = Mirror::new(r, copy.clone())
+                .map_err(anyhow::Error::from)
+                .and_then(|m| Ok(verify_store(&m, rows)?));
+            let _ = std::fs::remove_dir_all(&copy);
+            found?
+        }
+    };
     let shards: Vec<String> = v.shards.iter().map(|(i, n)| format!("{i}/{n}")).collect();
     println!(
         "{}: {} images row(s) for {} manifest row(s); shards run: {}",
-        a.data.display(),
+        a.data,
         v.image_rows,
         v.manifest_rows.map_or("?".into(), |m| m.to_string()),
         if shards.is_empty() {
@@ -73,11 +87,7 @@ pub fn run(a: VerifyArgs) -> anyhow::Result<()> {
         for p in &problems {
             eprintln!("binast: {p}");
         }
-        bail!(
-            "{} is incomplete ({} problem(s))",
-            a.data.display(),
-            problems.len()
-        );
+        bail!("{} is incomplete ({} problem(s))", a.data, problems.len());
     }
     println!("complete: every manifest row once, every part whole, every shard run");
     Ok(())

@@ -5,12 +5,14 @@
 pub mod ephemeris;
 pub mod manifest;
 pub mod measure;
+pub mod publish;
 pub mod run;
 pub mod static_sources;
 pub mod verify;
 
 pub use manifest::{Manifest, ManifestRow, RowError};
 pub use measure::{Context, ImageResult, Rejection, measure_image};
+pub use publish::{run_into_store, verify_store};
 pub use run::{RunInputs, RunOptions, RunSummary, run};
 pub use static_sources::StaticSources;
 pub use verify::{Verification, verify};

@@ -148,6 +148,9 @@ pub enum RunError {
     /// Bad options.
     #[error("{0}")]
     Options(String),
+    /// The object store the run writes to failed.
+    #[error(transparent)]
+    Store(#[from] crate::store::StoreError),
 }
 
 /// The record of everything that determines a shard's output (the `runs` table).
@@ -203,6 +206,19 @@ pub fn run(
     inputs: &RunInputs,
     opts: &RunOptions,
     on_image: &(dyn Fn(&ImageRow) + Sync),
+) -> Result<RunSummary, RunError> {
+    run_chunks(manifest, cfg, inputs, opts, on_image, &|| Ok(()))
+}
+
+/// [`run`], calling `after_chunk` once each chunk's parts are written (a store's mirror
+/// uploads them then, `pipeline::publish`).
+pub(crate) fn run_chunks(
+    manifest: &Manifest,
+    cfg: &Config,
+    inputs: &RunInputs,
+    opts: &RunOptions,
+    on_image: &(dyn Fn(&ImageRow) + Sync),
+    after_chunk: &dyn Fn() -> Result<(), RunError>,
 ) -> Result<RunSummary, RunError> {
     let (shard, n) = opts.shard;
     if n == 0 || shard >= n {
@@ -275,6 +291,7 @@ pub fn run(
                 .or_default() += 1;
         }
         summary.measured += parts.images.len();
+        after_chunk()?;
     }
     Ok(summary)
 }

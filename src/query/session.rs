@@ -7,14 +7,14 @@ use datafusion::arrow::array::{Array, RecordBatch, StringArray};
 use datafusion::arrow::compute::cast;
 use datafusion::arrow::datatypes::DataType;
 use datafusion::datasource::MemTable;
-use datafusion::datasource::file_format::parquet::ParquetFormat;
-use datafusion::datasource::listing::ListingOptions;
 use datafusion::execution::context::SQLOptions;
-use datafusion::prelude::{CsvReadOptions, ParquetReadOptions, SessionConfig, SessionContext};
+use datafusion::prelude::{SessionConfig, SessionContext};
 use datafusion::sql::parser::DFParser;
 
+use super::locate::{find_local, find_remote, first_parquet, register};
 use crate::core::Config;
 use crate::core::config::Chi2Statistic;
+use crate::store::{Location, Remote, StoreError};
 use crate::table::runs::{RUNS_DIR, RunRecord, Settings, runs};
 
 /// Why a query could not run.
@@ -40,6 +40,9 @@ pub enum QueryError {
         #[source]
         source: Box<datafusion::error::DataFusionError>,
     },
+    /// The object store holding the tables cannot be read.
+    #[error(transparent)]
+    Store(#[from] StoreError),
     /// A statement that would change something, without permission to write.
     #[error("{0} (read-only session: pass --allow-write to run DDL or DML)")]
     ReadOnly(String),
@@ -61,7 +64,7 @@ pub struct Session {
     /// configuration's thresholds, and this says so.
     pub settings_note: Option<String>,
     allow_write: bool,
-    data: PathBuf,
+    data: Location,
 }
 
 /// One column of a table, as [`Session::columns`] describes it.
@@ -83,143 +86,64 @@ pub const DEFINITIONS: &str = include_str!("../../sql/_definitions.sql");
 /// Partition column written by `binast measure`.
 pub const PARTITION_COLUMN: &str = "shard";
 
-fn table_name(p: &Path) -> String {
-    p.file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_default()
-}
-
-fn has_parquet(dir: &Path) -> bool {
-    first_parquet(dir).is_some()
-}
-
-/// The first visible Parquet file under `dir` (sub-folders searched in name order).
-fn first_parquet(dir: &Path) -> Option<PathBuf> {
-    let mut entries: Vec<PathBuf> = std::fs::read_dir(dir)
-        .into_iter()
-        .flatten()
-        .flatten()
-        .map(|e| e.path())
-        .collect();
-    entries.sort();
-    entries.into_iter().find_map(|p| {
-        let hidden = p
-            .file_name()
-            .is_some_and(|n| n.to_string_lossy().starts_with('.'));
-        if p.is_dir() {
-            first_parquet(&p)
-        } else {
-            (!hidden && p.extension().is_some_and(|x| x == "parquet")).then_some(p)
-        }
-    })
-}
-
-/// DataFusion names the folder of a table whose schema it cannot read; name the damaged
-/// files in it too (checked only on this error path).
-fn explain_listing_error(dir: &Path, message: String) -> String {
-    let mut bad = Vec::new();
-    let mut stack = vec![dir.to_path_buf()];
-    while let Some(d) = stack.pop() {
-        for e in std::fs::read_dir(&d).into_iter().flatten().flatten() {
-            let p = e.path();
-            let hidden = e.file_name().to_string_lossy().starts_with('.');
-            if p.is_dir() {
-                stack.push(p);
-            } else if !hidden && p.extension().is_some_and(|x| x == "parquet") {
-                if let Err(err) = crate::table::check_parquet(&p) {
-                    bad.push(err.to_string());
-                }
-            }
-        }
-    }
-    bad.sort();
-    match bad.len() {
-        0 => message,
-        n => format!(
-            "{message}; {n} damaged file(s): {}{}",
-            bad.iter().take(5).cloned().collect::<Vec<_>>().join("; "),
-            if n > 5 { "; …" } else { "" }
-        ),
-    }
-}
-
 impl Session {
-    /// Opens `data`: every sub-folder holding Parquet files becomes a table (with an integer
-    /// `shard` partition column when its files sit in `shard=I` folders), every `NAME.parquet`
-    /// and `NAME.csv` file a table `NAME`. Names are lower case; folders starting with `_` or
-    /// `.` are skipped.
+    /// Opens the local folder `data`; see [`Session::open_at`].
     pub async fn open(data: &Path, allow_write: bool) -> Result<Session, QueryError> {
-        let fail = |path: &Path, reason: String| QueryError::Data {
-            path: path.to_path_buf(),
-            reason,
-        };
+        Session::open_at(&Location::Local(data.to_path_buf()), allow_write).await
+    }
+
+    /// Opens a data location (a folder, or a prefix of an object store): every sub-folder
+    /// holding Parquet files becomes a table (with an integer `shard` partition column when
+    /// its files sit in `shard=I` folders), every `NAME.parquet` and `NAME.csv` file a table
+    /// `NAME`. Names are lower case; folders starting with `_` or `.` are skipped. A session
+    /// over an object store is read-only (`allow_write` is refused: DDL and `COPY` write
+    /// only into a local data folder).
+    pub async fn open_at(data: &Location, allow_write: bool) -> Result<Session, QueryError> {
+        let shown = data.display();
         let cfg = SessionConfig::new()
             .with_target_partitions(2)
             .with_information_schema(true);
         let ctx = SessionContext::new_with_config(cfg);
         ctx.register_udaf(super::udf::QuantileCont::udaf());
         ctx.register_udaf(super::udf::FisherP::udaf());
-        let mut entries: Vec<PathBuf> = std::fs::read_dir(data)
-            .map_err(|e| fail(data, e.to_string()))?
-            .flatten()
-            .map(|e| e.path())
-            .collect();
-        entries.sort();
-        let mut tables = Vec::new();
-        for p in entries {
-            let name = table_name(&p).to_ascii_lowercase();
-            if name.starts_with('_') || name.starts_with('.') || name.is_empty() {
-                continue;
-            }
-            let url = p.to_string_lossy().into_owned();
-            if p.is_dir() {
-                if !has_parquet(&p) {
-                    continue;
-                }
-                let partitioned = std::fs::read_dir(&p)
-                    .map_err(|e| fail(&p, e.to_string()))?
-                    .flatten()
-                    .any(|e| {
-                        e.file_name()
-                            .to_string_lossy()
-                            .starts_with(&format!("{PARTITION_COLUMN}="))
+        let found = match data {
+            Location::Local(p) => find_local(p)?,
+            Location::Remote(r) => {
+                if allow_write {
+                    return Err(QueryError::Data {
+                        path: PathBuf::from(&shown),
+                        reason: "an object store is opened read-only: --allow-write needs a local data folder".into(),
                     });
-                let mut opts = ListingOptions::new(Arc::new(ParquetFormat::default()))
-                    .with_file_extension(".parquet");
-                if partitioned {
-                    opts = opts.with_table_partition_cols(vec![(
-                        PARTITION_COLUMN.to_string(),
-                        DataType::Int32,
-                    )]);
                 }
-                ctx.register_listing_table(name.as_str(), format!("{url}/"), opts, None, None)
-                    .await
-                    .map_err(|e| fail(&p, explain_listing_error(&p, e.to_string())))?;
-            } else if p.extension().is_some_and(|x| x == "parquet") {
-                ctx.register_parquet(name.as_str(), &url, ParquetReadOptions::default())
-                    .await
-                    .map_err(|e| fail(&p, e.to_string()))?;
-            } else if p.extension().is_some_and(|x| x == "csv") {
-                ctx.register_csv(name.as_str(), &url, CsvReadOptions::new())
-                    .await
-                    .map_err(|e| fail(&p, e.to_string()))?;
-            } else {
-                continue;
+                ctx.register_object_store(&r.root, r.store.clone());
+                find_remote(r).await?
             }
-            tables.push(name);
+        };
+        let local = matches!(data, Location::Local(_));
+        let mut tables = Vec::new();
+        for t in &found {
+            register(&ctx, t, local).await?;
+            tables.push(t.name.clone());
         }
         let settings_note = if tables.iter().any(|t| t == RUNS_DIR) {
             None
         } else {
-            register_default_runs(&ctx).map_err(|e| fail(data, e.to_string()))?;
+            register_default_runs(&ctx).map_err(|e| QueryError::Data {
+                path: PathBuf::from(&shown),
+                reason: e.to_string(),
+            })?;
             Some(format!(
-                "{}: no run record ({RUNS_DIR}/); the catalog applies the default configuration's thresholds",
-                data.display()
+                "{shown}: no run record ({RUNS_DIR}/); the catalog applies the default configuration's thresholds"
             ))
         };
         let defs = create_definitions(&ctx).await?;
-        check_settings(&ctx, data).await?;
-        let data = std::fs::canonicalize(data).unwrap_or_else(|_| data.to_path_buf());
+        check_settings(&ctx, &shown).await?;
+        let data = match data {
+            Location::Local(p) => {
+                Location::Local(std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf()))
+            }
+            remote => remote.clone(),
+        };
         Ok(Session {
             ctx,
             tables,
@@ -236,19 +160,19 @@ impl Session {
     /// DataFusion's reader drops field metadata; empty for views and foreign files).
     pub async fn columns(&self, name: &str) -> Result<Vec<ColumnInfo>, QueryError> {
         let df = self.ctx.table(name).await.map_err(|e| sql_error(name, e))?;
-        let on_disk = [
-            self.data.join(name),
-            self.data.join(format!("{name}.parquet")),
-        ]
-        .iter()
-        .find_map(|p| {
-            if p.is_dir() {
-                first_parquet(p)
-            } else {
-                p.is_file().then(|| p.clone())
-            }
-        })
-        .and_then(|p| crate::table::read_parquet_schema(&p).ok());
+        let on_disk = match &self.data {
+            Location::Local(data) => [data.join(name), data.join(format!("{name}.parquet"))]
+                .iter()
+                .find_map(|p| {
+                    if p.is_dir() {
+                        first_parquet(p)
+                    } else {
+                        p.is_file().then(|| p.clone())
+                    }
+                })
+                .and_then(|p| crate::table::read_parquet_schema(&p).ok()),
+            Location::Remote(r) => remote_schema(r, name).await,
+        };
         let meta = |col: &str, key: &str| -> String {
             on_disk
                 .as_ref()
@@ -302,6 +226,37 @@ impl Session {
         }
         Ok(last)
     }
+}
+
+/// The schema, with binast's field metadata, of the first Parquet file of table `name` below
+/// an object store's prefix (its folder's first part, or `NAME.parquet`). Two range reads:
+/// the 8-byte tail (metadata length and magic), then the metadata itself.
+async fn remote_schema(r: &Remote, name: &str) -> Option<datafusion::arrow::datatypes::SchemaRef> {
+    use datafusion::parquet::arrow::parquet_to_arrow_schema;
+    use datafusion::parquet::file::metadata::ParquetMetaDataReader;
+    use object_store::ObjectStoreExt;
+    let rel = match r.first_with_suffix(name, ".parquet").await.ok()? {
+        Some(rel) if rel.starts_with(&format!("{name}/")) => rel,
+        _ => format!("{name}.parquet"),
+    };
+    let key = r.key(&rel);
+    let size = r.store.head(&key).await.ok()?.size;
+    let tail = r
+        .store
+        .get_range(&key, size.checked_sub(8)?..size)
+        .await
+        .ok()?;
+    if &tail[4..] != b"PAR1" {
+        return None;
+    }
+    let len = u64::from(u32::from_le_bytes(tail[..4].try_into().ok()?));
+    let start = size.checked_sub(8 + len)?;
+    let meta = r.store.get_range(&key, start..size - 8).await.ok()?;
+    let meta = ParquetMetaDataReader::decode_metadata(&meta).ok()?;
+    let file = meta.file_metadata();
+    parquet_to_arrow_schema(file.schema_descr(), file.key_value_metadata())
+        .ok()
+        .map(Arc::new)
 }
 
 /// A `runs` table of one record with the default configuration, for folders without one.
@@ -366,7 +321,7 @@ struct Definitions {
 
 /// The thresholds must be one set: shards measured with different configurations leave the
 /// catalog no rule to apply.
-async fn check_settings(ctx: &SessionContext, data: &Path) -> Result<(), QueryError> {
+async fn check_settings(ctx: &SessionContext, data: &str) -> Result<(), QueryError> {
     let n = ctx
         .sql("SELECT count(*) AS n FROM settings")
         .await
@@ -385,7 +340,7 @@ async fn check_settings(ctx: &SessionContext, data: &Path) -> Result<(), QueryEr
         .unwrap_or(0);
     if n > 1 {
         return Err(QueryError::Data {
-            path: data.join(RUNS_DIR),
+            path: Path::new(data).join(RUNS_DIR),
             reason: format!(
                 "the run records hold {n} different sets of thresholds (shards measured with different configurations); measure again with one configuration"
             ),
@@ -401,7 +356,7 @@ impl Session {
         let defs = create_definitions(&self.ctx).await?;
         self.views = defs.views;
         self.skipped_views = defs.skipped;
-        check_settings(&self.ctx, &self.data).await
+        check_settings(&self.ctx, &self.data.display()).await
     }
 
     /// The thresholds the catalog applies (the `settings` view: the run record's, or the
@@ -447,7 +402,7 @@ impl Session {
                 binary_fit_p_max,
             }),
             _ => Err(QueryError::Data {
-                path: self.data.join(RUNS_DIR),
+                path: Path::new(&self.data.display()).join(RUNS_DIR),
                 reason: "the settings view does not hold one row of eight numbers".into(),
             }),
         }
@@ -467,7 +422,7 @@ impl Session {
             .map(Chi2Statistic::name)
             .find(|n| Some(*n) == name.as_deref())
             .ok_or_else(|| QueryError::Data {
-                path: self.data.join(RUNS_DIR),
+                path: Path::new(&self.data.display()).join(RUNS_DIR),
                 reason: format!(
                     "settings.chi2_statistic is {name:?}; expected 'paper' or 'noise_aware'"
                 ),
@@ -495,11 +450,15 @@ impl Session {
         };
         match plan {
             LogicalPlan::Copy(mut c) => {
+                // A session over a store is read-only: nothing writes through it.
+                let Location::Local(data) = &self.data else {
+                    return Err(refuse(&format!("COPY to `{}`", c.output_url)));
+                };
                 let target = Path::new(&c.output_url).to_path_buf();
                 let resolved = if target.is_absolute() {
                     target.clone()
                 } else {
-                    self.data.join(&target)
+                    data.join(&target)
                 };
                 let climbs = target
                     .components()
@@ -536,6 +495,9 @@ impl Session {
     /// Whether `path` (which need not exist yet) lies inside the data folder once symbolic
     /// links are followed: its deepest existing ancestor is canonicalised and compared.
     fn inside_data(&self, path: &Path) -> bool {
+        let Location::Local(data) = &self.data else {
+            return false;
+        };
         let mut existing = path;
         let mut rest = Vec::new();
         while !existing.exists() {
@@ -553,7 +515,7 @@ impl Session {
         for n in rest.iter().rev() {
             real.push(n);
         }
-        real.starts_with(&self.data)
+        real.starts_with(data)
     }
 }
 

@@ -32,7 +32,7 @@ fn measure(manifest: &Path, out: &Path, resume: bool) -> Command {
 }
 
 /// Visible files (no dot-files: those are temporaries) under `d`, relative, with contents.
-fn visible(d: &Path) -> Vec<(PathBuf, Vec<u8>)> {
+pub(crate) fn visible(d: &Path) -> Vec<(PathBuf, Vec<u8>)> {
     let mut v: Vec<(PathBuf, Vec<u8>)> = walk(d)
         .into_iter()
         .filter(|p| !p.file_name().unwrap().to_string_lossy().starts_with('.'))
@@ -187,7 +187,7 @@ fn sigkill_at_random_moments_then_resume_equals_an_uninterrupted_run() {
 
 /// `images` warps of 300 px simulated with `seed` and their uninterrupted measurement:
 /// (folder, manifest, reference files, wall time of the measurement).
-fn reference_run(
+pub(crate) fn reference_run(
     name: &str,
     images: usize,
     seed: u64,

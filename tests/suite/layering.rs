@@ -305,13 +305,20 @@ fn fits_uses_only_core() {
 fn pipeline_uses_no_sim_query_report_or_cli() {
     assert_only(
         "pipeline",
-        &["core", "fits", "kernels", "orbit", "table", "pipeline"],
+        &[
+            "core", "fits", "kernels", "orbit", "store", "table", "pipeline",
+        ],
     );
 }
 
 #[test]
-fn query_uses_only_table_kernels_and_core() {
-    assert_only("query", &["core", "kernels", "table", "query"]);
+fn query_uses_only_store_table_kernels_and_core() {
+    assert_only("query", &["core", "kernels", "store", "table", "query"]);
+}
+
+#[test]
+fn store_uses_only_core() {
+    assert_only("store", &["core", "store"]);
 }
 
 #[test]
@@ -324,8 +331,8 @@ fn demo_uses_the_library_but_not_the_cli() {
     assert_only(
         "demo",
         &[
-            "core", "fits", "kernels", "orbit", "table", "sim", "pipeline", "query", "report",
-            "demo",
+            "core", "fits", "kernels", "orbit", "store", "table", "sim", "pipeline", "query",
+            "report", "demo",
         ],
     );
 }

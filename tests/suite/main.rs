@@ -23,5 +23,6 @@ mod real_fits;
 mod recovery;
 mod sextractor;
 mod slt;
+mod store;
 mod survey;
 mod util;

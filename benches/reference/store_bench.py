@@ -1,0 +1,107 @@
+"""Object-store benchmark (issue 15): `binast measure` into a local folder against the same run
+into an S3 server, then every catalog question over the local tables against the same tables
+in the store, side by side with the ratio.
+
+    pip install "moto[server]"
+    python3 benches/reference/store_bench.py [--binast target/release/binast] [--images 20]
+        [--size 800] [--stars 200] [--repeat 5]
+
+The server is moto's standalone S3 server on 127.0.0.1 (the one the tests use): a Python
+process, so the ratios are binast's cost of a store plus that server's, an upper bound on
+what a real S3 endpoint on a fast network adds per request. Writes: wall time of `measure`
+with two threads. Reads: `binast sql --repeat N` (best of N in one session: the planning and
+execution of the question, listing and reading the tables through the store).
+"""
+import argparse
+import os
+import re
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+import urllib.request
+
+
+def free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def start_server():
+    port = free_port()
+    proc = subprocess.Popen([sys.executable, "-m", "moto.server", "-H", "127.0.0.1", "-p", str(port)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    t0 = time.time()
+    while True:
+        try:
+            socket.create_connection(("127.0.0.1", port), timeout=0.2).close()
+            break
+        except OSError:
+            if proc.poll() is not None or time.time() - t0 > 60:
+                sys.exit("moto's S3 server did not start: pip install \"moto[server]\"")
+            time.sleep(0.1)
+    return proc, port
+
+
+def timed(cmd, env):
+    t0 = time.perf_counter()
+    r = subprocess.run(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    if r.returncode != 0:
+        sys.exit(f"{' '.join(cmd)} failed:\n{r.stderr}")
+    return time.perf_counter() - t0, r.stderr
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    target = os.environ.get("CARGO_TARGET_DIR", os.path.join(root, "target"))
+    ap.add_argument("--binast", default=os.path.join(target, "release", "binast"))
+    ap.add_argument("--images", type=int, default=20)
+    ap.add_argument("--size", type=int, default=800)
+    ap.add_argument("--stars", type=int, default=200)
+    ap.add_argument("--repeat", type=int, default=5)
+    a = ap.parse_args()
+    d = tempfile.mkdtemp(prefix="binast-store-bench-")
+    subprocess.run([a.binast, "simulate", "warps", "--out", d, "--images", str(a.images),
+                    "--size", str(a.size), "--stars", str(a.stars)], check=True,
+                   stdout=subprocess.DEVNULL)
+    man = os.path.join(d, "manifest.csv")
+    proc, port = start_server()
+    try:
+        endpoint = f"http://127.0.0.1:{port}"
+        urllib.request.urlopen(urllib.request.Request(f"{endpoint}/bench", method="PUT")).read()
+        env = dict(os.environ, AWS_ENDPOINT=endpoint, AWS_ALLOW_HTTP="true",
+                   AWS_ACCESS_KEY_ID="bench", AWS_SECRET_ACCESS_KEY="bench", AWS_REGION="us-east-1")
+        local = os.path.join(d, "tables")
+        url = "s3://bench/run"
+        measure = [a.binast, "measure", "--manifest", man, "--threads", "2", "--chunk-rows", "4"]
+        t_local, _ = timed(measure + ["--out", local], env)
+        t_store, _ = timed(measure + ["--out", url, "--staging", os.path.join(d, "staging")], env)
+        print(f"measure, {a.images} warps of {a.size} px, 2 threads (wall):")
+        print(f"  local folder {t_local:7.2f} s   store {t_store:7.2f} s   ratio {t_store / t_local:5.2f}")
+        names = subprocess.run([a.binast, "sql", "--list"], check=True, capture_output=True,
+                               text=True).stdout.split("\n")
+        names = [n.split()[0] for n in names if n.strip()]
+        print(f"catalog questions, best of {a.repeat} in one session (ms):")
+        print(f"  {'question':28} {'local':>8} {'store':>8} {'ratio':>6}")
+        tot_l = tot_s = 0.0
+        for q in names:
+            best = []
+            for data in (local, url):
+                _, err = timed([a.binast, "sql", "--data", data, "--name", q, "--format", "csv",
+                                "--repeat", str(a.repeat)], env)
+                m = re.search(r"best of \d+: ([\d.]+) ms", err)
+                best.append(float(m.group(1)) if m else float("nan"))
+            tot_l += best[0]
+            tot_s += best[1]
+            print(f"  {q:28} {best[0]:8.1f} {best[1]:8.1f} {best[1] / best[0]:6.2f}")
+        print(f"  {'all':28} {tot_l:8.1f} {tot_s:8.1f} {tot_s / tot_l:6.2f}")
+    finally:
+        proc.terminate()
+        proc.wait()
+
+
+if __name__ == "__main__":
+    main()

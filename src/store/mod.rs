@@ -1,0 +1,456 @@
+//! Where tables live: a local folder or a prefix of an object store (issue 15).
+//!
+//! Object stores are reached through the `object_store` crate, the one DataFusion reads
+//! with, so a query over `s3://bucket/prefix` is planned and executed exactly as over a
+//! folder. The store is configured the standard way for its kind: for S3 and S3-compatible
+//! servers the AWS environment variables (`AWS_ACCESS_KEY_ID`, `AWS_SECRET_ACCESS_KEY`,
+//! `AWS_REGION`, `AWS_ENDPOINT` for a server other than Amazon's, `AWS_ALLOW_HTTP=true` for
+//! one without TLS); every variable `object_store`'s builder knows is passed on. A default
+//! build reads `s3://` only; `gs://` and `az://` need the `gcs` and `azure` features
+//! (README, building).
+//!
+//! A store has no folders, only keys: a "folder" here is a key prefix ending in `/`, and
+//! names starting with `.` or `_` are hidden, as for local folders.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use futures::TryStreamExt;
+use object_store::path::Path as StorePath;
+use object_store::{ObjectStore, ObjectStoreExt};
+use url::Url;
+
+/// Why a location cannot be opened or read.
+#[derive(Debug, thiserror::Error)]
+pub enum StoreError {
+    /// The URL does not name a store binast can open.
+    #[error("{url}: {reason}")]
+    Url {
+        /// The URL as given.
+        url: String,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// A local file of a transfer cannot be read or written.
+    #[error("{path}: {source}")]
+    Local {
+        /// The local file.
+        path: PathBuf,
+        /// What failed.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The store refused or failed a request.
+    #[error("{url}: {source}")]
+    Request {
+        /// The object or prefix concerned.
+        url: String,
+        /// The store's error.
+        #[source]
+        source: object_store::Error,
+    },
+}
+
+/// A data location: a local folder, or a prefix in an object store.
+#[derive(Debug, Clone)]
+pub enum Location {
+    /// A folder on a file system.
+    Local(PathBuf),
+    /// A prefix of an object store.
+    Remote(Remote),
+}
+
+impl Location {
+    /// A local path, or an object store when `arg` has a URL scheme (`s3://bucket/prefix`).
+    pub fn parse(arg: &str) -> Result<Location, StoreError> {
+        match arg.split_once("://") {
+            Some((scheme, _)) if is_scheme(scheme) => Ok(Location::Remote(Remote::open(arg)?)),
+            _ => Ok(Location::Local(PathBuf::from(arg))),
+        }
+    }
+
+    /// The location as the user wrote it (a path, or the store's URL).
+    pub fn display(&self) -> String {
+        match self {
+            Location::Local(p) => p.display().to_string(),
+            Location::Remote(r) => r.url(""),
+        }
+    }
+}
+
+/// `file` is left to the local path: only schemes of stores reached over a network.
+fn is_scheme(s: &str) -> bool {
+    s.len() > 1 && s.chars().all(|c| c.is_ascii_alphanumeric() || c == '+') && s != "file"
+}
+
+/// A prefix of an object store and the store itself.
+#[derive(Clone)]
+pub struct Remote {
+    /// The store's root, as DataFusion registers it (scheme and bucket: `s3://bucket`).
+    pub root: Url,
+    /// The prefix inside the store (empty for the bucket's top), without a trailing `/`.
+    pub prefix: StorePath,
+    /// The store.
+    pub store: Arc<dyn ObjectStore>,
+}
+
+impl std::fmt::Debug for Remote {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Remote({})", self.url(""))
+    }
+}
+
+/// The environment variables handed to the store's builder: those of the standard
+/// configuration of S3, Google Cloud Storage and Azure (the builder ignores keys it does
+/// not know).
+const ENV_PREFIXES: [&str; 3] = ["AWS_", "GOOGLE_", "AZURE_"];
+
+impl Remote {
+    /// Opens the store of `url` (`s3://bucket[/prefix]`), configured from the environment.
+    /// Nothing is requested yet: a wrong bucket or credential fails at the first read.
+    pub fn open(url: &str) -> Result<Remote, StoreError> {
+        let bad = |reason: String| StoreError::Url {
+            url: url.to_string(),
+            reason,
+        };
+        let parsed = Url::parse(url).map_err(|e| bad(e.to_string()))?;
+        if parsed.host_str().is_none_or(str::is_empty) {
+            return Err(bad("names no bucket".into()));
+        }
+        let options = std::env::vars()
+            .filter(|(k, _)| ENV_PREFIXES.iter().any(|p| k.starts_with(p)))
+            .map(|(k, v)| (k.to_ascii_lowercase(), v));
+        let (store, prefix) = object_store::parse_url_opts(&parsed, options).map_err(|e| {
+            bad(match e {
+                object_store::Error::Generic { source, .. }
+                    if source.to_string().contains("not enabled") =>
+                {
+                    format!(
+                        "binast was built without this kind of store ({source}); a default build reads s3:// (README, building)"
+                    )
+                }
+                e => e.to_string(),
+            })
+        })?;
+        let root =
+            Url::parse(&parsed[..url::Position::BeforePath]).map_err(|e| bad(e.to_string()))?;
+        Ok(Remote {
+            root,
+            prefix,
+            store: Arc::from(store),
+        })
+    }
+
+    /// The key of `rel` (a `/`-separated path below the prefix; empty: the prefix itself).
+    pub fn key(&self, rel: &str) -> StorePath {
+        let mut parts: Vec<object_store::path::PathPart> = self.prefix.parts().collect();
+        parts.extend(
+            rel.split('/')
+                .filter(|s| !s.is_empty())
+                .map(object_store::path::PathPart::from),
+        );
+        StorePath::from_iter(parts)
+    }
+
+    /// The URL of `rel` below the prefix, as DataFusion's listing tables take it.
+    pub fn url(&self, rel: &str) -> String {
+        let key = self.key(rel);
+        let root = self.root.as_str().trim_end_matches('/');
+        if key.as_ref().is_empty() {
+            format!("{root}/")
+        } else {
+            format!("{root}/{key}")
+        }
+    }
+
+    fn fail(&self, rel: &str) -> impl Fn(object_store::Error) -> StoreError + '_ {
+        let url = self.url(rel);
+        move |source| StoreError::Request {
+            url: url.clone(),
+            source,
+        }
+    }
+
+    /// The visible sub-folders and objects directly below `rel`: their names, sorted.
+    pub async fn list_dir(&self, rel: &str) -> Result<(Vec<String>, Vec<String>), StoreError> {
+        let key = self.key(rel);
+        let at = (!key.as_ref().is_empty()).then_some(&key);
+        let listed = self
+            .store
+            .list_with_delimiter(at)
+            .await
+            .map_err(self.fail(rel))?;
+        let visible = |p: &StorePath| {
+            p.filename()
+                .filter(|n| !n.starts_with('.') && !n.starts_with('_'))
+                .map(str::to_string)
+        };
+        let mut dirs: Vec<String> = listed.common_prefixes.iter().filter_map(visible).collect();
+        let mut files: Vec<String> = listed
+            .objects
+            .iter()
+            .filter_map(|o| visible(&o.location))
+            .collect();
+        dirs.sort();
+        files.sort();
+        Ok((dirs, files))
+    }
+
+    /// The first visible object below `rel` (at any depth, in key order) whose name ends
+    /// with `suffix`: its path relative to the prefix.
+    pub async fn first_with_suffix(
+        &self,
+        rel: &str,
+        suffix: &str,
+    ) -> Result<Option<String>, StoreError> {
+        let key = self.key(rel);
+        let mut found: Vec<StorePath> = self
+            .store
+            .list(Some(&key))
+            .map_ok(|o| o.location)
+            .try_filter(|p| {
+                let hidden = p
+                    .parts()
+                    .skip(key.parts().count())
+                    .any(|s| s.as_ref().starts_with('.') || s.as_ref().starts_with('_'));
+                std::future::ready(!hidden && p.as_ref().ends_with(suffix))
+            })
+            .try_collect()
+            .await
+            .map_err(self.fail(rel))?;
+        found.sort();
+        let skip = self.prefix.parts().count();
+        Ok(found.first().map(|p| {
+            p.parts()
+                .skip(skip)
+                .map(|s| s.as_ref().to_string())
+                .collect::<Vec<_>>()
+                .join("/")
+        }))
+    }
+}
+
+/// The visible objects below `rel` of `r` (a folder when `rel` is empty or ends with `/`,
+/// else the one object `rel`): (path relative to the prefix, size in bytes), in name order.
+pub async fn list_files(r: &Remote, rel: &str) -> Result<Vec<(String, u64)>, StoreError> {
+    let key = r.key(rel);
+    if !rel.is_empty() && !rel.ends_with('/') {
+        return match r.store.head(&key).await {
+            Ok(meta) => Ok(vec![(rel.to_string(), meta.size)]),
+            Err(object_store::Error::NotFound { .. }) => Ok(vec![]),
+            Err(e) => Err(r.fail(rel)(e)),
+        };
+    }
+    let skip = r.prefix.parts().count();
+    let mut out: Vec<(String, u64)> = r
+        .store
+        .list(Some(&key))
+        .map_ok(|o| {
+            let parts: Vec<String> = o
+                .location
+                .parts()
+                .skip(skip)
+                .map(|s| s.as_ref().to_string())
+                .collect();
+            (parts, o.size)
+        })
+        .try_filter_map(|(parts, size)| {
+            let hidden = parts
+                .iter()
+                .any(|s| s.starts_with('.') || s.starts_with('_'));
+            std::future::ready(Ok((!hidden).then(|| (parts.join("/"), size))))
+        })
+        .try_collect()
+        .await
+        .map_err(r.fail(rel))?;
+    out.sort();
+    Ok(out)
+}
+
+/// A local folder kept in step with a store's prefix, file by file: the staging folder of
+/// a run that writes to a store. Objects appear whole or not at all (one `PUT` each), so a
+/// file the store lists is a complete copy; local files are written to a temporary name and
+/// renamed, as every output of binast is.
+pub struct Mirror {
+    /// The store's prefix.
+    pub remote: Remote,
+    /// The local folder.
+    pub local: PathBuf,
+    rt: tokio::runtime::Runtime,
+}
+
+impl Mirror {
+    /// A mirror of `remote` in `local` (created when missing).
+    pub fn new(remote: Remote, local: PathBuf) -> Result<Mirror, StoreError> {
+        std::fs::create_dir_all(&local).map_err(|source| StoreError::Local {
+            path: local.clone(),
+            source,
+        })?;
+        let rt = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .map_err(|source| StoreError::Local {
+                path: local.clone(),
+                source,
+            })?;
+        Ok(Mirror { remote, local, rt })
+    }
+
+    /// Downloads the objects below each of `prefixes` that are missing locally or of
+    /// another size; returns how many.
+    pub fn pull(&self, prefixes: &[String]) -> Result<usize, StoreError> {
+        self.rt.block_on(async {
+            let mut n = 0;
+            for p in prefixes {
+                for (rel, size) in list_files(&self.remote, p).await? {
+                    let path = self.local.join(&rel);
+                    if std::fs::metadata(&path).is_ok_and(|m| m.len() == size) {
+                        continue;
+                    }
+                    let bytes = self
+                        .remote
+                        .store
+                        .get(&self.remote.key(&rel))
+                        .await
+                        .map_err(self.remote.fail(&rel))?
+                        .bytes()
+                        .await
+                        .map_err(self.remote.fail(&rel))?;
+                    write_local(&path, &bytes)?;
+                    n += 1;
+                }
+            }
+            Ok(n)
+        })
+    }
+
+    /// Uploads the visible local files below each of `prefixes` that the store lacks or
+    /// holds at another size, in the order `order` gives (stable on names); returns how
+    /// many.
+    pub fn push(
+        &self,
+        prefixes: &[String],
+        order: impl Fn(&str) -> usize,
+    ) -> Result<usize, StoreError> {
+        self.rt.block_on(async {
+            let mut stored = std::collections::BTreeMap::new();
+            for p in prefixes {
+                stored.extend(list_files(&self.remote, p).await?);
+            }
+            let mut todo: Vec<String> = Vec::new();
+            for p in prefixes {
+                for rel in local_files(&self.local, p) {
+                    let size = std::fs::metadata(self.local.join(&rel))
+                        .map(|m| m.len())
+                        .ok();
+                    if stored.get(&rel).copied() != size {
+                        todo.push(rel);
+                    }
+                }
+            }
+            todo.sort_by(|a, b| order(a).cmp(&order(b)).then(a.cmp(b)));
+            for rel in &todo {
+                let path = self.local.join(rel);
+                let bytes = std::fs::read(&path).map_err(|source| StoreError::Local {
+                    path: path.clone(),
+                    source,
+                })?;
+                self.remote
+                    .store
+                    .put(&self.remote.key(rel), bytes.into())
+                    .await
+                    .map_err(self.remote.fail(rel))?;
+            }
+            Ok(todo.len())
+        })
+    }
+}
+
+/// The visible files below `rel` of a local folder, relative to it with `/`, sorted.
+fn local_files(root: &std::path::Path, rel: &str) -> Vec<String> {
+    let start = root.join(rel);
+    let mut out = Vec::new();
+    if start.is_file() {
+        out.push(rel.to_string());
+        return out;
+    }
+    let mut stack = vec![start];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).into_iter().flatten().flatten() {
+            let name = e.file_name().to_string_lossy().into_owned();
+            if name.starts_with('.') || name.starts_with('_') {
+                continue;
+            }
+            let p = e.path();
+            if p.is_dir() {
+                stack.push(p);
+            } else if let Ok(r) = p.strip_prefix(root) {
+                out.push(r.to_string_lossy().replace('\\', "/"));
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+/// Writes `bytes` to `path` through a temporary name in the same folder and a rename.
+fn write_local(path: &std::path::Path, bytes: &[u8]) -> Result<(), StoreError> {
+    let io = |source| StoreError::Local {
+        path: path.to_path_buf(),
+        source,
+    };
+    let dir = path.parent().unwrap_or(std::path::Path::new("."));
+    std::fs::create_dir_all(dir).map_err(io)?;
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let tmp = dir.join(format!(".{name}.{}.part", std::process::id()));
+    std::fs::write(&tmp, bytes).map_err(io)?;
+    std::fs::rename(&tmp, path).map_err(io)
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::store::Location;
+
+    #[test]
+    fn paths_and_urls_are_told_apart() {
+        assert!(matches!(
+            Location::parse("data/run1"),
+            Ok(Location::Local(_))
+        ));
+        assert!(matches!(Location::parse("/abs/x"), Ok(Location::Local(_))));
+        assert!(matches!(
+            Location::parse("file:///x"),
+            Ok(Location::Local(_))
+        ));
+        let Ok(Location::Remote(r)) = Location::parse("s3://bucket/survey/run1/") else {
+            panic!("an s3 URL is a store");
+        };
+        assert_eq!(r.root.as_str(), "s3://bucket");
+        assert_eq!(r.prefix.as_ref(), "survey/run1");
+        assert_eq!(r.url(""), "s3://bucket/survey/run1");
+        assert_eq!(r.url("images/"), "s3://bucket/survey/run1/images");
+        assert_eq!(
+            r.key("images/shard=0/p.parquet").as_ref(),
+            "survey/run1/images/shard=0/p.parquet"
+        );
+        let Ok(Location::Remote(top)) = Location::parse("s3://bucket") else {
+            panic!("a bucket alone is a store");
+        };
+        assert_eq!(top.url(""), "s3://bucket/");
+        assert_eq!(top.url("runs"), "s3://bucket/runs");
+    }
+
+    #[test]
+    fn stores_that_cannot_be_opened_say_why() {
+        let e = Location::parse("s3:///nobucket").unwrap_err().to_string();
+        assert!(e.contains("names no bucket"), "{e}");
+        let e = Location::parse("gs://bucket/x").unwrap_err().to_string();
+        assert!(
+            e.contains("gs://bucket/x") && e.contains("built without"),
+            "{e}"
+        );
+    }
+}

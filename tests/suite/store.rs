@@ -1,0 +1,428 @@
+//! The SQL catalog and the report over an object store (issue 15 item 1), against a real
+//! S3-protocol server on 127.0.0.1: moto's standalone server (`pip install "moto[server]"`,
+//! which `.ci/run` installs), started by the test. Every catalog question must give over
+//! `s3://` exactly the bytes it gives over the same tables in a local folder.
+//!
+//! The server is a separate process speaking HTTP; binast talks to it through the same
+//! `object_store` client it would use against Amazon S3 (no part of the client is mocked).
+
+use std::io::{Read, Write};
+use std::net::{TcpListener, TcpStream};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use object_store::aws::AmazonS3Builder;
+use object_store::path::Path as StorePath;
+use object_store::{ObjectStore, ObjectStoreExt, PutPayload};
+
+/// An S3 server on a free local port, stopped when dropped.
+struct S3Server {
+    child: Child,
+    port: u16,
+}
+
+impl S3Server {
+    /// Starts moto's server; fails (never skips) when it is not installed, since `.ci/run`
+    /// installs it and a skipped test proves nothing.
+    fn start() -> S3Server {
+        let port = TcpListener::bind("127.0.0.1:0")
+            .unwrap()
+            .local_addr()
+            .unwrap()
+            .port();
+        let child = Command::new("python3")
+            .args([
+                "-m",
+                "moto.server",
+                "-H",
+                "127.0.0.1",
+                "-p",
+                &port.to_string(),
+            ])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("python3 not found: the object-store tests need moto's S3 server");
+        let mut server = S3Server { child, port };
+        let t0 = Instant::now();
+        while TcpStream::connect(("127.0.0.1", port)).is_err() {
+            if let Ok(Some(status)) = server.child.try_wait() {
+                panic!(
+                    "moto's S3 server exited ({status}): install it with `python3 -m pip install \"moto[server]\"`"
+                );
+            }
+            assert!(
+                t0.elapsed() < Duration::from_secs(60),
+                "S3 server did not start"
+            );
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        server
+    }
+
+    fn endpoint(&self) -> String {
+        format!("http://127.0.0.1:{}", self.port)
+    }
+
+    /// Creates a bucket (the S3 `CreateBucket` call, unsigned: the server does not check).
+    fn create_bucket(&self, name: &str) {
+        let mut s = TcpStream::connect(("127.0.0.1", self.port)).unwrap();
+        write!(
+            s,
+            "PUT /{name} HTTP/1.1\r\nHost: 127.0.0.1:{}\r\nContent-Length: 0\r\nConnection: close\r\n\r\n",
+            self.port
+        )
+        .unwrap();
+        let mut reply = String::new();
+        s.read_to_string(&mut reply).unwrap();
+        assert!(reply.starts_with("HTTP/1.1 200"), "CreateBucket: {reply}");
+    }
+
+    /// The client configuration, as a user sets it: the standard AWS variables.
+    fn env(&self) -> Vec<(&'static str, String)> {
+        vec![
+            ("AWS_ENDPOINT", self.endpoint()),
+            ("AWS_ALLOW_HTTP", "true".into()),
+            ("AWS_ACCESS_KEY_ID", "binast-test".into()),
+            ("AWS_SECRET_ACCESS_KEY", "binast-test".into()),
+            ("AWS_REGION", "us-east-1".into()),
+        ]
+    }
+
+    fn store(&self, bucket: &str) -> Arc<dyn ObjectStore> {
+        Arc::new(
+            AmazonS3Builder::new()
+                .with_endpoint(self.endpoint())
+                .with_allow_http(true)
+                .with_bucket_name(bucket)
+                .with_access_key_id("binast-test")
+                .with_secret_access_key("binast-test")
+                .with_region("us-east-1")
+                .build()
+                .unwrap(),
+        )
+    }
+}
+
+impl Drop for S3Server {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// Every file below `dir`, relative, `/`-separated, in name order.
+fn files(dir: &Path) -> Vec<String> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap().flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                let rel = p.strip_prefix(dir).unwrap();
+                out.push(rel.to_string_lossy().replace('\\', "/"));
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+/// Copies a folder's files to `prefix/` of the store.
+fn upload(store: &Arc<dyn ObjectStore>, dir: &Path, prefix: &str) -> usize {
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    let names = files(dir);
+    rt.block_on(async {
+        for rel in &names {
+            let bytes = std::fs::read(dir.join(rel)).unwrap();
+            let key = StorePath::from(format!("{prefix}/{rel}"));
+            store.put(&key, PutPayload::from(bytes)).await.unwrap();
+        }
+    });
+    names.len()
+}
+
+fn binast(args: &[&str], env: &[(&'static str, String)]) -> Output {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_binast"));
+    c.args(args);
+    for (k, v) in env {
+        c.env(k, v);
+    }
+    c.output().unwrap()
+}
+
+fn ok(out: &Output, what: &str) -> String {
+    assert!(
+        out.status.success(),
+        "{what}: {}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// The demo's tables, measured once for this test binary.
+fn demo_data() -> PathBuf {
+    let dir = crate::pipeline::scratch("object-store-demo");
+    let out = binast(
+        &[
+            "demo",
+            "--realisations",
+            "20",
+            "--size",
+            "tiny",
+            "--out",
+            dir.to_str().unwrap(),
+        ],
+        &[],
+    );
+    ok(&out, "demo");
+    dir.join("data")
+}
+
+#[test]
+fn every_catalog_question_reads_the_same_rows_from_s3_as_from_a_folder() {
+    let data = demo_data();
+    let server = S3Server::start();
+    server.create_bucket("survey");
+    let n = upload(&server.store("survey"), &data, "runs/demo");
+    assert!(n > 6, "the demo wrote {n} files");
+    let env = server.env();
+    let url = "s3://survey/runs/demo";
+    let local = data.to_str().unwrap();
+
+    let list = ok(&binast(&["sql", "--list"], &[]), "sql --list");
+    let names: Vec<&str> = list
+        .lines()
+        .filter_map(|l| l.split_whitespace().next())
+        .collect();
+    assert!(names.len() >= 10, "{list}");
+    for q in &names {
+        let want = ok(
+            &binast(
+                &["sql", "--data", local, "--name", q, "--format", "csv"],
+                &[],
+            ),
+            q,
+        );
+        let got = ok(
+            &binast(
+                &["sql", "--data", url, "--name", q, "--format", "csv"],
+                &env,
+            ),
+            q,
+        );
+        assert_eq!(got, want, "catalog question {q} differs over s3://");
+    }
+    // Partitioned tables keep their `shard` column, and metadata (units) is read from the
+    // store's Parquet footers.
+    let sql = "SELECT shard, count(*) AS n FROM images GROUP BY shard ORDER BY shard";
+    let want = ok(&binast(&["sql", "--data", local, sql], &[]), "shards");
+    assert_eq!(
+        ok(&binast(&["sql", "--data", url, sql], &env), "shards"),
+        want
+    );
+    let want = ok(
+        &binast(&["sql", "--data", local, "DESCRIBE binary_fit"], &[]),
+        "describe",
+    );
+    assert_eq!(
+        ok(
+            &binast(&["sql", "--data", url, "DESCRIBE binary_fit"], &env),
+            "describe"
+        ),
+        want
+    );
+
+    // The report: the same tables, from either place.
+    let scratch = crate::pipeline::scratch("object-store-report");
+    let (a, b) = (scratch.join("local"), scratch.join("s3"));
+    ok(
+        &binast(
+            &["report", "--data", local, "--out", a.to_str().unwrap()],
+            &[],
+        ),
+        "report (local)",
+    );
+    ok(
+        &binast(
+            &["report", "--data", url, "--out", b.to_str().unwrap()],
+            &env,
+        ),
+        "report (s3)",
+    );
+    let tables = files(&a.join("tables"));
+    assert!(!tables.is_empty());
+    assert_eq!(files(&b.join("tables")), tables);
+    for t in &tables {
+        let (x, y) = (
+            std::fs::read(a.join("tables").join(t)).unwrap(),
+            std::fs::read(b.join("tables").join(t)).unwrap(),
+        );
+        assert!(x == y, "report table {t} differs over s3://");
+    }
+}
+
+#[test]
+fn a_store_that_cannot_be_read_is_a_clear_error_not_a_panic() {
+    let server = S3Server::start();
+    server.create_bucket("empty");
+    let env = server.env();
+    // A bucket that does not exist: the store's reason, with the URL.
+    let out = binast(&["sql", "--data", "s3://nosuchbucket/x", "SELECT 1"], &env);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        err.contains("s3://nosuchbucket/x") && !err.contains("panicked"),
+        "{err}"
+    );
+    // Writing through a session over a store is refused before anything is sent.
+    let out = binast(
+        &["sql", "--data", "s3://empty/x", "--allow-write", "SELECT 1"],
+        &env,
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("read-only"), "{err}");
+    // An empty prefix is an empty catalog: the default thresholds, and a plain query runs.
+    let out = binast(
+        &["sql", "--data", "s3://empty/x", "SELECT 41 + 1 AS answer"],
+        &env,
+    );
+    assert!(ok(&out, "empty prefix").contains("42"));
+    // A scheme this build does not read names the feature.
+    if cfg!(feature = "azure") {
+        return;
+    }
+    let out = binast(&["sql", "--data", "az://container/x", "SELECT 1"], &env);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("built without"),
+        "{err}"
+    );
+}
+
+/// Every visible object below `prefix/` of a store: (relative path, bytes), in name order.
+fn stored(store: &Arc<dyn ObjectStore>, prefix: &str) -> Vec<(PathBuf, Vec<u8>)> {
+    use futures::TryStreamExt;
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    rt.block_on(async {
+        let p = StorePath::from(prefix);
+        let metas: Vec<_> = store.list(Some(&p)).try_collect().await.unwrap();
+        let mut out = Vec::new();
+        for m in metas {
+            let rel = m.location.as_ref()[prefix.len() + 1..].to_string();
+            let bytes = store.get(&m.location).await.unwrap().bytes().await.unwrap();
+            out.push((PathBuf::from(rel), bytes.to_vec()));
+        }
+        out.sort();
+        out
+    })
+}
+
+fn measure_into(
+    manifest: &Path,
+    url: &str,
+    staging: &Path,
+    resume: bool,
+    env: &[(&'static str, String)],
+) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_binast"));
+    c.args(["measure", "--manifest"])
+        .arg(manifest)
+        .args(["--out", url, "--staging"])
+        .arg(staging)
+        .args(["--chunk-rows", "5", "--threads", "2"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null());
+    if resume {
+        c.arg("--resume");
+    }
+    for (k, v) in env {
+        c.env(k, v);
+    }
+    c
+}
+
+/// A run into a store, SIGKILLed at random moments (measuring or uploading) and resumed —
+/// on the same machine (its staging folder kept) or on another (a new staging folder) —
+/// ends with the store holding exactly the files of an uninterrupted local run; at every
+/// kill what the store shows is final; `verify` checks the store and finds a deleted part.
+#[test]
+fn measuring_into_s3_killed_and_resumed_equals_a_local_run() {
+    use binast::kernels::noise::item_rng;
+    use rand::Rng;
+    let (dir, manifest, want, full) = crate::crash::reference_run("s3-measure", 60, 9);
+    let server = S3Server::start();
+    server.create_bucket("runs");
+    let store = server.store("runs");
+    let env = server.env();
+    let url = "s3://runs/survey";
+    let mut rng = item_rng(20261217, 0);
+    let mut seen = 0;
+    for attempt in 0..5 {
+        // Even attempts keep one machine's staging folder, odd ones start on a new machine.
+        let staging = if attempt % 2 == 0 {
+            dir.join("staging-kept")
+        } else {
+            dir.join(format!("staging-new-{attempt}"))
+        };
+        let mut child = measure_into(&manifest, url, &staging, attempt > 0, &env)
+            .spawn()
+            .unwrap();
+        std::thread::sleep(full.mul_f64(rng.random_range(0.2..1.5)));
+        let _ = child.kill();
+        let _ = child.wait();
+        let now = stored(&store, "survey");
+        for (name, bytes) in &now {
+            let r = want.iter().find(|(n, _)| n == name);
+            let r = r.unwrap_or_else(|| panic!("{} is not in the local run", name.display()));
+            assert!(
+                r.1 == *bytes,
+                "{} is in the store but not final",
+                name.display()
+            );
+        }
+        seen = seen.max(now.len());
+    }
+    assert!(seen > 0, "no kill landed after the first upload");
+    let fresh = dir.join("staging-last");
+    let done = measure_into(&manifest, url, &fresh, true, &env)
+        .status()
+        .unwrap();
+    assert!(done.success());
+    let got = stored(&store, "survey");
+    let names = |v: &[(PathBuf, Vec<u8>)]| v.iter().map(|(n, _)| n.clone()).collect::<Vec<_>>();
+    assert_eq!(names(&got), names(&want));
+    assert!(got == want, "the store differs from the local run");
+
+    let verified = ok(&binast(&["verify", "--data", url], &env), "verify");
+    assert!(verified.contains("complete"), "{verified}");
+    // A part lost from the store: verify names it and fails; --resume measures it again.
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    let lost = StorePath::from("survey/images/shard=0/part-000003.parquet");
+    rt.block_on(store.delete(&lost)).unwrap();
+    let out = binast(&["verify", "--data", url], &env);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("s3://runs/survey"),
+        "{err}"
+    );
+    let again = measure_into(&manifest, url, &dir.join("staging-repair"), true, &env)
+        .status()
+        .unwrap();
+    assert!(again.success());
+    assert!(stored(&store, "survey") == want);
+}
