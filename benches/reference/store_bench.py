@@ -45,10 +45,12 @@ def start_server():
     return proc, port
 
 
-def timed(cmd, env):
+def timed(cmd, env, may_fail=False):
     t0 = time.perf_counter()
     r = subprocess.run(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     if r.returncode != 0:
+        if may_fail:
+            return None, r.stderr
         sys.exit(f"{' '.join(cmd)} failed:\n{r.stderr}")
     return time.perf_counter() - t0, r.stderr
 
@@ -90,10 +92,14 @@ def main():
         for q in names:
             best = []
             for data in (local, url):
-                _, err = timed([a.binast, "sql", "--data", data, "--name", q, "--format", "csv",
-                                "--repeat", str(a.repeat)], env)
+                t, err = timed([a.binast, "sql", "--data", data, "--name", q, "--format", "csv",
+                                "--repeat", str(a.repeat)], env, may_fail=True)
                 m = re.search(r"best of \d+: ([\d.]+) ms", err)
-                best.append(float(m.group(1)) if m else float("nan"))
+                best.append(float(m.group(1)) if t is not None and m else None)
+            if None in best:
+                # Questions over tables a measurement alone does not write (truth, sensitivity).
+                print(f"  {q:28} {'(needs a table measure does not write)':>24}")
+                continue
             tot_l += best[0]
             tot_s += best[1]
             print(f"  {q:28} {best[0]:8.1f} {best[1]:8.1f} {best[1] / best[0]:6.2f}")
