@@ -7,7 +7,9 @@ use std::time::Instant;
 
 use anyhow::Context;
 use binast::core::Config;
-use binast::pipeline::{Manifest, RunInputs, RunOptions, StaticSources, run, run_into_store};
+use binast::pipeline::{
+    Manifest, RunInputs, RunOptions, RunSummary, StaticSources, run, run_into_store,
+};
 use binast::store::{Location, Mirror};
 use binast::table::baselines;
 use binast::table::measurements::ImageRow;
@@ -117,19 +119,7 @@ pub fn run_cmd(a: MeasureArgs) -> anyhow::Result<()> {
         catalog_source: catalog_source.as_deref(),
         baselines_source: baselines_source.as_deref(),
     };
-    let location = Location::parse(&a.out)?;
-    let (mirror, out_dir) = match &location {
-        Location::Local(p) => (None, p.clone()),
-        Location::Remote(r) => {
-            let staging = a
-                .staging
-                .clone()
-                .unwrap_or_else(|| default_staging(&a.out, a.shard));
-            let m = Mirror::new(r.clone(), staging)?;
-            let dir = m.local.clone();
-            (Some(m), dir)
-        }
-    };
+    let (location, mirror, out_dir) = output(&a)?;
     let opts = RunOptions::new(out_dir)
         .shard(a.shard.0, a.shard.1)
         .resume(a.resume)
@@ -156,7 +146,34 @@ pub fn run_cmd(a: MeasureArgs) -> anyhow::Result<()> {
         None => run(&manifest, &cfg, &inputs, &opts, &on_image),
     })??;
     pb.finish_and_clear();
-    let dt = t0.elapsed().as_secs_f64();
+    print_summary(&summary, t0.elapsed().as_secs_f64(), a.shard);
+    println!("tables in {}", location.display());
+    Ok(())
+}
+
+/// Where the tables go: (the location, its mirror when it is a store, the folder the run
+/// writes into — the location itself, or the store's staging folder).
+fn output(a: &MeasureArgs) -> anyhow::Result<(Location, Option<Mirror>, PathBuf)> {
+    let location = Location::parse(&a.out)?;
+    match &location {
+        Location::Local(p) => {
+            let dir = p.clone();
+            Ok((location, None, dir))
+        }
+        Location::Remote(r) => {
+            let staging = a
+                .staging
+                .clone()
+                .unwrap_or_else(|| default_staging(&a.out, a.shard));
+            let m = Mirror::new(r.clone(), staging)?;
+            let dir = m.local.clone();
+            Ok((location, Some(m), dir))
+        }
+    }
+}
+
+/// What the run did, on standard output (notes on standard error).
+fn print_summary(summary: &RunSummary, dt: f64, shard: (usize, usize)) {
     println!(
         "measured {} image(s) in {dt:.1} s ({:.1} images/s){}; shard {}/{} holds {} manifest row(s)",
         summary.measured,
@@ -166,8 +183,8 @@ pub fn run_cmd(a: MeasureArgs) -> anyhow::Result<()> {
         } else {
             String::new()
         },
-        a.shard.0,
-        a.shard.1,
+        shard.0,
+        shard.1,
         summary.rows
     );
     for (part, why) in &summary.remeasured {
@@ -184,8 +201,6 @@ pub fn run_cmd(a: MeasureArgs) -> anyhow::Result<()> {
     for (t, k) in &summary.written {
         println!("  {t:24} {k}");
     }
-    println!("tables in {}", location.display());
-    Ok(())
 }
 
 /// The staging folder of a run into a store when none is given: one per prefix and shard.

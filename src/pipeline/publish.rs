@@ -6,7 +6,8 @@
 //!   makes visible whole or not at all; a killed upload leaves no object.
 //! - **Completeness is readable in the store.** A shard's run record goes up first, and in
 //!   each chunk the `images` part last, so the store has the folder rule: a chunk whose
-//!   `images` part exists is complete.
+//!   `images` part exists is complete. Each chunk's parts are put as it is written (no
+//!   listing), and one listing at the end sends what a killed run left unsent.
 //! - **Resuming works from any machine.** Before measuring, the shard's run record and
 //!   parts are pulled from the store into the staging folder (the files it lacks or holds
 //!   at another size), so `--resume` skips the chunks the store holds, measures the rest,
@@ -19,7 +20,7 @@
 use std::path::Path;
 
 use super::manifest::Manifest;
-use super::run::{RunError, RunInputs, RunOptions, RunSummary, TABLES, run_chunks};
+use super::run::{RunError, RunInputs, RunOptions, RunSummary, TABLES, part_name, run_chunks};
 use super::verify::{Verification, verify};
 use crate::core::Config;
 use crate::store::{Mirror, StoreError};
@@ -63,15 +64,26 @@ pub fn run_into_store(
             mirror.local.display()
         )));
     }
-    let prefixes = shard_prefixes(opts.shard.0, opts.shard.1);
+    let (shard, shards) = opts.shard;
+    let prefixes = shard_prefixes(shard, shards);
     mirror.pull(&prefixes)?;
-    let push = || -> Result<(), RunError> {
-        mirror.push(&prefixes, upload_rank)?;
+    // The run record (written or checked by the run before its first chunk) goes up before
+    // any part; then each chunk's parts as they are written, `images` last: a few requests
+    // per chunk, however many chunks the store already holds.
+    let record_up = std::sync::atomic::AtomicBool::new(false);
+    let after_chunk = |chunk: usize| -> Result<(), RunError> {
+        if !record_up.swap(true, std::sync::atomic::Ordering::SeqCst) {
+            mirror.push(&prefixes[..1], upload_rank)?;
+        }
+        let mut parts: Vec<String> = TABLES.iter().map(|t| part_name(t, shard, chunk)).collect();
+        parts.sort_by_key(|p| upload_rank(p));
+        mirror.put(&parts)?;
         Ok(())
     };
-    let summary = run_chunks(manifest, cfg, inputs, opts, on_image, &push)?;
-    // Chunks kept from an interrupted run may never have reached the store.
-    push()?;
+    let summary = run_chunks(manifest, cfg, inputs, opts, on_image, &after_chunk)?;
+    // The record of a run that measured nothing, and chunks kept from an interrupted run
+    // that never reached the store.
+    mirror.push(&prefixes, upload_rank)?;
     Ok(summary)
 }
 

@@ -176,9 +176,12 @@ fn record(manifest: &Manifest, cfg: &Config, inputs: &RunInputs, opts: &RunOptio
 }
 
 fn part_path(out: &Path, table: &str, shard: usize, chunk: usize) -> PathBuf {
-    out.join(table)
-        .join(format!("shard={shard}"))
-        .join(format!("part-{chunk:06}.parquet"))
+    out.join(part_name(table, shard, chunk))
+}
+
+/// A part's path below the output, `/`-separated: `TABLE/shard=I/part-CCCCCC.parquet`.
+pub(crate) fn part_name(table: &str, shard: usize, chunk: usize) -> String {
+    format!("{table}/shard={shard}/part-{chunk:06}.parquet")
 }
 
 /// Reads the `status` column of a complete chunk's `images` part.
@@ -207,18 +210,18 @@ pub fn run(
     opts: &RunOptions,
     on_image: &(dyn Fn(&ImageRow) + Sync),
 ) -> Result<RunSummary, RunError> {
-    run_chunks(manifest, cfg, inputs, opts, on_image, &|| Ok(()))
+    run_chunks(manifest, cfg, inputs, opts, on_image, &|_| Ok(()))
 }
 
-/// [`run`], calling `after_chunk` once each chunk's parts are written (a store's mirror
-/// uploads them then, `pipeline::publish`).
+/// [`run`], calling `after_chunk` with the chunk's index once its parts are written (a
+/// store's mirror uploads them then, `pipeline::publish`).
 pub(crate) fn run_chunks(
     manifest: &Manifest,
     cfg: &Config,
     inputs: &RunInputs,
     opts: &RunOptions,
     on_image: &(dyn Fn(&ImageRow) + Sync),
-    after_chunk: &dyn Fn() -> Result<(), RunError>,
+    after_chunk: &dyn Fn(usize) -> Result<(), RunError>,
 ) -> Result<RunSummary, RunError> {
     let (shard, n) = opts.shard;
     if n == 0 || shard >= n {
@@ -291,7 +294,7 @@ pub(crate) fn run_chunks(
                 .or_default() += 1;
         }
         summary.measured += parts.images.len();
-        after_chunk()?;
+        after_chunk(chunk)?;
     }
     Ok(summary)
 }

@@ -349,20 +349,30 @@ impl Mirror {
                 }
             }
             todo.sort_by(|a, b| order(a).cmp(&order(b)).then(a.cmp(b)));
-            for rel in &todo {
-                let path = self.local.join(rel);
-                let bytes = std::fs::read(&path).map_err(|source| StoreError::Local {
-                    path: path.clone(),
-                    source,
-                })?;
-                self.remote
-                    .store
-                    .put(&self.remote.key(rel), bytes.into())
-                    .await
-                    .map_err(self.remote.fail(rel))?;
-            }
+            self.put_all(&todo).await?;
             Ok(todo.len())
         })
+    }
+
+    /// Uploads the local files `rels`, in that order, whatever the store holds.
+    pub fn put(&self, rels: &[String]) -> Result<(), StoreError> {
+        self.rt.block_on(self.put_all(rels))
+    }
+
+    async fn put_all(&self, rels: &[String]) -> Result<(), StoreError> {
+        for rel in rels {
+            let path = self.local.join(rel);
+            let bytes = std::fs::read(&path).map_err(|source| StoreError::Local {
+                path: path.clone(),
+                source,
+            })?;
+            self.remote
+                .store
+                .put(&self.remote.key(rel), bytes.into())
+                .await
+                .map_err(self.remote.fail(rel))?;
+        }
+        Ok(())
     }
 }
 
