@@ -28,7 +28,7 @@ pub struct MeasureArgs {
     out: String,
     /// With --out in an object store, the local staging folder (default: one per store
     /// prefix and shard in the system's temporary folder, so that a resumed run on the same
-    /// machine finds the parts it had not uploaded).
+    /// machine finds the parts it had not uploaded; removed once the run completes).
     #[arg(long)]
     staging: Option<PathBuf>,
     /// Static-source catalogue (CSV: ra, dec, mag, flags) for the contamination check.
@@ -147,6 +147,10 @@ pub fn run_cmd(a: MeasureArgs) -> anyhow::Result<()> {
     })??;
     pb.finish_and_clear();
     print_summary(&summary, t0.elapsed().as_secs_f64(), a.shard);
+    if let (Some(m), None) = (&mirror, &a.staging) {
+        // Everything is in the store: the default staging folder has nothing left to resume.
+        let _ = std::fs::remove_dir_all(&m.local);
+    }
     println!("tables in {}", location.display());
     Ok(())
 }

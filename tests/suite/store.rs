@@ -425,4 +425,30 @@ fn measuring_into_s3_killed_and_resumed_equals_a_local_run() {
         .unwrap();
     assert!(again.success());
     assert!(stored(&store, "survey") == want);
+
+    // Without --staging: a folder in the temporary directory, gone once the run is complete.
+    let tmp = dir.join("tmp");
+    std::fs::create_dir_all(&tmp).unwrap();
+    let mut with_tmp = env.clone();
+    with_tmp.push(("TMPDIR", tmp.to_string_lossy().into_owned()));
+    let args = [
+        "measure",
+        "--manifest",
+        manifest.to_str().unwrap(),
+        "--out",
+        url,
+        "--resume",
+        "--chunk-rows",
+        "5",
+    ];
+    let printed = ok(&binast(&args, &with_tmp), "measure, default staging");
+    assert!(
+        printed.contains("kept from the interrupted run"),
+        "{printed}"
+    );
+    let left: Vec<_> = std::fs::read_dir(tmp.join("binast-staging"))
+        .unwrap()
+        .collect();
+    assert!(left.is_empty(), "staging left behind: {left:?}");
+    assert!(stored(&store, "survey") == want);
 }
