@@ -16,14 +16,16 @@
 //!     │
 //!   report            HTML report, figures, the typed headline of a data folder
 //!     │
-//!   query             DataFusion session over a data folder, the sql/ catalog, UDAFs
+//!   query             DataFusion session over a data folder or a store, the sql/
+//!                     catalog, UDAFs
 //!     │
 //!   pipeline          manifest → staged measurement of each image → Parquet parts;
-//!                     sharding, resumption, verification
+//!                     sharding, resumption, verification, runs into a store
 //!     │
 //!   sim               synthetic warps and surveys, Monte Carlo baselines, sensitivity
 //!     │
 //!   table             Arrow schemas with units, the run record, atomic Parquet I/O
+//!   store             data locations: a folder or an object store's prefix (S3)
 //!   fits              FITS images, masks, headers, WCS (cfitsio through fitsio)
 //!   orbit             Hill radius, V vs Ceres, opposition rates, Horizons  (paper §3.1)
 //!     │
