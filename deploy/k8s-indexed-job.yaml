@@ -4,6 +4,10 @@
 #   kubectl exec … -- binast verify --data /data/tables --manifest /data/survey/manifest.csv
 # The image needs binast on its PATH; the volume holds the manifest, the images it names and
 # the output folder.
+# To write to a bucket instead (the volume then needs only the manifest and images, and may be
+# ReadOnlyMany): `--out s3://bucket/tables`, the AWS variables from a Secret
+# (`envFrom: [{secretRef: {name: binast-s3}}]`), and `kubectl exec … -- binast verify --data
+# s3://bucket/tables --manifest …`; each pod stages its shard in its own temporary folder.
 apiVersion: batch/v1
 kind: Job
 metadata:

@@ -9,6 +9,13 @@
 # Every task must see the same manifest, configuration and baselines (the run record of each
 # shard checks it); a task that fails or is preempted is resubmitted with the same index and
 # resumes from its last complete chunk. Tables are complete when `verify` passes.
+#
+# OUT may be an object store's prefix instead of a shared folder (no shared file system
+# needed): with the AWS variables in the job's environment,
+#   sbatch --array=0-15 --export=ALL deploy/slurm-array.sh survey/manifest.csv s3://bucket/tables
+#   binast verify --data s3://bucket/tables --manifest survey/manifest.csv
+# each task stages its shard in $TMPDIR (node-local) and uploads it chunk by chunk; a
+# resubmitted task resumes from what the store holds, on any node.
 #SBATCH --job-name=binast
 #SBATCH --cpus-per-task=2
 #SBATCH --mem=2G

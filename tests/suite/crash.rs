@@ -224,7 +224,7 @@ pub(crate) fn reference_run(
 }
 
 /// 40 small warps and their uninterrupted measurement: (folder, manifest, reference files).
-fn small_reference(name: &str) -> (PathBuf, PathBuf, Vec<(PathBuf, Vec<u8>)>) {
+pub(crate) fn small_reference(name: &str) -> (PathBuf, PathBuf, Vec<(PathBuf, Vec<u8>)>) {
     let (dir, manifest, want, _) = reference_run(name, 40, 6);
     (dir, manifest, want)
 }

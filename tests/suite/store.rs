@@ -452,3 +452,84 @@ fn measuring_into_s3_killed_and_resumed_equals_a_local_run() {
     assert!(left.is_empty(), "staging left behind: {left:?}");
     assert!(stored(&store, "survey") == want);
 }
+
+/// An array job writing to a bucket: `deploy/slurm-array.sh` started as four concurrent
+/// tasks with `OUT` an `s3://` prefix (each staging in the temporary folder). `verify` on the
+/// store passes, and every table read from the store holds exactly the rows of one unsharded
+/// local run.
+#[test]
+fn four_concurrent_shards_into_one_store_equal_one_run() {
+    let (dir, manifest, _) = crate::crash::small_reference("s3-array");
+    let server = S3Server::start();
+    server.create_bucket("array");
+    let url = "s3://array/survey";
+    let tmp = dir.join("tmp");
+    std::fs::create_dir_all(&tmp).unwrap();
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("deploy/slurm-array.sh");
+    let bin_dir = Path::new(env!("CARGO_BIN_EXE_binast")).parent().unwrap();
+    let path = format!(
+        "{}:{}",
+        bin_dir.display(),
+        std::env::var("PATH").unwrap_or_default()
+    );
+    let env = server.env();
+    let jobs: Vec<Child> = (0..4)
+        .map(|i| {
+            let mut c = Command::new("bash");
+            c.arg(&script)
+                .arg(&manifest)
+                .arg(url)
+                .args(["--chunk-rows", "5"])
+                .env("PATH", &path)
+                .env("TMPDIR", &tmp)
+                .env("SLURM_ARRAY_TASK_COUNT", "4")
+                .env("SLURM_ARRAY_TASK_ID", i.to_string())
+                .env("SLURM_CPUS_PER_TASK", "1")
+                .stdout(Stdio::null());
+            for (k, v) in &env {
+                c.env(k, v);
+            }
+            c.spawn().unwrap()
+        })
+        .collect();
+    for j in jobs {
+        assert!(j.wait_with_output().unwrap().status.success());
+    }
+    let m = manifest.to_str().unwrap();
+    let verified = ok(
+        &binast(&["verify", "--data", url, "--manifest", m], &env),
+        "verify",
+    );
+    assert!(
+        verified.contains("40 images row(s) for 40 manifest row(s)")
+            && verified.contains("complete"),
+        "{verified}"
+    );
+    for table in ["images", "stars", "major_axis", "crosstrack", "binary_fit"] {
+        let q = format!("SELECT * EXCLUDE (shard) FROM {table} ORDER BY row, 2, 3");
+        let local = dir.join("reference");
+        let one = ok(
+            &binast(
+                &[
+                    "sql",
+                    "--data",
+                    local.to_str().unwrap(),
+                    "--format",
+                    "csv",
+                    &q,
+                ],
+                &[],
+            ),
+            table,
+        );
+        let four = ok(
+            &binast(&["sql", "--data", url, "--format", "csv", &q], &env),
+            table,
+        );
+        assert!(one.lines().count() > 1, "{table} is empty");
+        assert!(
+            one == four,
+            "{table}: four shards in the store differ from one run"
+        );
+    }
+}
