@@ -16,7 +16,7 @@ fn exe() -> Command {
     Command::new(env!("CARGO_BIN_EXE_binast"))
 }
 
-fn measure(manifest: &Path, out: &Path, resume: bool) -> Command {
+pub(crate) fn measure(manifest: &Path, out: &Path, resume: bool) -> Command {
     let mut c = exe();
     c.args(["measure", "--manifest"])
         .arg(manifest)
@@ -362,14 +362,9 @@ fn assert_verified(out: &Path, manifest: &Path, rows: usize) {
     assert!(ok && stdout.contains(&want), "{stdout} {err}");
 }
 
-/// An array job on a shared file system: `deploy/slurm-array.sh` started as four concurrent
-/// tasks of one array, into one folder. `verify` passes, and every table holds exactly the
-/// rows of one unsharded run.
-#[test]
-fn four_concurrent_shards_into_one_folder_equal_one_run() {
-    let (dir, manifest, _) = small_reference("array");
-    let out = dir.join("array");
-    // The SLURM script itself, as the scheduler would start its four tasks.
+/// Task `i` of an `n`-task array running `deploy/slurm-array.sh` itself, as the scheduler
+/// would start it (binast on its PATH, 5-row chunks, one CPU), writing to `out`.
+pub(crate) fn slurm_task(manifest: &Path, out: &std::ffi::OsStr, i: usize, n: usize) -> Command {
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("deploy/slurm-array.sh");
     let bin_dir = Path::new(env!("CARGO_BIN_EXE_binast")).parent().unwrap();
     let path = format!(
@@ -377,18 +372,29 @@ fn four_concurrent_shards_into_one_folder_equal_one_run() {
         bin_dir.display(),
         std::env::var("PATH").unwrap_or_default()
     );
+    let mut c = Command::new("bash");
+    c.arg(script)
+        .arg(manifest)
+        .arg(out)
+        .args(["--chunk-rows", "5"])
+        .env("PATH", path)
+        .env("SLURM_ARRAY_TASK_COUNT", n.to_string())
+        .env("SLURM_ARRAY_TASK_ID", i.to_string())
+        .env("SLURM_CPUS_PER_TASK", "1")
+        .stdout(Stdio::null());
+    c
+}
+
+/// An array job on a shared file system: `deploy/slurm-array.sh` started as four concurrent
+/// tasks of one array, into one folder. `verify` passes, and every table holds exactly the
+/// rows of one unsharded run.
+#[test]
+fn four_concurrent_shards_into_one_folder_equal_one_run() {
+    let (dir, manifest, _) = small_reference("array");
+    let out = dir.join("array");
     let jobs: Vec<std::process::Child> = (0..4)
         .map(|i| {
-            Command::new("bash")
-                .arg(&script)
-                .arg(&manifest)
-                .arg(&out)
-                .args(["--chunk-rows", "5"])
-                .env("PATH", &path)
-                .env("SLURM_ARRAY_TASK_COUNT", "4")
-                .env("SLURM_ARRAY_TASK_ID", i.to_string())
-                .env("SLURM_CPUS_PER_TASK", "1")
-                .stdout(Stdio::null())
+            slurm_task(&manifest, out.as_os_str(), i, 4)
                 .spawn()
                 .unwrap()
         })

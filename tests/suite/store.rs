@@ -329,6 +329,7 @@ fn stored(store: &Arc<dyn ObjectStore>, prefix: &str) -> Vec<(PathBuf, Vec<u8>)>
     })
 }
 
+/// `crash::measure` into a store's prefix, staging in `staging`, with the client's variables.
 fn measure_into(
     manifest: &Path,
     url: &str,
@@ -336,17 +337,8 @@ fn measure_into(
     resume: bool,
     env: &[(&'static str, String)],
 ) -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_binast"));
-    c.args(["measure", "--manifest"])
-        .arg(manifest)
-        .args(["--out", url, "--staging"])
-        .arg(staging)
-        .args(["--chunk-rows", "5", "--threads", "2"])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null());
-    if resume {
-        c.arg("--resume");
-    }
+    let mut c = crate::crash::measure(manifest, Path::new(url), resume);
+    c.arg("--staging").arg(staging);
     for (k, v) in env {
         c.env(k, v);
     }
@@ -465,27 +457,11 @@ fn four_concurrent_shards_into_one_store_equal_one_run() {
     let url = "s3://array/survey";
     let tmp = dir.join("tmp");
     std::fs::create_dir_all(&tmp).unwrap();
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("deploy/slurm-array.sh");
-    let bin_dir = Path::new(env!("CARGO_BIN_EXE_binast")).parent().unwrap();
-    let path = format!(
-        "{}:{}",
-        bin_dir.display(),
-        std::env::var("PATH").unwrap_or_default()
-    );
     let env = server.env();
     let jobs: Vec<Child> = (0..4)
         .map(|i| {
-            let mut c = Command::new("bash");
-            c.arg(&script)
-                .arg(&manifest)
-                .arg(url)
-                .args(["--chunk-rows", "5"])
-                .env("PATH", &path)
-                .env("TMPDIR", &tmp)
-                .env("SLURM_ARRAY_TASK_COUNT", "4")
-                .env("SLURM_ARRAY_TASK_ID", i.to_string())
-                .env("SLURM_CPUS_PER_TASK", "1")
-                .stdout(Stdio::null());
+            let mut c = crate::crash::slurm_task(&manifest, url.as_ref(), i, 4);
+            c.env("TMPDIR", &tmp);
             for (k, v) in &env {
                 c.env(k, v);
             }
