@@ -40,6 +40,9 @@ pub enum StoreError {
         #[source]
         source: std::io::Error,
     },
+    /// A downloaded file could not be written.
+    #[error(transparent)]
+    Write(#[from] crate::table::TableError),
     /// The store refused or failed a request.
     #[error("{url}: {source}")]
     Request {
@@ -270,7 +273,7 @@ pub async fn list_files(r: &Remote, rel: &str) -> Result<Vec<(String, u64)>, Sto
 /// A local folder kept in step with a store's prefix, file by file: the staging folder of
 /// a run that writes to a store. Objects appear whole or not at all (one `PUT` each), so a
 /// file the store lists is a complete copy; local files are written to a temporary name and
-/// renamed, as every output of binast is.
+/// renamed (`table::write_file_atomic`), as every output of binast is.
 pub struct Mirror {
     /// The store's prefix.
     pub remote: Remote,
@@ -403,21 +406,14 @@ fn local_files(root: &std::path::Path, rel: &str) -> Vec<String> {
     out
 }
 
-/// Writes `bytes` to `path` through a temporary name in the same folder and a rename.
+/// Writes `bytes` to `path` atomically (`table::write_file_atomic`), creating its folder.
 fn write_local(path: &std::path::Path, bytes: &[u8]) -> Result<(), StoreError> {
-    let io = |source| StoreError::Local {
-        path: path.to_path_buf(),
-        source,
-    };
     let dir = path.parent().unwrap_or(std::path::Path::new("."));
-    std::fs::create_dir_all(dir).map_err(io)?;
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let tmp = dir.join(format!(".{name}.{}.part", std::process::id()));
-    std::fs::write(&tmp, bytes).map_err(io)?;
-    std::fs::rename(&tmp, path).map_err(io)
+    std::fs::create_dir_all(dir).map_err(|source| StoreError::Local {
+        path: dir.to_path_buf(),
+        source,
+    })?;
+    Ok(crate::table::write_file_atomic(path, bytes)?)
 }
 
 #[cfg(test)]

@@ -317,8 +317,8 @@ fn query_uses_only_store_table_kernels_and_core() {
 }
 
 #[test]
-fn store_uses_only_core() {
-    assert_only("store", &["core", "store"]);
+fn store_uses_only_table_and_core() {
+    assert_only("store", &["core", "table", "store"]);
 }
 
 #[test]
