@@ -145,7 +145,7 @@ pub(crate) async fn find_remote(r: &Remote) -> Result<Vec<Found>, QueryError> {
     let (dirs, files) = r.list_dir("").await?;
     let mut out = Vec::new();
     for d in dirs {
-        if r.first_with_suffix(&d, ".parquet").await?.is_none() {
+        if !r.has_suffix(&d, ".parquet").await? {
             continue;
         }
         let (subdirs, _) = r.list_dir(&d).await?;

@@ -199,6 +199,39 @@ impl Remote {
         Ok((dirs, files))
     }
 
+    /// The visible objects below `rel` (at any depth) whose names end with `suffix`, as
+    /// the store lists them (in no promised order).
+    fn with_suffix<'a>(
+        &self,
+        rel: &str,
+        suffix: &'a str,
+    ) -> impl futures::Stream<Item = Result<StorePath, StoreError>> + 'a {
+        let key = self.key(rel);
+        let depth = key.parts().count();
+        let url = self.url(rel);
+        self.store
+            .list(Some(&key))
+            .map_ok(|o| o.location)
+            .try_filter(move |p| {
+                let hidden = p
+                    .parts()
+                    .skip(depth)
+                    .any(|s| s.as_ref().starts_with('.') || s.as_ref().starts_with('_'));
+                std::future::ready(!hidden && p.as_ref().ends_with(suffix))
+            })
+            .map_err(move |source| StoreError::Request {
+                url: url.clone(),
+                source,
+            })
+    }
+
+    /// Whether some visible object below `rel` (at any depth) has a name ending with
+    /// `suffix`; the listing stops at the first.
+    pub async fn has_suffix(&self, rel: &str, suffix: &str) -> Result<bool, StoreError> {
+        let mut found = std::pin::pin!(self.with_suffix(rel, suffix));
+        Ok(found.try_next().await?.is_some())
+    }
+
     /// The first visible object below `rel` (at any depth, in key order) whose name ends
     /// with `suffix`: its path relative to the prefix.
     pub async fn first_with_suffix(
@@ -206,24 +239,9 @@ impl Remote {
         rel: &str,
         suffix: &str,
     ) -> Result<Option<String>, StoreError> {
-        let key = self.key(rel);
-        let mut found: Vec<StorePath> = self
-            .store
-            .list(Some(&key))
-            .map_ok(|o| o.location)
-            .try_filter(|p| {
-                let hidden = p
-                    .parts()
-                    .skip(key.parts().count())
-                    .any(|s| s.as_ref().starts_with('.') || s.as_ref().starts_with('_'));
-                std::future::ready(!hidden && p.as_ref().ends_with(suffix))
-            })
-            .try_collect()
-            .await
-            .map_err(self.fail(rel))?;
-        found.sort();
+        let found: Vec<StorePath> = self.with_suffix(rel, suffix).try_collect().await?;
         let skip = self.prefix.parts().count();
-        Ok(found.first().map(|p| {
+        Ok(found.into_iter().min().map(|p| {
             p.parts()
                 .skip(skip)
                 .map(|s| s.as_ref().to_string())
