@@ -88,7 +88,7 @@ fn found(name: &str, url: String, kind: Kind) -> Option<Found> {
         .file_stem()
         .map(|s| s.to_string_lossy().to_ascii_lowercase())
         .unwrap_or_default();
-    let hidden = table.starts_with('_') || table.starts_with('.') || table.is_empty();
+    let hidden = crate::store::is_hidden(&table) || table.is_empty();
     (!hidden).then_some(Found {
         name: table,
         url,

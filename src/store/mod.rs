@@ -54,6 +54,12 @@ pub enum StoreError {
     },
 }
 
+/// Whether a file, folder or key segment is hidden from the tables: names starting with `.`
+/// (temporaries of atomic writes) or `_` (a store's markers, e.g. `_SUCCESS`).
+pub fn is_hidden(name: &str) -> bool {
+    name.starts_with('.') || name.starts_with('_')
+}
+
 /// A data location: a local folder, or a prefix in an object store.
 #[derive(Debug, Clone)]
 pub enum Location {
@@ -166,7 +172,7 @@ impl Remote {
         }
     }
 
-    fn fail(&self, rel: &str) -> impl Fn(object_store::Error) -> StoreError + '_ {
+    fn fail(&self, rel: &str) -> impl Fn(object_store::Error) -> StoreError + 'static {
         let url = self.url(rel);
         move |source| StoreError::Request {
             url: url.clone(),
@@ -183,11 +189,7 @@ impl Remote {
             .list_with_delimiter(at)
             .await
             .map_err(self.fail(rel))?;
-        let visible = |p: &StorePath| {
-            p.filename()
-                .filter(|n| !n.starts_with('.') && !n.starts_with('_'))
-                .map(str::to_string)
-        };
+        let visible = |p: &StorePath| p.filename().filter(|n| !is_hidden(n)).map(str::to_string);
         let mut dirs: Vec<String> = listed.common_prefixes.iter().filter_map(visible).collect();
         let mut files: Vec<String> = listed
             .objects
@@ -208,21 +210,15 @@ impl Remote {
     ) -> impl futures::Stream<Item = Result<StorePath, StoreError>> + 'a {
         let key = self.key(rel);
         let depth = key.parts().count();
-        let url = self.url(rel);
+        let fail = self.fail(rel);
         self.store
             .list(Some(&key))
             .map_ok(|o| o.location)
             .try_filter(move |p| {
-                let hidden = p
-                    .parts()
-                    .skip(depth)
-                    .any(|s| s.as_ref().starts_with('.') || s.as_ref().starts_with('_'));
+                let hidden = p.parts().skip(depth).any(|s| is_hidden(s.as_ref()));
                 std::future::ready(!hidden && p.as_ref().ends_with(suffix))
             })
-            .map_err(move |source| StoreError::Request {
-                url: url.clone(),
-                source,
-            })
+            .map_err(fail)
     }
 
     /// Whether some visible object below `rel` (at any depth) has a name ending with
@@ -276,9 +272,7 @@ pub async fn list_files(r: &Remote, rel: &str) -> Result<Vec<(String, u64)>, Sto
             (parts, o.size)
         })
         .try_filter_map(|(parts, size)| {
-            let hidden = parts
-                .iter()
-                .any(|s| s.starts_with('.') || s.starts_with('_'));
+            let hidden = parts.iter().any(|s| is_hidden(s));
             std::future::ready(Ok((!hidden).then(|| (parts.join("/"), size))))
         })
         .try_collect()
@@ -409,7 +403,7 @@ fn local_files(root: &std::path::Path, rel: &str) -> Vec<String> {
     while let Some(d) = stack.pop() {
         for e in std::fs::read_dir(&d).into_iter().flatten().flatten() {
             let name = e.file_name().to_string_lossy().into_owned();
-            if name.starts_with('.') || name.starts_with('_') {
+            if is_hidden(&name) {
                 continue;
             }
             let p = e.path();
