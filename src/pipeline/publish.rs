@@ -47,7 +47,7 @@ fn upload_rank(rel: &str) -> usize {
 }
 
 /// Measures the shard's rows of `manifest` into the store of `mirror`, staging in
-/// `opts.out` (which must be `mirror.local`); see the module docs. `on_image` is called
+/// `mirror.local` (`opts.out` is not used); see the module docs. `on_image` is called
 /// after each image.
 pub fn run_into_store(
     manifest: &Manifest,
@@ -57,13 +57,9 @@ pub fn run_into_store(
     mirror: &Mirror,
     on_image: &(dyn Fn(&ImageRow) + Sync),
 ) -> Result<RunSummary, RunError> {
-    if opts.out != mirror.local {
-        return Err(RunError::Options(format!(
-            "staging folder {} is not the mirror's {}",
-            opts.out.display(),
-            mirror.local.display()
-        )));
-    }
+    // The run stages in the mirror's folder, whatever `opts.out` says.
+    let mut opts = opts.clone();
+    opts.out = mirror.local.clone();
     let (shard, shards) = opts.shard;
     let prefixes = shard_prefixes(shard, shards);
     mirror.pull(&prefixes)?;
@@ -80,7 +76,7 @@ pub fn run_into_store(
         mirror.put(&parts)?;
         Ok(())
     };
-    let summary = run_chunks(manifest, cfg, inputs, opts, on_image, &after_chunk)?;
+    let summary = run_chunks(manifest, cfg, inputs, &opts, on_image, &after_chunk)?;
     // The record of a run that measured nothing, and chunks kept from an interrupted run
     // that never reached the store.
     mirror.push(&prefixes, upload_rank)?;
