@@ -19,9 +19,11 @@ use super::progress::{bar, with_threads};
 
 #[derive(Debug, Args)]
 pub struct MeasureArgs {
-    /// Manifest (CSV or Parquet), one row per image.
-    #[arg(long)]
-    manifest: PathBuf,
+    /// Manifest (CSV or Parquet), one row per image: a path, or an object in a store
+    /// (`s3://bucket/survey/manifest.csv`: its rows' relative paths are objects below
+    /// `s3://bucket/survey/`, read into memory).
+    #[arg(long, value_name = "FILE|URL")]
+    manifest: String,
     /// Output folder for the tables (Hive-partitioned by shard), or an object store's prefix
     /// (`s3://bucket/prefix`: staged in --staging and uploaded chunk by chunk).
     #[arg(long, value_name = "DIR|URL")]
@@ -81,7 +83,7 @@ pub fn load_config(path: Option<&PathBuf>) -> anyhow::Result<Config> {
 
 pub fn run_cmd(a: MeasureArgs) -> anyhow::Result<()> {
     let cfg = load_config(a.config.as_ref())?;
-    let manifest = Manifest::read(&a.manifest)?;
+    let manifest = Manifest::open(&a.manifest)?;
     if !manifest.unknown_columns.is_empty() {
         eprintln!(
             "binast: note: manifest columns not used: {}",
@@ -99,7 +101,7 @@ pub fn run_cmd(a: MeasureArgs) -> anyhow::Result<()> {
             .filter_map(|r| r.as_ref().err())
             .take(10)
         {
-            eprintln!("  {}: {e}", a.manifest.display());
+            eprintln!("  {}: {e}", a.manifest);
         }
     }
     let catalog = a

@@ -1,8 +1,6 @@
 //! `binast verify`: is a measurement folder complete (every manifest row once, every part
 //! whole, every shard run)?
 
-use std::path::PathBuf;
-
 use anyhow::bail;
 use binast::pipeline::{Manifest, verify, verify_store};
 use binast::store::{Location, Mirror};
@@ -15,16 +13,17 @@ pub struct VerifyArgs {
     /// there by the same rules).
     #[arg(long, value_name = "DIR|URL")]
     data: String,
-    /// Check against this manifest's row count instead of the one the run records declare.
-    #[arg(long)]
-    manifest: Option<PathBuf>,
+    /// Check against this manifest's row count instead of the one the run records declare
+    /// (a path, or a store URL).
+    #[arg(long, value_name = "FILE|URL")]
+    manifest: Option<String>,
 }
 
 pub fn run(a: VerifyArgs) -> anyhow::Result<()> {
     let rows = a
         .manifest
         .as_ref()
-        .map(|p| Manifest::read(p).map(|m| m.rows.len()))
+        .map(|p| Manifest::open(p).map(|m| m.rows.len()))
         .transpose()?;
     let v = match Location::parse(&a.data)? {
         Location::Local(dir) => verify(&dir, rows)?,

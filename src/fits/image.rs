@@ -105,22 +105,135 @@ pub fn read_image(
         let p = path.to_string_lossy().to_ascii_lowercase();
         p.ends_with(".gz") || p.ends_with(".fz") || p.ends_with(".z")
     };
-    // An uncompressed FITS file is whole blocks; a compressed one may be far smaller than a
-    // block (a gzipped all-zero mask), so only cfitsio can judge it.
-    if !compressed && meta.len() < FITS_BLOCK {
-        return Err(FitsError::Unreadable {
-            path: path.to_path_buf(),
-            reason: match meta.len() {
-                0 => "empty file".into(),
-                n => format!("truncated: {n} bytes, less than one {FITS_BLOCK}-byte FITS block"),
-            },
-        });
+    check_length(path, meta.len(), compressed)?;
+    let f = FitsFile::open(path).map_err(|e| FitsError::Unreadable {
+        path: path.to_path_buf(),
+        reason: cfitsio_reason(&e),
+    })?;
+    let room = if compressed {
+        None
+    } else {
+        let header = std::fs::File::open(path)
+            .ok()
+            .and_then(|f| primary_header_len(std::io::BufReader::new(f)));
+        header.map(|h| (meta.len(), h))
+    };
+    read_opened(f, path, hdu, max_pixels, room)
+}
+
+/// [`read_image`] of a file held in memory (an object fetched from a store): `name` names it
+/// in errors and in the image. A gzip stream (magic bytes 1f 8b) is inflated first, to at
+/// most [`inflated_limit`] bytes; tile-compressed (`.fz`) files are read by cfitsio as from
+/// disk.
+pub fn read_image_bytes(
+    name: &Path,
+    bytes: Vec<u8>,
+    hdu: &HduSelector,
+    max_pixels: usize,
+) -> Result<FitsImage, FitsError> {
+    let unreadable = |reason: String| FitsError::Unreadable {
+        path: name.to_path_buf(),
+        reason,
+    };
+    let gzip = bytes.starts_with(&[0x1f, 0x8b]);
+    let mut data = if gzip {
+        gunzip(&bytes, inflated_limit(max_pixels)).map_err(unreadable)?
+    } else {
+        bytes
+    };
+    check_length(name, data.len() as u64, false)?;
+    // Inflated here, so the declared data must fit in the inflated bytes too.
+    let room = primary_header_len(data.as_slice()).map(|h| (data.len() as u64, h));
+    with_memory_file(&mut data, |f| read_opened(f, name, hdu, max_pixels, room))
+        .map_err(|e| unreadable(cfitsio_reason(&e)))?
+}
+
+/// Most bytes a gzipped image may inflate to: 16 per allowed pixel (two f64 HDUs' worth)
+/// plus 64 MiB of headers and other HDUs, so that a hostile stream cannot exhaust memory.
+pub fn inflated_limit(max_pixels: usize) -> u64 {
+    (max_pixels as u64)
+        .saturating_mul(16)
+        .saturating_add(64 << 20)
+}
+
+/// Inflates a gzip stream to at most `limit` bytes.
+fn gunzip(bytes: &[u8], limit: u64) -> Result<Vec<u8>, String> {
+    use std::io::Read;
+    let mut out = Vec::new();
+    flate2::read::MultiGzDecoder::new(bytes)
+        .take(limit + 1)
+        .read_to_end(&mut out)
+        .map_err(|e| format!("gzip stream: {e}"))?;
+    if out.len() as u64 > limit {
+        return Err(format!("gzip stream inflates beyond {limit} bytes"));
     }
+    Ok(out)
+}
+
+/// An uncompressed FITS file is whole blocks; a compressed one may be far smaller than a
+/// block (a gzipped all-zero mask), so only cfitsio can judge it.
+fn check_length(path: &Path, len: u64, compressed: bool) -> Result<(), FitsError> {
+    if compressed || len >= FITS_BLOCK {
+        return Ok(());
+    }
+    Err(FitsError::Unreadable {
+        path: path.to_path_buf(),
+        reason: match len {
+            0 => "empty file".into(),
+            n => format!("truncated: {n} bytes, less than one {FITS_BLOCK}-byte FITS block"),
+        },
+    })
+}
+
+/// Opens `buf` read-only as a FITS file (cfitsio's `memkeep://` driver, which neither grows
+/// nor frees the buffer) and hands it to `read`, which must consume it: the file is closed
+/// before this returns, while the buffer and the pointer and size cfitsio keeps the
+/// addresses of are still in place. `fitsio` opens files by name only, hence the raw call.
+#[allow(unsafe_code)]
+fn with_memory_file<R>(
+    buf: &mut [u8],
+    read: impl FnOnce(FitsFile) -> R,
+) -> Result<R, fitsio::errors::Error> {
+    let mut ptr = buf.as_mut_ptr().cast::<std::ffi::c_void>();
+    let mut size = buf.len();
+    let mut fptr = std::ptr::null_mut();
+    let mut status = 0;
+    // SAFETY: `ptr` and `size` describe `buf`, borrowed mutably for the whole call, and
+    // both live in this frame until `read` has consumed (closed) the file; READONLY (0)
+    // and no realloc function, so cfitsio never writes, moves or frees the buffer.
+    unsafe {
+        fitsio::sys::ffomem(
+            &mut fptr,
+            c"memkeep".as_ptr(),
+            0,
+            &mut ptr,
+            &mut size,
+            0,
+            None,
+            &mut status,
+        );
+    }
+    fitsio::errors::check_status(status)?;
+    // SAFETY: a file cfitsio has just opened; the FitsFile owns (and closes) it from here.
+    let file = unsafe { FitsFile::from_raw(fptr, fitsio::FileOpenMode::READONLY) }?;
+    Ok(read(file))
+}
+
+/// The pixels and header of the selected HDU of an opened file; `room` is the file's size and
+/// its primary header's when it is uncompressed (a primary image's declared data must fit
+/// between the header and the end: cfitsio reads a short last part as zeros).
+fn read_opened(
+    f: FitsFile,
+    path: &Path,
+    hdu: &HduSelector,
+    max_pixels: usize,
+    room: Option<(u64, u64)>,
+) -> Result<FitsImage, FitsError> {
     let unreadable = |e: fitsio::errors::Error| FitsError::Unreadable {
         path: path.to_path_buf(),
         reason: cfitsio_reason(&e),
     };
-    let (mut f, index, h, shape, header) = open_hdu(path, hdu)?;
+    let (mut f, index, h, shape, header) = open_hdu(f, path, hdu)?;
     let bad_shape = |reason: String| FitsError::BadShape {
         path: path.to_path_buf(),
         reason,
@@ -144,40 +257,43 @@ pub fn read_image(
         )));
     }
     let bitpix = header.real("BITPIX").unwrap_or(-64.0).abs() as u64;
-    if !compressed && index == 0 && (n as u64) * (bitpix / 8) + FITS_BLOCK > meta.len() {
+    let declared = (n as u64) * (bitpix / 8);
+    if let Some((len, _)) = room.filter(|&(len, head)| index == 0 && head + declared > len) {
         return Err(FitsError::Unreadable {
             path: path.to_path_buf(),
             reason: format!(
-                "truncated: header declares {nx}×{ny} pixels of {bitpix} bits but the file holds {} bytes",
-                meta.len()
+                "truncated: header declares {nx}×{ny} pixels of {bitpix} bits but the file holds {len} bytes"
             ),
         });
     }
     let values: Vec<f64> = h.read_image(&mut f).map_err(unreadable)?;
+    drop(f);
     if values.len() != n {
         return Err(bad_shape(format!("read {} of {n} pixels", values.len())));
     }
     let mut data =
         Array2::from_shape_vec((ny, nx), values).map_err(|e| bad_shape(e.to_string()))?;
-    // Integer images mark undefined pixels with BLANK (before scaling); cfitsio has applied
-    // BSCALE/BZERO, so compare against the scaled value (exact for 8–32-bit integers).
-    if header
-        .text("BITPIX")
-        .and_then(|b| b.parse::<i64>().ok())
-        .is_some_and(|b| b > 0)
-    {
-        if let Some(blank) = header.real("BLANK") {
-            let scaled =
-                header.real("BZERO").unwrap_or(0.0) + header.real("BSCALE").unwrap_or(1.0) * blank;
-            data.mapv_inplace(|v| if v == scaled { f64::NAN } else { v });
-        }
-    }
+    blank_to_nan(&mut data, &header);
     Ok(FitsImage {
         data,
         header,
         hdu_index: index,
         path: path.to_path_buf(),
     })
+}
+
+/// Integer images mark undefined pixels with BLANK (before scaling); cfitsio has applied
+/// BSCALE/BZERO, so compare against the scaled value (exact for 8–32-bit integers).
+fn blank_to_nan(data: &mut Array2<f64>, header: &Header) {
+    let integer = header
+        .text("BITPIX")
+        .and_then(|b| b.parse::<i64>().ok())
+        .is_some_and(|b| b > 0);
+    if let Some(blank) = header.real("BLANK").filter(|_| integer) {
+        let scaled =
+            header.real("BZERO").unwrap_or(0.0) + header.real("BSCALE").unwrap_or(1.0) * blank;
+        data.mapv_inplace(|v| if v == scaled { f64::NAN } else { v });
+    }
 }
 
 /// The header and shape of an image HDU, without reading its pixels.
@@ -190,8 +306,28 @@ pub fn read_header_only(
             path: path.to_path_buf(),
         });
     }
-    let (_, index, _, shape, header) = open_hdu(path, hdu)?;
+    let f = FitsFile::open(path).map_err(|e| FitsError::Unreadable {
+        path: path.to_path_buf(),
+        reason: cfitsio_reason(&e),
+    })?;
+    let (_, index, _, shape, header) = open_hdu(f, path, hdu)?;
     Ok((header, shape, index))
+}
+
+/// Bytes of the primary header (whole blocks up to the one holding the `END` card), read from
+/// the start of a file; `None` when no `END` card comes within 10 000 blocks or the file ends.
+fn primary_header_len(mut r: impl std::io::Read) -> Option<u64> {
+    let mut block = [0u8; FITS_BLOCK as usize];
+    for k in 1..=10_000u64 {
+        r.read_exact(&mut block).ok()?;
+        if block
+            .chunks(80)
+            .any(|card| card.starts_with(b"END") && card[3..].iter().all(|&c| c == b' '))
+        {
+            return Some(k * FITS_BLOCK);
+        }
+    }
+    None
 }
 
 /// The FITS logical record: headers and data come in blocks of 2880 bytes.
@@ -207,11 +343,7 @@ pub(crate) fn cfitsio_reason(e: &fitsio::errors::Error) -> String {
 
 type Opened = (FitsFile, usize, FitsHdu, Vec<usize>, Header);
 
-fn open_hdu(path: &Path, hdu: &HduSelector) -> Result<Opened, FitsError> {
-    let mut f = FitsFile::open(path).map_err(|e| FitsError::Unreadable {
-        path: path.to_path_buf(),
-        reason: cfitsio_reason(&e),
-    })?;
+fn open_hdu(mut f: FitsFile, path: &Path, hdu: &HduSelector) -> Result<Opened, FitsError> {
     let (index, h) = select_hdu(&mut f, path, hdu)?;
     let shape = match &h.info {
         HduInfo::ImageInfo { shape, .. } => shape.clone(),

@@ -14,7 +14,7 @@ pub mod wcs;
 pub mod write;
 
 pub use header::Header;
-pub use image::{FitsImage, HduSelector, read_image};
+pub use image::{FitsImage, HduSelector, read_image, read_image_bytes};
 pub use mask::{MaskConfig, MaskKind};
 pub use meta::ImageMeta;
 pub use wcs::Wcs;

@@ -14,8 +14,11 @@ use datafusion::arrow::array::{Array, StringArray};
 use datafusion::arrow::compute::cast;
 use datafusion::arrow::datatypes::DataType;
 
-use crate::fits::HduSelector;
-use crate::table::read_parquet;
+use std::sync::Arc;
+
+use crate::fits::{FitsError, FitsImage, HduSelector, read_image, read_image_bytes};
+use crate::store::{Fetcher, is_url};
+use crate::table::read_parquet_bytes;
 
 /// Columns every manifest must have.
 pub const REQUIRED: &[&str] = &[
@@ -138,48 +141,121 @@ pub enum ManifestError {
 /// A parsed manifest.
 #[derive(Debug, Clone)]
 pub struct Manifest {
-    /// The manifest file.
+    /// The manifest file (for one kept in a store, its URL).
     pub path: PathBuf,
-    /// Its folder: relative paths are resolved against it.
-    pub dir: PathBuf,
+    /// Where relative paths are resolved.
+    pub base: Base,
     /// One entry per data row, in order.
     pub rows: Vec<Result<ManifestRow, RowError>>,
     /// Columns present that binast does not use (reported, not an error).
     pub unknown_columns: Vec<String>,
+    /// FNV-1a hash of the file's bytes (the run record notices a changed manifest by it;
+    /// not a security measure).
+    pub fnv1a: u64,
+    /// Reads the files the rows name that live in a store.
+    fetcher: Arc<Fetcher>,
+}
+
+/// Where a manifest's relative paths are resolved: the folder holding it, or the prefix of
+/// the store object it was read from.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Base {
+    /// A local folder.
+    Folder(PathBuf),
+    /// A store prefix, as a URL ending in `/` (`s3://bucket/survey/`).
+    Store(String),
+}
+
+/// A file a manifest row names, resolved.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum FileRef {
+    /// A local file.
+    Local(PathBuf),
+    /// An object in a store, by URL, read whole into memory.
+    Remote(String),
+}
+
+impl FileRef {
+    /// The file as errors and tables name it (a path, or the object's URL).
+    pub fn name(&self) -> PathBuf {
+        match self {
+            FileRef::Local(p) => p.clone(),
+            FileRef::Remote(u) => PathBuf::from(u),
+        }
+    }
 }
 
 impl Manifest {
+    /// Reads a manifest from a local path or a store URL (`s3://bucket/survey/manifest.csv`),
+    /// CSV or Parquet by [`Manifest::read`]'s rule. The rows of one kept in a store resolve
+    /// against its prefix and are read from the store.
+    pub fn open(arg: &str) -> Result<Manifest, ManifestError> {
+        if !is_url(arg) {
+            return Manifest::read(Path::new(arg));
+        }
+        let fetcher = Arc::new(Fetcher::new());
+        let bytes = fetcher.get(arg).map_err(|e| ManifestError::Unreadable {
+            path: PathBuf::from(arg),
+            reason: if e.is_not_found() {
+                "no such object in the store".into()
+            } else {
+                e.to_string()
+            },
+        })?;
+        let dir = arg.rsplit_once('/').map_or(arg, |(d, _)| d);
+        let base = Base::Store(format!("{dir}/"));
+        Manifest::from_bytes(Path::new(arg), bytes, base, fetcher)
+    }
+
     /// Reads a CSV (any extension but `.parquet`/`.pq`) or Parquet manifest.
     pub fn read(path: &Path) -> Result<Manifest, ManifestError> {
-        let lower = path.to_string_lossy().to_ascii_lowercase();
-        if lower.ends_with(".parquet") || lower.ends_with(".pq") {
-            let (header, records) = read_parquet_cells(path)?;
-            return Manifest::from_cells(path, header, records);
-        }
-        let file = std::fs::File::open(path).map_err(|e| ManifestError::Unreadable {
+        let bytes = std::fs::read(path).map_err(|e| ManifestError::Unreadable {
             path: path.to_path_buf(),
             reason: e.to_string(),
         })?;
-        Manifest::from_csv(path, std::io::BufReader::new(file))
+        Manifest::from_bytes(path, bytes, Base::Folder(folder_of(path)), Arc::default())
     }
 
     /// Parses CSV manifest text from `data`; `path` names it in errors and its folder
     /// resolves relative image paths (the file itself is not read).
-    pub fn from_csv(path: &Path, data: impl std::io::Read) -> Result<Manifest, ManifestError> {
-        let (header, records) = read_csv_cells(path, data)?;
-        Manifest::from_cells(path, header, records)
+    pub fn from_csv(path: &Path, mut data: impl std::io::Read) -> Result<Manifest, ManifestError> {
+        let mut bytes = Vec::new();
+        data.read_to_end(&mut bytes)
+            .map_err(|e| ManifestError::Unreadable {
+                path: path.to_path_buf(),
+                reason: e.to_string(),
+            })?;
+        let (header, records) = read_csv_cells(path, bytes.as_slice())?;
+        let base = Base::Folder(folder_of(path));
+        Manifest::from_cells(path, header, records, base, fnv1a(&bytes), Arc::default())
+    }
+
+    /// A manifest from its file's bytes: Parquet when `path` ends in `.parquet`/`.pq`,
+    /// else CSV.
+    fn from_bytes(
+        path: &Path,
+        bytes: Vec<u8>,
+        base: Base,
+        fetcher: Arc<Fetcher>,
+    ) -> Result<Manifest, ManifestError> {
+        let hash = fnv1a(&bytes);
+        let lower = path.to_string_lossy().to_ascii_lowercase();
+        let (header, records) = if lower.ends_with(".parquet") || lower.ends_with(".pq") {
+            read_parquet_cells(path, bytes)?
+        } else {
+            read_csv_cells(path, bytes.as_slice())?
+        };
+        Manifest::from_cells(path, header, records, base, hash, fetcher)
     }
 
     fn from_cells(
         path: &Path,
         header: Vec<String>,
         records: Vec<Record>,
+        base: Base,
+        fnv1a: u64,
+        fetcher: Arc<Fetcher>,
     ) -> Result<Manifest, ManifestError> {
-        let dir = path
-            .parent()
-            .filter(|p| !p.as_os_str().is_empty())
-            .unwrap_or(Path::new("."))
-            .to_path_buf();
         let index: HashMap<&str, usize> = header
             .iter()
             .enumerate()
@@ -248,17 +324,103 @@ impl Manifest {
             .collect();
         Ok(Manifest {
             path: path.to_path_buf(),
-            dir,
+            base,
             rows,
             unknown_columns,
+            fnv1a,
+            fetcher,
         })
     }
 
-    /// Resolves a path of the manifest against its folder. Absolute paths and paths that
-    /// climb out of the folder (`..`) are refused unless `allow_outside`.
-    pub fn resolve(&self, p: &str, allow_outside: bool) -> Result<PathBuf, PathRefused> {
-        resolve_under(&self.dir, p, allow_outside)
+    /// Resolves a path of the manifest against its folder (or store prefix). Absolute paths,
+    /// store URLs and paths that climb out of the folder (`..`) are refused unless
+    /// `allow_outside`; a manifest in a store may name objects below its own prefix by URL.
+    pub fn resolve(&self, p: &str, allow_outside: bool) -> Result<FileRef, PathRefused> {
+        match &self.base {
+            Base::Store(prefix) if p.starts_with(prefix.as_str()) => {
+                Ok(FileRef::Remote(p.to_string()))
+            }
+            _ if is_url(p) => {
+                if allow_outside {
+                    Ok(FileRef::Remote(p.to_string()))
+                } else {
+                    Err(PathRefused::Absolute(p.to_string()))
+                }
+            }
+            Base::Folder(dir) => resolve_under(dir, p, allow_outside).map(FileRef::Local),
+            Base::Store(_) if Path::new(p).is_absolute() => {
+                resolve_under(Path::new("/"), p, allow_outside).map(FileRef::Local)
+            }
+            Base::Store(prefix) => join_key(prefix, p, allow_outside).map(FileRef::Remote),
+        }
     }
+
+    /// Reads the image HDU `hdu` of a resolved file: from disk, or fetched from its store
+    /// into memory (a missing object is [`FitsError::Missing`], a failed request
+    /// [`FitsError::Unreadable`] with the store's reason).
+    pub fn read_fits(
+        &self,
+        file: &FileRef,
+        hdu: &HduSelector,
+        max_pixels: usize,
+    ) -> Result<FitsImage, FitsError> {
+        match file {
+            FileRef::Local(p) => read_image(p, hdu, max_pixels),
+            FileRef::Remote(url) => {
+                let path = PathBuf::from(url);
+                match self.fetcher.get(url) {
+                    Ok(bytes) => read_image_bytes(&path, bytes, hdu, max_pixels),
+                    Err(e) if e.is_not_found() => Err(FitsError::Missing { path }),
+                    Err(e) => Err(FitsError::Unreadable {
+                        path,
+                        reason: format!("store request failed: {e}"),
+                    }),
+                }
+            }
+        }
+    }
+}
+
+/// The folder a manifest file's relative paths resolve against.
+fn folder_of(path: &Path) -> PathBuf {
+    path.parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."))
+        .to_path_buf()
+}
+
+/// FNV-1a of a file's bytes.
+fn fnv1a(bytes: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf29ce484222325;
+    for &b in bytes {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x100000001b3);
+    }
+    h
+}
+
+/// The URL of the relative path `p` below the store prefix `prefix` (a URL ending in `/`),
+/// `.` and `..` segments applied; climbing above the prefix is refused unless
+/// `allow_outside` (and never goes above the bucket).
+fn join_key(prefix: &str, p: &str, allow_outside: bool) -> Result<String, PathRefused> {
+    let (scheme, rest) = prefix.split_once("://").unwrap_or(("", prefix));
+    let mut parts: Vec<&str> = rest.split('/').filter(|s| !s.is_empty()).collect();
+    let floor = parts.len();
+    for seg in p.split('/') {
+        match seg {
+            "" | "." => {}
+            ".." => {
+                if parts.len() <= floor && !allow_outside {
+                    return Err(PathRefused::LeavesFolder(p.to_string()));
+                }
+                if parts.len() > 1 {
+                    parts.pop();
+                }
+            }
+            s => parts.push(s),
+        }
+    }
+    Ok(format!("{scheme}://{}", parts.join("/")))
 }
 
 /// A manifest path outside the manifest's folder, refused.
@@ -362,12 +524,16 @@ fn read_csv_cells(
     Ok((header, out))
 }
 
-fn read_parquet_cells(path: &Path) -> Result<(Vec<String>, Vec<Record>), ManifestError> {
+fn read_parquet_cells(
+    path: &Path,
+    bytes: Vec<u8>,
+) -> Result<(Vec<String>, Vec<Record>), ManifestError> {
     let unreadable = |reason: String| ManifestError::Unreadable {
         path: path.to_path_buf(),
         reason,
     };
-    let (schema, batches) = read_parquet(path).map_err(|e| unreadable(e.to_string()))?;
+    let (schema, batches) =
+        read_parquet_bytes(path, bytes.into()).map_err(|e| unreadable(e.to_string()))?;
     let header: Vec<String> = schema
         .fields()
         .iter()

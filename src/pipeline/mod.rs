@@ -10,7 +10,7 @@ pub mod run;
 pub mod static_sources;
 pub mod verify;
 
-pub use manifest::{Manifest, ManifestRow, RowError};
+pub use manifest::{Base, FileRef, Manifest, ManifestRow, RowError};
 pub use measure::{Context, ImageResult, Rejection, measure_image};
 pub use publish::{run_into_store, verify_store};
 pub use run::{RunInputs, RunOptions, RunSummary, run};

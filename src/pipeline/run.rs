@@ -155,16 +155,9 @@ pub enum RunError {
 
 /// The record of everything that determines a shard's output (the `runs` table).
 fn record(manifest: &Manifest, cfg: &Config, inputs: &RunInputs, opts: &RunOptions) -> RunRecord {
-    let bytes = std::fs::read(&manifest.path).unwrap_or_default();
-    // FNV-1a: a content hash to notice a changed manifest, not a security measure.
-    let mut h: u64 = 0xcbf29ce484222325;
-    for b in bytes {
-        h ^= b as u64;
-        h = h.wrapping_mul(0x100000001b3);
-    }
     RunRecord {
         binast_version: env!("CARGO_PKG_VERSION").to_string(),
-        manifest_fnv1a: format!("{h:016x}"),
+        manifest_fnv1a: format!("{:016x}", manifest.fnv1a),
         manifest_rows: manifest.rows.len(),
         shard: opts.shard.0,
         shards: opts.shard.1,

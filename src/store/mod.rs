@@ -12,6 +12,10 @@
 //! A store has no folders, only keys: a "folder" here is a key prefix ending in `/`, and
 //! names starting with `.` or `_` are hidden, as for local folders.
 
+mod fetch;
+
+pub use fetch::Fetcher;
+
 use std::path::PathBuf;
 use std::sync::Arc;
 
@@ -54,6 +58,26 @@ pub enum StoreError {
     },
 }
 
+impl StoreError {
+    /// Whether the store answered that the object does not exist.
+    pub fn is_not_found(&self) -> bool {
+        matches!(
+            self,
+            StoreError::Request {
+                source: object_store::Error::NotFound { .. },
+                ..
+            }
+        )
+    }
+}
+
+/// Whether `arg` is a store URL (`s3://…`, `gs://…`, `az://…`; not `file://`) rather than a
+/// local path.
+pub fn is_url(arg: &str) -> bool {
+    arg.split_once("://")
+        .is_some_and(|(scheme, _)| is_scheme(scheme))
+}
+
 /// Whether a file, folder or key segment is hidden from the tables: names starting with `.`
 /// (temporaries of atomic writes) or `_` (a store's markers, e.g. `_SUCCESS`).
 pub fn is_hidden(name: &str) -> bool {
@@ -72,9 +96,10 @@ pub enum Location {
 impl Location {
     /// A local path, or an object store when `arg` has a URL scheme (`s3://bucket/prefix`).
     pub fn parse(arg: &str) -> Result<Location, StoreError> {
-        match arg.split_once("://") {
-            Some((scheme, _)) if is_scheme(scheme) => Ok(Location::Remote(Remote::open(arg)?)),
-            _ => Ok(Location::Local(PathBuf::from(arg))),
+        if is_url(arg) {
+            Ok(Location::Remote(Remote::open(arg)?))
+        } else {
+            Ok(Location::Local(PathBuf::from(arg)))
         }
     }
 

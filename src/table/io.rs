@@ -14,6 +14,7 @@ use datafusion::parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use datafusion::parquet::basic::{Compression, ZstdLevel};
 use datafusion::parquet::errors::ParquetError;
 use datafusion::parquet::file::properties::WriterProperties;
+use datafusion::parquet::file::reader::ChunkReader;
 
 /// What can go wrong reading or writing a table; every variant names the file.
 #[derive(Debug, thiserror::Error)]
@@ -112,11 +113,27 @@ pub fn read_parquet(path: &Path) -> Result<(SchemaRef, Vec<RecordBatch>), TableE
         path: path.to_path_buf(),
         source,
     })?;
+    read_parquet_from(path, file)
+}
+
+/// [`read_parquet`] of a file held in memory (an object fetched from a store); `name` names
+/// it in errors.
+pub fn read_parquet_bytes(
+    name: &Path,
+    bytes: bytes::Bytes,
+) -> Result<(SchemaRef, Vec<RecordBatch>), TableError> {
+    read_parquet_from(name, bytes)
+}
+
+fn read_parquet_from<R: ChunkReader + 'static>(
+    path: &Path,
+    data: R,
+) -> Result<(SchemaRef, Vec<RecordBatch>), TableError> {
     let pq = |source| TableError::Parquet {
         path: path.to_path_buf(),
         source,
     };
-    let builder = ParquetRecordBatchReaderBuilder::try_new(file).map_err(pq)?;
+    let builder = ParquetRecordBatchReaderBuilder::try_new(data).map_err(pq)?;
     let schema = builder.schema().clone();
     let reader = builder.build().map_err(pq)?;
     let batches = reader

@@ -13,8 +13,8 @@ pub mod runs;
 pub mod status;
 
 pub use io::{
-    TableError, check_parquet, read_parquet, read_parquet_schema, write_file_atomic,
-    write_parquet_atomic,
+    TableError, check_parquet, read_parquet, read_parquet_bytes, read_parquet_schema,
+    write_file_atomic, write_parquet_atomic,
 };
 pub use status::Status;
 

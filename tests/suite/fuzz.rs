@@ -234,8 +234,11 @@ fn check_manifest(bytes: &[u8]) -> Result<(), String> {
                 if r.image_path.is_empty() || r.target_id.is_empty() {
                     return Err("empty path or target accepted".into());
                 }
-                if let Ok(p) = m.resolve(&r.image_path, false) {
-                    if !p.starts_with("fuzzdir") || Path::new(&r.image_path).is_absolute() {
+                if let Ok(f) = m.resolve(&r.image_path, false) {
+                    let local = matches!(f, binast::pipeline::FileRef::Local(_));
+                    let p = f.name();
+                    if !local || !p.starts_with("fuzzdir") || Path::new(&r.image_path).is_absolute()
+                    {
                         return Err(format!("{} resolved outside the folder", r.image_path));
                     }
                 }

@@ -353,3 +353,120 @@ fn tpv_and_sip_distortions_match_astropy() {
         assert!(wcs.ignored.as_deref().unwrap_or("").contains("applied"));
     }
 }
+
+/// Every FITS file of `tests/data` and of the shared real data (plain, gzipped, multi-extension;
+/// images, masks, weights, variances) reads from memory — as an object fetched from a store
+/// is read — exactly as from disk: the same pixels bit for bit (NaN where NaN), header, HDU
+/// and error.
+#[test]
+fn every_real_fits_file_reads_from_memory_as_from_disk() {
+    use binast::fits::read_image_bytes;
+    let mut files: Vec<PathBuf> = ["decam", "ps1"]
+        .iter()
+        .flat_map(|d| {
+            std::fs::read_dir(data(d))
+                .unwrap()
+                .flatten()
+                .map(|e| e.path())
+        })
+        .collect();
+    for name in [
+        "decam_ccd_legacypipe",
+        "decam_asteroid_2013RR163_b612",
+        "ps1_stack_hostphot_SN2006bh",
+        "ps1_warp_cutout_H1413_tractor",
+        "astroquery_images",
+        "sep_eso_emmi_image",
+    ] {
+        if let Some(dir) = crate::util::shared_real_data(name) {
+            files.extend(std::fs::read_dir(dir).unwrap().flatten().map(|e| e.path()));
+        }
+    }
+    files.retain(|p| {
+        let n = p.to_string_lossy().to_ascii_lowercase();
+        [".fits", ".fit", ".fits.gz", ".fit.gz", ".fits.fz"]
+            .iter()
+            .any(|s| n.ends_with(s))
+    });
+    files.sort();
+    assert!(files.len() >= 4, "{files:?}");
+    let mut read = 0;
+    for p in &files {
+        let disk = read_image(p, &HduSelector::Auto, 1 << 24);
+        let mem = read_image_bytes(p, std::fs::read(p).unwrap(), &HduSelector::Auto, 1 << 24);
+        match (disk, mem) {
+            (Ok(d), Ok(m)) => {
+                assert_eq!(d.data.dim(), m.data.dim(), "{}", p.display());
+                let same = d
+                    .data
+                    .iter()
+                    .zip(m.data.iter())
+                    .all(|(a, b)| a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan()));
+                assert!(same, "{}: pixels differ", p.display());
+                let hd: Vec<_> = d.header.iter().collect();
+                let hm: Vec<_> = m.header.iter().collect();
+                assert_eq!(hd, hm, "{}", p.display());
+                assert_eq!(d.hdu_index, m.hdu_index);
+                read += 1;
+            }
+            (Err(d), Err(m)) => assert_eq!(d.to_string(), m.to_string(), "{}", p.display()),
+            (d, m) => panic!(
+                "{}: disk {:?} but memory {:?}",
+                p.display(),
+                d.err(),
+                m.err()
+            ),
+        }
+    }
+    assert!(read >= 4, "only {read} of {} files read", files.len());
+}
+
+/// Bytes that are not a whole FITS file, read from memory, are named errors, not panics: an
+/// empty object, a truncated one, text, a truncated gzip stream, and a gzip stream inflating
+/// beyond the reader's limit (a "gzip bomb").
+#[test]
+fn bad_bytes_from_a_store_are_named_errors() {
+    use binast::fits::image::inflated_limit;
+    use binast::fits::{FitsError, read_image_bytes};
+    use std::io::Write;
+    let name = Path::new("s3://bucket/x.fits");
+    let whole = std::fs::read(data("ps1/PS1_r.fits.gz")).unwrap();
+    let read = |b: Vec<u8>, max: usize| read_image_bytes(name, b, &HduSelector::Auto, max);
+    let unreadable = |r: Result<_, FitsError>| match r {
+        Err(FitsError::Unreadable { path, reason }) => {
+            assert_eq!(path, name);
+            reason
+        }
+        other => panic!("{:?}", other.map(|i: binast::fits::FitsImage| i.data.dim())),
+    };
+    assert!(unreadable(read(Vec::new(), 1 << 20)).contains("empty"));
+    assert!(unreadable(read(b"SIMPLE  = nonsense".repeat(200), 1 << 20)).contains("cfitsio"));
+    let cut = unreadable(read(whole[..whole.len() / 2].to_vec(), 1 << 20));
+    assert!(cut.contains("incomplete deflate stream"), "{cut}");
+    // The plain file cut after its header: cfitsio is told the true size and refuses.
+    let mut plain = Vec::new();
+    std::io::Read::read_to_end(
+        &mut flate2::read::GzDecoder::new(whole.as_slice()),
+        &mut plain,
+    )
+    .unwrap();
+    let short = plain[..plain.len() - 2880 * 4].to_vec();
+    let reason = unreadable(read(short.clone(), 1 << 20));
+    assert!(reason.contains("truncated"), "{reason}");
+    // The same bytes on disk give the same refusal.
+    let file = crate::pipeline::scratch("short-fits").join("short.fits");
+    std::fs::write(&file, &short).unwrap();
+    match read_image(&file, &HduSelector::Auto, 1 << 20) {
+        Err(FitsError::Unreadable { reason: r, .. }) => assert!(r.contains("truncated"), "{r}"),
+        other => panic!("{:?}", other.map(|i| i.data.dim())),
+    }
+    // 65 MiB of zeros inflate past the limit for a one-pixel image.
+    let limit = inflated_limit(1);
+    let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());
+    let zeros = vec![0u8; 1 << 20];
+    for _ in 0..(limit >> 20) + 2 {
+        gz.write_all(&zeros).unwrap();
+    }
+    let bomb = unreadable(read(gz.finish().unwrap(), 1));
+    assert!(bomb.contains("inflates beyond"), "{bomb}");
+}

@@ -8,7 +8,7 @@ use ndarray::Array2;
 use super::{Context, Rejection};
 use crate::fits::mask::{apply_mask, apply_variance, apply_weight, mask_kind};
 use crate::fits::wcs::WcsError;
-use crate::fits::{FitsError, FitsImage, HduSelector, ImageMeta, Wcs, read_image};
+use crate::fits::{FitsError, FitsImage, HduSelector, ImageMeta, Wcs};
 use crate::kernels::defects::{constant_fill, cosmic_rays, saturated};
 use crate::pipeline::manifest::ManifestRow;
 use crate::table::Status;
@@ -134,14 +134,20 @@ fn wcs_status(e: &WcsError) -> Status {
 
 /// Stage *load*: resolves the path and reads the image HDU and its header.
 pub fn load(m: &ManifestRow, ctx: &Context) -> Result<Loaded, Rejection> {
-    let path = ctx
+    let file = ctx
         .manifest
         .resolve(&m.image_path, ctx.allow_outside_paths)
         .map_err(|e| Rejection::new(Status::PathOutsideManifest, format!("image_path {e}")))?;
-    let img = read_image(&path, &m.hdu, ctx.config.detection.max_pixels)
+    let img = ctx
+        .manifest
+        .read_fits(&file, &m.hdu, ctx.config.detection.max_pixels)
         .map_err(|e| Rejection::new(fits_status(&e), e.to_string()))?;
     let meta = ImageMeta::from_header(&img.header);
-    Ok(Loaded { path, img, meta })
+    Ok(Loaded {
+        path: file.name(),
+        img,
+        meta,
+    })
 }
 
 /// Stage *exposure*: the exposure time (manifest over header) and start time.
@@ -189,12 +195,15 @@ fn companion(
     shape: (usize, usize),
 ) -> Result<FitsImage, Rejection> {
     let name = kind.name();
-    let path = ctx
+    let file = ctx
         .manifest
         .resolve(p, ctx.allow_outside_paths)
         .map_err(|e| Rejection::new(Status::PathOutsideManifest, format!("{name}_path {e}")))?;
-    let img =
-        read_image(&path, &HduSelector::Auto, ctx.config.detection.max_pixels).map_err(|e| {
+    let max_pixels = ctx.config.detection.max_pixels;
+    let img = ctx
+        .manifest
+        .read_fits(&file, &HduSelector::Auto, max_pixels)
+        .map_err(|e| {
             Rejection::new(
                 Status::Companion(kind, companion_problem(&e)),
                 format!("{name}: {e}"),
@@ -206,7 +215,7 @@ fn companion(
             Status::Companion(kind, CompanionProblem::ShapeMismatch),
             format!(
                 "{name} {}: {nx}×{ny} pixels, image has {mx}×{my}",
-                path.display()
+                file.name().display()
             ),
         ));
     }
