@@ -727,4 +727,74 @@ mod tests {
         assert!(resolve_under(d, "../x.fits", true).is_ok());
         assert!(resolve_under(d, "a/../b.fits", false).is_ok());
     }
+
+    /// A manifest in a store resolves its rows below its own prefix (`.` and `..` applied,
+    /// never above the prefix without `allow_outside`, never above the bucket), takes URLs
+    /// below that prefix as they are, and refuses other URLs and local absolute paths unless
+    /// `allow_outside`; a local manifest refuses every URL unless `allow_outside`.
+    #[test]
+    fn store_manifests_resolve_below_their_prefix() {
+        let text =
+            "image_path,target_id,ra_deg,dec_deg,dra_cosdec_arcsec_per_hr,ddec_arcsec_per_hr\n";
+        let base = Base::Store("s3://b/survey/2026/".into());
+        let m = Manifest::from_bytes(
+            Path::new("s3://b/survey/2026/m.csv"),
+            text.as_bytes().to_vec(),
+            base,
+            Arc::default(),
+        )
+        .unwrap();
+        let remote = |u: &str| Ok(FileRef::Remote(u.to_string()));
+        assert_eq!(
+            m.resolve("w/a.fits", false),
+            remote("s3://b/survey/2026/w/a.fits")
+        );
+        assert_eq!(
+            m.resolve("./w//a.fits", false),
+            remote("s3://b/survey/2026/w/a.fits")
+        );
+        assert_eq!(
+            m.resolve("w/../a.fits", false),
+            remote("s3://b/survey/2026/a.fits")
+        );
+        assert!(matches!(
+            m.resolve("../a.fits", false),
+            Err(PathRefused::LeavesFolder(_))
+        ));
+        assert_eq!(m.resolve("../a.fits", true), remote("s3://b/survey/a.fits"));
+        assert_eq!(
+            m.resolve("../../../../a.fits", true),
+            remote("s3://b/a.fits")
+        );
+        let inside = "s3://b/survey/2026/x.fits";
+        assert_eq!(m.resolve(inside, false), remote(inside));
+        assert!(matches!(
+            m.resolve("s3://c/x.fits", false),
+            Err(PathRefused::Absolute(_))
+        ));
+        assert_eq!(m.resolve("s3://c/x.fits", true), remote("s3://c/x.fits"));
+        assert!(m.resolve("/data/x.fits", false).is_err());
+        assert_eq!(
+            m.resolve("/data/x.fits", true),
+            Ok(FileRef::Local(PathBuf::from("/data/x.fits")))
+        );
+        let local = Manifest::from_csv(Path::new("d/m.csv"), text.as_bytes()).unwrap();
+        assert_eq!(local.base, Base::Folder(PathBuf::from("d")));
+        assert!(matches!(
+            local.resolve("s3://b/x.fits", false),
+            Err(PathRefused::Absolute(_))
+        ));
+        assert_eq!(
+            local.resolve("s3://b/x.fits", true),
+            remote("s3://b/x.fits")
+        );
+        assert_eq!(
+            local.resolve("a.fits", false),
+            Ok(FileRef::Local(PathBuf::from("d/a.fits")))
+        );
+        // The run record's content hash is FNV-1a of the bytes, read or parsed.
+        assert_eq!(local.fnv1a, fnv1a(text.as_bytes()));
+        assert_eq!(fnv1a(b""), 0xcbf29ce484222325);
+        assert_eq!(fnv1a(b"a"), 0xaf63dc4c8601ec8c);
+    }
 }

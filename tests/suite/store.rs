@@ -509,3 +509,103 @@ fn four_concurrent_shards_into_one_store_equal_one_run() {
         );
     }
 }
+
+/// A survey kept in a store (issue 15 item 1): its manifest and images uploaded to
+/// `s3://inputs/survey/`, measured with `--manifest s3://…` (the images fetched into memory,
+/// never written to disk), into a local folder and into the store. Both end byte-identical,
+/// file for file, to the run over the local copy; `verify --manifest s3://…` accepts the
+/// store's manifest. An image missing from the store is a `file_missing` row naming its
+/// URL, and a manifest that is not in the store is a clear error.
+#[test]
+fn a_survey_kept_in_s3_measures_as_the_local_copy() {
+    let (dir, _, want, _) = crate::crash::reference_run("s3-input", 20, 11);
+    let server = S3Server::start();
+    server.create_bucket("inputs");
+    let store = server.store("inputs");
+    let env = server.env();
+    // The simulated survey, without the reference run's tables.
+    let survey = dir.join("survey");
+    std::fs::create_dir_all(&survey).unwrap();
+    for e in std::fs::read_dir(&dir).unwrap().flatten() {
+        if e.path().is_file() {
+            std::fs::copy(e.path(), survey.join(e.file_name())).unwrap();
+        }
+    }
+    assert!(upload(&store, &survey, "survey") >= 21);
+    let manifest = "s3://inputs/survey/manifest.csv";
+
+    let local = dir.join("from-s3");
+    let mut c = crate::crash::measure(Path::new(manifest), &local, false);
+    for (k, v) in &env {
+        c.env(k, v);
+    }
+    assert!(c.status().unwrap().success());
+    let got = crate::crash::visible(&local);
+    let names = |v: &[(PathBuf, Vec<u8>)]| v.iter().map(|(n, _)| n.clone()).collect::<Vec<_>>();
+    assert_eq!(names(&got), names(&want));
+    assert!(got == want, "measured from the store, the tables differ");
+
+    let out = "s3://inputs/measured";
+    let staging = dir.join("staging");
+    let mut c = measure_into(Path::new(manifest), out, &staging, false, &env);
+    assert!(c.status().unwrap().success());
+    assert!(stored(&store, "measured") == want);
+    let verified = ok(
+        &binast(&["verify", "--data", out, "--manifest", manifest], &env),
+        "verify",
+    );
+    assert!(
+        verified.contains("20 images row(s) for 20 manifest row(s)"),
+        "{verified}"
+    );
+
+    // A row whose image the store lacks, beside one it holds.
+    let text = std::fs::read_to_string(survey.join("manifest.csv")).unwrap();
+    let lines: Vec<&str> = text.lines().take(2).collect();
+    let missing = lines[1].replacen("warp-000000.fits", "lost/warp-000000.fits", 1);
+    let broken = dir.join("broken");
+    std::fs::create_dir_all(&broken).unwrap();
+    let csv = format!("{}\n{}\n{missing}\n", lines[0], lines[1]);
+    std::fs::write(broken.join("broken.csv"), csv).unwrap();
+    upload(&store, &broken, "survey");
+    let measured = dir.join("broken-out");
+    let args = [
+        "measure",
+        "--manifest",
+        "s3://inputs/survey/broken.csv",
+        "--out",
+        measured.to_str().unwrap(),
+    ];
+    ok(&binast(&args, &env), "measure, an image missing");
+    let q = "SELECT status, reason FROM images ORDER BY row";
+    let data = measured.to_str().unwrap();
+    let rows = ok(
+        &binast(&["sql", "--data", data, "--format", "csv", q], &[]),
+        "sql",
+    );
+    let rows: Vec<&str> = rows.lines().skip(1).collect();
+    assert!(rows[0].starts_with("ok"), "{rows:?}");
+    assert!(
+        rows[1].starts_with("file_missing")
+            && rows[1].contains("s3://inputs/survey/lost/warp-000000.fits: file not found"),
+        "{rows:?}"
+    );
+    let none = binast(
+        &[
+            "measure",
+            "--manifest",
+            "s3://inputs/nowhere/manifest.csv",
+            "--out",
+            dir.join("none").to_str().unwrap(),
+        ],
+        &env,
+    );
+    let err = String::from_utf8_lossy(&none.stderr);
+    assert!(
+        !none.status.success()
+            && err.contains("s3://inputs/nowhere/manifest.csv")
+            && err.contains("no such object")
+            && !err.contains("panicked"),
+        "{err}"
+    );
+}
