@@ -15,7 +15,9 @@
 #   sbatch --array=0-15 --export=ALL deploy/slurm-array.sh survey/manifest.csv s3://bucket/tables
 #   binast verify --data s3://bucket/tables --manifest survey/manifest.csv
 # each task stages its shard in $TMPDIR (node-local) and uploads it chunk by chunk; a
-# resubmitted task resumes from what the store holds, on any node.
+# resubmitted task resumes from what the store holds, on any node. MANIFEST may be in the
+# store too (s3://bucket/survey/manifest.csv): its rows' images are then objects below its
+# prefix, read into memory, and no node needs the survey on disk.
 #SBATCH --job-name=binast
 #SBATCH --cpus-per-task=2
 #SBATCH --mem=2G

@@ -1,6 +1,7 @@
-"""Object-store benchmark (issue 15): `binast measure` into a local folder against the same run
-into an S3 server, then every catalog question over the local tables against the same tables
-in the store, side by side with the ratio.
+"""Object-store benchmark (issue 15): `binast measure` from and into a local folder against the
+same run with its manifest and images in an S3 server (read into memory), with its tables
+written into the server, and with both; then every catalog question over the local tables
+against the same tables in the store, side by side with the ratio.
 
     pip install "moto[server]"
     python3 benches/reference/store_bench.py [--binast target/release/binast] [--images 20]
@@ -8,8 +9,8 @@ in the store, side by side with the ratio.
 
 The server is moto's standalone S3 server on 127.0.0.1 (the one the tests use): a Python
 process, so the ratios are binast's cost of a store plus that server's, an upper bound on
-what a real S3 endpoint on a fast network adds per request. Writes: wall time of `measure`
-with two threads. Reads: `binast sql --repeat N` (best of N in one session: the planning and
+what a real S3 endpoint on a fast network adds per request. Reads and writes of `measure`:
+wall time with two threads (the survey is uploaded with boto3, which moto installs). Reads: `binast sql --repeat N` (best of N in one session: the planning and
 execution of the question, listing and reading the tables through the store).
 """
 import argparse
@@ -55,6 +56,17 @@ def timed(cmd, env, may_fail=False):
     return time.perf_counter() - t0, r.stderr
 
 
+def upload(endpoint, folder, bucket, prefix):
+    """The survey's manifest and images into the store (boto3 comes with moto)."""
+    import boto3
+    s3 = boto3.client("s3", endpoint_url=endpoint, aws_access_key_id="bench",
+                      aws_secret_access_key="bench", region_name="us-east-1")
+    for name in sorted(os.listdir(folder)):
+        path = os.path.join(folder, name)
+        if os.path.isfile(path):
+            s3.upload_file(path, bucket, f"{prefix}/{name}")
+
+
 def main():
     ap = argparse.ArgumentParser()
     root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -81,8 +93,17 @@ def main():
         measure = [a.binast, "measure", "--manifest", man, "--threads", "2", "--chunk-rows", "4"]
         t_local, _ = timed(measure + ["--out", local], env)
         t_store, _ = timed(measure + ["--out", url, "--staging", os.path.join(d, "staging")], env)
-        print(f"measure, {a.images} warps of {a.size} px, 2 threads (wall):")
-        print(f"  local folder {t_local:7.2f} s   store {t_store:7.2f} s   ratio {t_store / t_local:5.2f}")
+        upload(endpoint, d, "bench", "survey")
+        from_store = [a.binast, "measure", "--manifest", "s3://bench/survey/manifest.csv",
+                      "--threads", "2", "--chunk-rows", "4"]
+        t_read, _ = timed(from_store + ["--out", os.path.join(d, "tables-read")], env)
+        t_both, _ = timed(from_store + ["--out", "s3://bench/both", "--staging",
+                                        os.path.join(d, "staging-both")], env)
+        print(f"measure, {a.images} warps of {a.size} px, 2 threads (wall, s; ratio to local):")
+        print(f"  local in, local out {t_local:7.2f}")
+        print(f"  local in, store out {t_store:7.2f}   {t_store / t_local:5.2f}")
+        print(f"  store in, local out {t_read:7.2f}   {t_read / t_local:5.2f}")
+        print(f"  store in, store out {t_both:7.2f}   {t_both / t_local:5.2f}")
         names = subprocess.run([a.binast, "sql", "--list"], check=True, capture_output=True,
                                text=True).stdout.split("\n")
         names = [n.split()[0] for n in names if n.strip()]

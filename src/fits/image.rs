@@ -110,15 +110,13 @@ pub fn read_image(
         path: path.to_path_buf(),
         reason: cfitsio_reason(&e),
     })?;
-    let room = if compressed {
-        None
-    } else {
-        let header = std::fs::File::open(path)
-            .ok()
-            .and_then(|f| primary_header_len(std::io::BufReader::new(f)));
-        header.map(|h| (meta.len(), h))
-    };
-    read_opened(f, path, hdu, max_pixels, room)
+    read_opened(
+        f,
+        path,
+        hdu,
+        max_pixels,
+        (!compressed).then_some(meta.len()),
+    )
 }
 
 /// [`read_image`] of a file held in memory (an object fetched from a store): `name` names it
@@ -143,8 +141,8 @@ pub fn read_image_bytes(
     };
     check_length(name, data.len() as u64, false)?;
     // Inflated here, so the declared data must fit in the inflated bytes too.
-    let room = primary_header_len(data.as_slice()).map(|h| (data.len() as u64, h));
-    with_memory_file(&mut data, |f| read_opened(f, name, hdu, max_pixels, room))
+    let len = Some(data.len() as u64);
+    with_memory_file(&mut data, |f| read_opened(f, name, hdu, max_pixels, len))
         .map_err(|e| unreadable(cfitsio_reason(&e)))?
 }
 
@@ -219,15 +217,15 @@ fn with_memory_file<R>(
     Ok(read(file))
 }
 
-/// The pixels and header of the selected HDU of an opened file; `room` is the file's size and
-/// its primary header's when it is uncompressed (a primary image's declared data must fit
-/// between the header and the end: cfitsio reads a short last part as zeros).
+/// The pixels and header of the selected HDU of an opened file; `len` is the file's size
+/// when it is uncompressed, and the HDU's declared data must then fit in it (from memory
+/// cfitsio fills a short data unit with zeros where from disk it reports an error).
 fn read_opened(
     f: FitsFile,
     path: &Path,
     hdu: &HduSelector,
     max_pixels: usize,
-    room: Option<(u64, u64)>,
+    len: Option<u64>,
 ) -> Result<FitsImage, FitsError> {
     let unreadable = |e: fitsio::errors::Error| FitsError::Unreadable {
         path: path.to_path_buf(),
@@ -258,7 +256,13 @@ fn read_opened(
     }
     let bitpix = header.real("BITPIX").unwrap_or(-64.0).abs() as u64;
     let declared = (n as u64) * (bitpix / 8);
-    if let Some((len, _)) = room.filter(|&(len, head)| index == 0 && head + declared > len) {
+    // The inherited keywords moved cfitsio to the primary HDU; back to the image's.
+    let end = f
+        .hdu(index)
+        .ok()
+        .and_then(|_| data_unit(&mut f))
+        .map(|(start, next)| next.min(start + declared));
+    if let Some(len) = len.filter(|&l| end.is_some_and(|e| e > l)) {
         return Err(FitsError::Unreadable {
             path: path.to_path_buf(),
             reason: format!(
@@ -314,20 +318,23 @@ pub fn read_header_only(
     Ok((header, shape, index))
 }
 
-/// Bytes of the primary header (whole blocks up to the one holding the `END` card), read from
-/// the start of a file; `None` when no `END` card comes within 10 000 blocks or the file ends.
-fn primary_header_len(mut r: impl std::io::Read) -> Option<u64> {
-    let mut block = [0u8; FITS_BLOCK as usize];
-    for k in 1..=10_000u64 {
-        r.read_exact(&mut block).ok()?;
-        if block
-            .chunks(80)
-            .any(|card| card.starts_with(b"END") && card[3..].iter().all(|&c| c == b' '))
-        {
-            return Some(k * FITS_BLOCK);
-        }
+/// Where the current HDU's data unit starts and where the next HDU starts (byte offsets,
+/// cfitsio's `ffghadll`): an image's data must end by `start + NAXIS1·NAXIS2·|BITPIX|/8`, a
+/// tile-compressed image's (a binary table) by `next`. `fitsio` has no call for it.
+#[allow(unsafe_code)]
+fn data_unit(f: &mut FitsFile) -> Option<(u64, u64)> {
+    let (mut start, mut next, mut status) = (0, 0, 0);
+    // SAFETY: an open file; cfitsio writes the two offsets and the status, nothing else.
+    unsafe {
+        fitsio::sys::ffghadll(
+            f.as_raw(),
+            std::ptr::null_mut(),
+            &mut start,
+            &mut next,
+            &mut status,
+        );
     }
-    None
+    (status == 0 && start >= 0 && next >= start).then_some((start as u64, next as u64))
 }
 
 /// The FITS logical record: headers and data come in blocks of 2880 bytes.

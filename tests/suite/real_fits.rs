@@ -443,22 +443,30 @@ fn bad_bytes_from_a_store_are_named_errors() {
     assert!(unreadable(read(b"SIMPLE  = nonsense".repeat(200), 1 << 20)).contains("cfitsio"));
     let cut = unreadable(read(whole[..whole.len() / 2].to_vec(), 1 << 20));
     assert!(cut.contains("incomplete deflate stream"), "{cut}");
-    // The plain file cut after its header: cfitsio is told the true size and refuses.
-    let mut plain = Vec::new();
-    std::io::Read::read_to_end(
-        &mut flate2::read::GzDecoder::new(whole.as_slice()),
-        &mut plain,
-    )
-    .unwrap();
-    let short = plain[..plain.len() - 2880 * 4].to_vec();
-    let reason = unreadable(read(short.clone(), 1 << 20));
-    assert!(reason.contains("truncated"), "{reason}");
-    // The same bytes on disk give the same refusal.
-    let file = crate::pipeline::scratch("short-fits").join("short.fits");
-    std::fs::write(&file, &short).unwrap();
-    match read_image(&file, &HduSelector::Auto, 1 << 20) {
-        Err(FitsError::Unreadable { reason: r, .. }) => assert!(r.contains("truncated"), "{r}"),
-        other => panic!("{:?}", other.map(|i| i.data.dim())),
+    // Plain files cut four blocks short, in the primary HDU (PS1) and in an extension
+    // (DECam): from memory cfitsio would fill the rest with zeros, so the reader refuses
+    // by the HDU's declared size, from memory and from disk alike.
+    for (k, gz) in ["ps1/PS1_r.fits.gz", DECAM].iter().enumerate() {
+        let mut plain = Vec::new();
+        let whole = std::fs::read(data(gz)).unwrap();
+        std::io::Read::read_to_end(
+            &mut flate2::read::GzDecoder::new(whole.as_slice()),
+            &mut plain,
+        )
+        .unwrap();
+        let short = plain[..plain.len() - 2880 * 4].to_vec();
+        let reason = unreadable(read(short.clone(), 1 << 24));
+        assert!(reason.contains("truncated"), "{gz}: {reason}");
+        let file = crate::pipeline::scratch("short-fits").join(format!("short-{k}.fits"));
+        std::fs::write(&file, &short).unwrap();
+        match read_image(&file, &HduSelector::Auto, 1 << 24) {
+            Err(FitsError::Unreadable { reason: r, .. }) => {
+                assert!(r.contains("truncated"), "{gz}: {r}")
+            }
+            other => panic!("{gz}: {:?}", other.map(|i| i.data.dim())),
+        }
+        // Whole, the same bytes read.
+        assert!(read(plain, 1 << 24).is_ok(), "{gz}");
     }
     // 65 MiB of zeros inflate past the limit for a one-pixel image.
     let limit = inflated_limit(1);
