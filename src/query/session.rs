@@ -99,13 +99,28 @@ impl Session {
     /// over an object store is read-only (`allow_write` is refused: DDL and `COPY` write
     /// only into a local data folder).
     pub async fn open_at(data: &Location, allow_write: bool) -> Result<Session, QueryError> {
+        let ctx = SessionContext::new_with_config(Session::config(SessionConfig::new()));
+        Session::open_on(ctx, data, allow_write).await
+    }
+
+    /// The settings a session runs with, on top of `base` (a distributed engine's own
+    /// configuration, or DataFusion's defaults): two partitions, the information schema.
+    pub fn config(base: SessionConfig) -> SessionConfig {
+        base.with_target_partitions(2).with_information_schema(true)
+    }
+
+    /// [`Session::open_at`] on a context made elsewhere — one whose plans run on a Ballista
+    /// cluster (`binast-ballista`) — after binast's functions ([`super::udf::functions`])
+    /// are registered in it.
+    pub async fn open_on(
+        ctx: SessionContext,
+        data: &Location,
+        allow_write: bool,
+    ) -> Result<Session, QueryError> {
         let shown = data.display();
-        let cfg = SessionConfig::new()
-            .with_target_partitions(2)
-            .with_information_schema(true);
-        let ctx = SessionContext::new_with_config(cfg);
-        ctx.register_udaf(super::udf::QuantileCont::udaf());
-        ctx.register_udaf(super::udf::FisherP::udaf());
+        for f in super::udf::functions() {
+            ctx.register_udaf(f);
+        }
         let found = match data {
             Location::Local(p) => find_local(p)?,
             Location::Remote(r) => {

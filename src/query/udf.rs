@@ -24,6 +24,12 @@ use datafusion::logical_expr::{
     Accumulator, AggregateUDF, AggregateUDFImpl, Signature, Volatility,
 };
 
+/// Every function of this module, as a session (or a distributed engine's scheduler and
+/// executors, which resolve functions by name) registers them.
+pub fn functions() -> Vec<AggregateUDF> {
+    vec![QuantileCont::udaf(), FisherP::udaf()]
+}
+
 /// The `quantile_cont` aggregate.
 #[derive(Debug, PartialEq, Eq, Hash)]
 pub struct QuantileCont {
