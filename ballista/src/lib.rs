@@ -89,20 +89,27 @@ pub async fn run_scheduler(bind: &str) -> Result<(), ClusterError> {
     Ok(())
 }
 
-/// Where an executor listens and whom it serves.
-#[derive(Debug, Clone)]
+/// Where an executor listens and whom it serves (also `binast-ballista executor`'s
+/// arguments).
+#[derive(Debug, Clone, clap::Args)]
 pub struct ExecutorSpec {
-    /// The scheduler, `host:port`.
+    /// The scheduler, host:port.
+    #[arg(long, default_value = "127.0.0.1:50050")]
     pub scheduler: String,
-    /// Host the executor binds and advertises.
+    /// Host to bind and advertise.
+    #[arg(long, default_value = "127.0.0.1")]
     pub host: String,
-    /// Arrow Flight port (partitions are fetched from it).
+    /// Arrow Flight port (other executors fetch partitions from it).
+    #[arg(long, default_value_t = 50051)]
     pub flight_port: u16,
     /// gRPC port (the scheduler launches tasks on it).
+    #[arg(long, default_value_t = 50052)]
     pub grpc_port: u16,
-    /// Folder for the shuffle files of its tasks.
+    /// Folder for the shuffle files of its tasks (default: a temporary folder).
+    #[arg(long)]
     pub work_dir: Option<String>,
     /// Tasks it runs at once.
+    #[arg(long, default_value_t = 2)]
     pub concurrent_tasks: usize,
 }
 

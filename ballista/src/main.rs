@@ -25,26 +25,7 @@ enum Cmd {
         bind: String,
     },
     /// Run an executor (it runs tasks with binast's functions).
-    Executor {
-        /// The scheduler, host:port.
-        #[arg(long, default_value = "127.0.0.1:50050")]
-        scheduler: String,
-        /// Host to bind and advertise.
-        #[arg(long, default_value = "127.0.0.1")]
-        host: String,
-        /// Arrow Flight port (other executors fetch partitions from it).
-        #[arg(long, default_value_t = 50051)]
-        flight_port: u16,
-        /// gRPC port (the scheduler launches tasks on it).
-        #[arg(long, default_value_t = 50052)]
-        grpc_port: u16,
-        /// Folder for shuffle files (default: a temporary folder).
-        #[arg(long)]
-        work_dir: Option<String>,
-        /// Tasks run at once.
-        #[arg(long, default_value_t = 2)]
-        concurrent_tasks: usize,
-    },
+    Executor(ExecutorSpec),
     /// Ask SQL on the cluster over a data folder the executors see at the same path.
     Sql {
         /// The scheduler, df://host:port.
@@ -75,24 +56,7 @@ fn main() -> anyhow::Result<()> {
     rt.block_on(async {
         match cli.cmd {
             Cmd::Scheduler { bind } => Ok(run_scheduler(&bind).await?),
-            Cmd::Executor {
-                scheduler,
-                host,
-                flight_port,
-                grpc_port,
-                work_dir,
-                concurrent_tasks,
-            } => {
-                let spec = ExecutorSpec {
-                    scheduler,
-                    host,
-                    flight_port,
-                    grpc_port,
-                    work_dir,
-                    concurrent_tasks,
-                };
-                Ok(run_executor(&spec).await?)
-            }
+            Cmd::Executor(spec) => Ok(run_executor(&spec).await?),
             Cmd::Sql {
                 scheduler,
                 data,

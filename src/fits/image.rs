@@ -256,12 +256,7 @@ fn read_opened(
     }
     let bitpix = header.real("BITPIX").unwrap_or(-64.0).abs() as u64;
     let declared = (n as u64) * (bitpix / 8);
-    // The inherited keywords moved cfitsio to the primary HDU; back to the image's.
-    let end = f
-        .hdu(index)
-        .ok()
-        .and_then(|_| data_unit(&mut f))
-        .map(|(start, next)| next.min(start + declared));
+    let end = data_unit(&mut f).map(|(start, next)| next.min(start + declared));
     if let Some(len) = len.filter(|&l| end.is_some_and(|e| e > l)) {
         return Err(FitsError::Unreadable {
             path: path.to_path_buf(),
@@ -348,6 +343,7 @@ pub(crate) fn cfitsio_reason(e: &fitsio::errors::Error) -> String {
     }
 }
 
+/// The file, positioned at the selected HDU, with its index, handle, shape and header.
 type Opened = (FitsFile, usize, FitsHdu, Vec<usize>, Header);
 
 fn open_hdu(mut f: FitsFile, path: &Path, hdu: &HduSelector) -> Result<Opened, FitsError> {
@@ -364,6 +360,12 @@ fn open_hdu(mut f: FitsFile, path: &Path, hdu: &HduSelector) -> Result<Opened, F
             let primary = read_header(&mut f, &p);
             header.inherit(&primary, INHERITED);
         }
+        // Back to the image's HDU: callers ask cfitsio about the current one.
+        f.hdu(index).map_err(|e| FitsError::BadHdu {
+            path: path.to_path_buf(),
+            hdu: hdu.to_string(),
+            reason: cfitsio_reason(&e),
+        })?;
     }
     Ok((f, index, h, shape, header))
 }
