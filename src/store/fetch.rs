@@ -65,7 +65,8 @@ impl Fetcher {
         };
         rt.block_on(async {
             let got = remote.store.get(&key).await.map_err(fail)?;
-            got.bytes().await.map(|b| b.to_vec()).map_err(fail)
+            // `Vec::from` takes the buffer without copying when it is the only owner.
+            got.bytes().await.map(Vec::from).map_err(fail)
         })
     }
 
