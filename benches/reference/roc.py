@@ -163,6 +163,9 @@ def main():
             sh([a.binary, "measure", "--manifest", d / "manifest.csv", "--out", d / "data", "--catalog",
                 d / "catalog.csv", "--baselines", d / "baselines.parquet"])
             shutil.copy(d / "truth.parquet", d / "data" / "truth.parquet")
+            if not a.keep:
+                # The tables are all that is read from here on; a seed's warps take 2.3 GB.
+                shutil.rmtree(d / "warps", ignore_errors=True)
         for r in sql(a.binary, d / "data", JOINED):
             r = {k: (v if k == "target_id" else (v == "true" if k == "binary" else num(v))) for k, v in r.items()}
             r["target_id"] = f"{seed}:{r['target_id']}"

@@ -423,6 +423,10 @@ impl Default for BinaryFitConfig {
     }
 }
 
+/// Fewest finite null draws that define technique (iii)'s null distribution (its mean, its
+/// variance and a jackknife; `kernels::tail`).
+pub const MIN_NULL_DRAWS: usize = 5;
+
 /// How `p_single` is calibrated: singles made with the image's own fitted single model,
 /// fitted as the target was.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -438,6 +442,13 @@ pub struct CalibrationConfig {
     /// (`kernels::tail`: the plug-in p is anti-conservative for ~24 draws); 0 keeps the
     /// plug-in p, otherwise at least 100.
     pub replicates: usize,
+    /// Draws made first (0: all `null_draws` at once). Only an image whose `p_single` from
+    /// these is at most `stop_above_p` gets the rest: a target that is plainly a single
+    /// needs no finer tail, and every image that could be a hit is calibrated on all the
+    /// draws, with the very values an unstaged run gives it (decision 62).
+    pub first_draws: usize,
+    /// After `first_draws`, stop when `p_single` is above this (at least `hit_p_single`).
+    pub stop_above_p: f64,
 }
 
 impl CalibrationConfig {
@@ -455,6 +466,8 @@ impl Default for CalibrationConfig {
             method: NullMethod::Injection,
             psf_replicate: PsfReplicate::Star,
             replicates: 400,
+            first_draws: 8,
+            stop_above_p: 0.2,
         }
     }
 }
@@ -853,6 +866,21 @@ impl Config {
                 "must be 0 (the plug-in p) or ≥ 100",
             ));
         }
+        let c = &self.binary_fit.calibration;
+        if c.first_draws != 0 && c.first_draws < MIN_NULL_DRAWS {
+            return Err(bad(
+                "binary_fit.calibration.first_draws",
+                c.first_draws,
+                "must be 0 (all draws at once) or ≥ 5, the fewest that define the null",
+            ));
+        }
+        if !(c.stop_above_p >= self.binary_fit.hit_p_single && c.stop_above_p <= 1.0) {
+            return Err(bad(
+                "binary_fit.calibration.stop_above_p",
+                c.stop_above_p,
+                "must lie between binary_fit.hit_p_single and 1, so that every hit rests on all the draws",
+            ));
+        }
         let e = &self.binary_fit.epsf;
         if !(1..=8).contains(&e.oversampling) {
             return Err(bad(
@@ -1039,5 +1067,23 @@ mod tests {
         );
         let e = Config::from_toml_str("[survey]\nname='x'\npixel_scale_arcsec=-1\nexptime_s=1\ngain_e_per_dn=1\nbackground_dn=1\nlinearity_dn=1\nseeing_fwhm_arcsec=1\n").unwrap_err();
         assert!(e.to_string().contains("survey.pixel_scale_arcsec"), "{e}");
+    }
+
+    #[test]
+    fn staged_calibration_settings_are_checked() {
+        for (text, key) in [
+            ("first_draws = 3", "first_draws"),
+            ("stop_above_p = 0.005", "stop_above_p"),
+            ("stop_above_p = 1.5", "stop_above_p"),
+        ] {
+            let e =
+                Config::from_toml_str(&format!("[binary_fit.calibration]\n{text}\n")).unwrap_err();
+            let want = format!("binary_fit.calibration.{key}");
+            assert!(e.to_string().contains(&want), "{text}: {e}");
+        }
+        for text in ["first_draws = 0", "first_draws = 5\nstop_above_p = 0.01"] {
+            let toml = format!("[binary_fit.calibration]\n{text}\n");
+            assert!(Config::from_toml_str(&toml).is_ok(), "{text}");
+        }
     }
 }

@@ -96,7 +96,7 @@ fn moments(d: &[f64]) -> Option<(f64, f64, f64)> {
 }
 
 /// Fewest finite null draws that define a·χ²_k (its mean and variance, and a jackknife).
-pub const MIN_DRAWS: usize = 5;
+pub use crate::core::config::MIN_NULL_DRAWS as MIN_DRAWS;
 
 /// Fits a·χ²_k to the null `draws` (at least [`MIN_DRAWS`] finite, positive spread) by their
 /// mean and variance, the scale floored at [`MIN_SCALE`], evaluates the tail at `observed`

@@ -598,6 +598,8 @@ fn too_few_empty_places_fall_back_to_the_parametric_null_and_say_so() {
     // reduced χ² of 10⁻⁶ none is, so no single can be injected anywhere.
     let mut cfg = Config::default();
     cfg.binary_fit.max_reduced_chi2 = 1e-6;
+    // All the draws at once, so that the count says the fallback drew them all.
+    cfg.binary_fit.calibration.first_draws = 0;
     let fits = measure(&cfg, "crowded");
     assert_eq!(strings(&fits, "null_method"), ["parametric"]);
     assert_eq!(draws(&fits), Some(24));

@@ -174,3 +174,88 @@ fn companions_lie_in_every_direction_relative_to_the_motion() {
     assert!(sins.len() == 4000, "every target a binary");
     assert!((median - 0.707).abs() < 0.03, "median |sin PA| {median:.3}");
 }
+
+/// Decision 62: the staged calibration gives every image that could be a hit exactly the
+/// values of an unstaged run (all the draws, the same replicate stream), and stops only
+/// where the first draws already put `p_single` above `stop_above_p`. The survey holds
+/// both kinds, so the test sees each.
+#[test]
+fn staged_calibration_stops_only_plain_singles_and_keeps_the_rest_exact() {
+    use datafusion::arrow::datatypes::Int32Type;
+
+    use crate::pipeline::{floats, read_table, values};
+    let dir = scratch("survey-staged");
+    let spec = SurveySpec {
+        targets: 6,
+        images_per_target: 2,
+        seed: 23,
+        ..spec()
+    };
+    write_survey(&spec, &dir, &|| {}).unwrap();
+    let m = Manifest::read(&dir.join("manifest.csv")).unwrap();
+    let measure = |cfg: &Config, sub: &str| {
+        let out = dir.join(sub);
+        run(
+            &m,
+            cfg,
+            &RunInputs::default(),
+            &RunOptions::new(&out),
+            &|_| {},
+        )
+        .unwrap();
+        read_table(&out.join("binary_fit"))
+    };
+    let staged_cfg = Config::default();
+    let c = &staged_cfg.binary_fit.calibration;
+    let (first, stop) = (c.first_draws, c.stop_above_p);
+    assert!(first > 0 && first < c.null_draws, "staging is the default");
+    let mut all_cfg = Config::default();
+    all_cfg.binary_fit.calibration.first_draws = 0;
+    let (staged, all) = (measure(&staged_cfg, "staged"), measure(&all_cfg, "all"));
+    let draws = |b: &[_]| values::<Int32Type>(b, "null_draws");
+    let (n_staged, n_all) = (draws(&staged), draws(&all));
+    let p_staged = floats(&staged, "p_single");
+    for col in ["delta_chi2", "chi2_single", "separation_px"] {
+        let same = |a: Vec<Option<f64>>, b: Vec<Option<f64>>| {
+            a.iter()
+                .zip(&b)
+                .all(|(x, y)| x.map(f64::to_bits) == y.map(f64::to_bits))
+        };
+        assert!(
+            same(floats(&staged, col), floats(&all, col)),
+            "{col} changed"
+        );
+    }
+    let (mut stopped, mut went_on) = (0, 0);
+    for k in 0..n_all.len() {
+        let (Some(ns), Some(na)) = (n_staged[k], n_all[k]) else {
+            assert_eq!(n_staged[k], n_all[k], "row {k}: calibrated in one run only");
+            continue;
+        };
+        if ns == na {
+            went_on += 1;
+            for col in [
+                "p_single",
+                "p_single_err",
+                "null_mean",
+                "null_scale",
+                "null_dof",
+            ] {
+                let (a, b) = (floats(&staged, col)[k], floats(&all, col)[k]);
+                assert_eq!(a.map(f64::to_bits), b.map(f64::to_bits), "row {k}: {col}");
+            }
+        } else {
+            stopped += 1;
+            assert_eq!(
+                ns as usize, first,
+                "row {k}: stopped after {ns} of {na} draws"
+            );
+            let p = p_staged[k].unwrap();
+            assert!(p > stop, "row {k}: stopped at p_single {p} ≤ {stop}");
+        }
+    }
+    assert!(
+        stopped > 0 && went_on > 0,
+        "stopped {stopped}, went on {went_on}"
+    );
+}

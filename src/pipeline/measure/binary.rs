@@ -23,6 +23,11 @@ const CALIBRATION_SEED: u64 = 0x0b1a_5717_0003;
 /// stream per image as for the draws.
 const PREPIVOT_SEED: u64 = 0x0b1a_5717_0004;
 
+/// Seed of the replicates that calibrate the first draws' tail when the calibration is
+/// staged; a stream of its own, so that an image that goes on to all the draws is calibrated
+/// with [`PREPIVOT_SEED`]'s stream, as unstaged.
+const FIRST_DRAWS_PREPIVOT_SEED: u64 = 0x0b1a_5717_0005;
+
 /// The empirical PSF's summary.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PsfSummary {
@@ -112,13 +117,11 @@ pub fn binary_fit(
     };
     out.excess = psf_corrected_moments(&frame, &model, &fit, stars.fwhm, cfg);
     if bc.calibration.null_draws > 0 {
-        let (draws, method) = null_draws(
-            &frame, &epsf, &model, &fit, &exclude, stars, &reach, screen, l, row, cfg,
+        let nulls = NullDraws::plan(
+            &frame, &epsf, &model, &fit, &exclude, stars, &reach, screen, cfg,
         );
-        let mut rng = item_rng(PREPIVOT_SEED, row);
-        let replicates = bc.calibration.replicates;
-        out.null = scaled_chi2_fit(&draws, fit.delta_chi2, replicates, &mut rng);
-        out.null_method = Some(method);
+        let (null, method) = nulls.calibrate(l, row, cfg);
+        (out.null, out.null_method) = (null, Some(method));
     }
     if out
         .null
@@ -136,32 +139,48 @@ pub fn binary_fit(
     out
 }
 
-/// Δχ² of the null singles of image `row`, by the configured [`NullMethod`], and the method
-/// used: injection falls back to the parametric null when fewer than [`MIN_DRAWS`] empty
-/// places near the target can take a single (a crowded field, a small cutout) — a null from
-/// the noise model is better than none, and the row says which it is.
-#[allow(clippy::too_many_arguments)]
-fn null_draws(
-    frame: &Frame,
-    epsf: &Epsf,
-    model: &TrailedPsf,
-    fit: &BinaryFit,
-    exclude: &[(f64, f64, f64)],
-    stars: &FieldStars,
-    reach: &[f64],
-    screen: &SiteScreen,
-    l: &Loaded,
-    row: u64,
-    cfg: &Config,
-) -> (Vec<f64>, NullMethod) {
-    let bc = &cfg.binary_fit;
-    let n = bc.calibration.null_draws;
-    let mut rng = item_rng(CALIBRATION_SEED, row);
-    let parametric =
-        |rng: &mut _| null_delta_chi2(frame, model, fit, exclude, stars.fwhm, &bc.fit, n, rng);
-    match bc.calibration.method {
-        NullMethod::Parametric => (parametric(&mut rng), NullMethod::Parametric),
-        NullMethod::Injection => {
+/// Where image `row`'s null singles come from, by the configured [`NullMethod`]: injection
+/// falls back to the parametric null when fewer than [`MIN_DRAWS`] empty places near the
+/// target can take a single (a crowded field, a small cutout) — a null from the noise model
+/// is better than none, and the row says which it is.
+struct NullDraws<'a> {
+    frame: &'a Frame<'a>,
+    epsf: &'a Epsf,
+    model: &'a TrailedPsf,
+    fit: &'a BinaryFit,
+    exclude: &'a [(f64, f64, f64)],
+    fwhm: f64,
+    method: NullMethod,
+    /// The injection sites, nearest the target first (empty for the parametric null).
+    sites: Vec<(f64, f64)>,
+}
+
+impl<'a> NullDraws<'a> {
+    #[allow(clippy::too_many_arguments)]
+    fn plan(
+        frame: &'a Frame<'a>,
+        epsf: &'a Epsf,
+        model: &'a TrailedPsf,
+        fit: &'a BinaryFit,
+        exclude: &'a [(f64, f64, f64)],
+        stars: &FieldStars,
+        reach: &[f64],
+        screen: &SiteScreen,
+        cfg: &Config,
+    ) -> NullDraws<'a> {
+        let bc = &cfg.binary_fit;
+        let n = bc.calibration.null_draws;
+        let mut plan = NullDraws {
+            frame,
+            epsf,
+            model,
+            fit,
+            exclude,
+            fwhm: stars.fwhm,
+            method: bc.calibration.method,
+            sites: Vec::new(),
+        };
+        if plan.method == NullMethod::Injection {
             let radius = bc.fit.box_radius(stars.fwhm, model.trail_px);
             let sources: Vec<(f64, f64, f64)> = stars
                 .peaks
@@ -171,25 +190,79 @@ fn null_draws(
                 .collect();
             let target = (fit.single.x, fit.single.y);
             let max_chi2 = bc.max_reduced_chi2;
-            let sites = injection_sites(frame, &sources, screen, target, radius, max_chi2, n);
-            if sites.len() < MIN_DRAWS.min(n) {
-                return (parametric(&mut rng), NullMethod::Parametric);
+            plan.sites = injection_sites(frame, &sources, screen, target, radius, max_chi2, n);
+            if plan.sites.len() < MIN_DRAWS.min(n) {
+                plan.method = NullMethod::Parametric;
             }
-            let gain = l.meta.gain.unwrap_or(cfg.survey.gain_e_per_dn);
-            let draws = injected_null(
+        }
+        plan
+    }
+
+    /// How many draws this plan can make when `n` are asked for.
+    fn available(&self, n: usize) -> usize {
+        match self.method {
+            NullMethod::Parametric => n,
+            NullMethod::Injection => n.min(self.sites.len()),
+        }
+    }
+
+    /// Δχ² of draws `k` (indices into the image's one sequence of draws), taken from `rng`
+    /// in order: drawing 0..a, then a..b, from one stream gives the draws of 0..b.
+    fn draw<R: rand::Rng>(
+        &self,
+        k: std::ops::Range<usize>,
+        l: &Loaded,
+        rng: &mut R,
+        cfg: &Config,
+    ) -> Vec<f64> {
+        let bc = &cfg.binary_fit;
+        let (frame, model, fit) = (self.frame, self.model, self.fit);
+        match self.method {
+            NullMethod::Parametric => {
+                let ex = self.exclude;
+                null_delta_chi2(frame, model, fit, ex, self.fwhm, &bc.fit, k.len(), rng)
+            }
+            NullMethod::Injection => injected_null(
                 frame,
-                epsf,
+                self.epsf,
                 model,
                 fit,
-                &sites,
-                gain,
-                stars.fwhm,
+                &self.sites[k],
+                l.meta.gain.unwrap_or(cfg.survey.gain_e_per_dn),
+                self.fwhm,
                 &bc.fit,
                 bc.calibration.psf_replicate,
-                &mut rng,
-            );
-            (draws, NullMethod::Injection)
+                rng,
+            ),
         }
+    }
+
+    /// The null distribution and `p_single`, staged (decision 62): the first
+    /// `first_draws`; then, unless their `p_single` is above `stop_above_p`, the rest of the
+    /// draws, and the fit on all of them with the replicate stream an unstaged run uses —
+    /// so an image that goes on gets exactly the unstaged values.
+    fn calibrate(&self, l: &Loaded, row: u64, cfg: &Config) -> (Option<NullFit>, NullMethod) {
+        let c = &cfg.binary_fit.calibration;
+        let observed = self.fit.delta_chi2;
+        let n = self.available(c.null_draws);
+        let first = if c.first_draws == 0 {
+            n
+        } else {
+            c.first_draws.min(n)
+        };
+        let mut rng = item_rng(CALIBRATION_SEED, row);
+        let mut draws = self.draw(0..first, l, &mut rng, cfg);
+        if first < n {
+            let mut early_rng = item_rng(FIRST_DRAWS_PREPIVOT_SEED, row);
+            let early = scaled_chi2_fit(&draws, observed, c.replicates, &mut early_rng);
+            if early.as_ref().is_some_and(|e| e.p_single > c.stop_above_p) {
+                return (early, self.method);
+            }
+            draws.extend(self.draw(first..n, l, &mut rng, cfg));
+        }
+        let mut prepivot = item_rng(PREPIVOT_SEED, row);
+        let null = scaled_chi2_fit(&draws, observed, c.replicates, &mut prepivot);
+        (null, self.method)
     }
 }
 
