@@ -11,8 +11,9 @@
 //! normalised so that the sum over a pixel grid is 1 (Σ nodes / os² = 1).
 //!
 //! **Building it.** Start from a circular Gaussian of the measured seeing. Then iterate:
-//! (1) fit each star's flux and position to the current ψ by weighted least squares (three
-//! Gauss–Newton steps, weights 1/variance); (2) remove the stars' mean position shift, so the
+//! (1) fit each star's flux and position to the current ψ by weighted least squares
+//! (Gauss–Newton steps from its previous fit, weights 1/variance, at most three, until a
+//! step moves it less than 10⁻⁴ px); (2) remove the stars' mean position shift, so the
 //! model stays centred where the windowed centroids put the stars (the gauge of the model);
 //! (3) reject stars whose reduced χ² is an outlier (median + `star_clip` × 1.4826 MAD — blends,
 //! galaxies, cosmic rays) and single samples beyond `pixel_clip` σ; (4) add to each node the
@@ -217,11 +218,15 @@ impl Epsf {
             }
             return;
         };
+        let pass = RowPass::of(flat, nx, &cols, &rows);
         for (j, row) in rows.iter().enumerate() {
             let Some(ty) = row else { continue };
             for (i, col) in cols.iter().enumerate() {
                 let Some(tx) = col else { continue };
-                let psi = spline::interior_sum(flat, ty.rows(nx, tx), &tx.w, &ty.w);
+                let psi = match &pass {
+                    Some(p) => p.sum(i, ty),
+                    None => spline::interior_sum(flat, ty.rows(nx, tx), &tx.w, &ty.w),
+                };
                 values[[j, i]] += weight * psi;
                 if let Some(s) = sigma.as_deref_mut() {
                     s[[j, i]] += weight * self.sigma[[ty.node, tx.node]];
@@ -313,6 +318,58 @@ impl Epsf {
         values.scaled_add(f, moved);
         values.mapv_inplace(|v| if v.is_finite() { v } else { 0.0 });
         Epsf::from_nodes(values, self.sigma.clone(), self.oversampling)
+    }
+}
+
+/// The spline's row pass over a grid of points: for every grid column and every
+/// coefficient row the grid's rows read, rᵥ = Σ_b wx_b·Cᵥ,first+b — the inner sums of
+/// [`spline::interior_sum`], each computed once rather than once per grid row that reads
+/// it. ψ at a grid point is then the outer four-term sum, bit for bit the interior sum (the
+/// same products, added in the same order). Worth it where grid rows are denser than the
+/// nodes (a trailed template's 8 per px against 2 nodes per px: each rᵥ serves ~16 rows).
+struct RowPass {
+    v0: usize,
+    side: usize,
+    r: Vec<f64>,
+}
+
+impl RowPass {
+    /// Grid rows per coefficient row below which the pass does not pay for itself.
+    const MIN_REUSE: usize = 4;
+
+    /// The pass over the grid of `cols` × `rows` taps on the row-major coefficients `flat`
+    /// (rows of `nx`); `None` where the grid is too sparse for it to pay.
+    fn of(
+        flat: &[f64],
+        nx: usize,
+        cols: &[Option<AxisTap>],
+        rows: &[Option<AxisTap>],
+    ) -> Option<Self> {
+        let firsts = rows.iter().flatten().map(|t| t.first);
+        let (v0, v1) = (firsts.clone().min()?, firsts.max()?);
+        let nv = v1 + 4 - v0;
+        if 4 * rows.iter().flatten().count() < Self::MIN_REUSE * nv {
+            return None;
+        }
+        let side = cols.len();
+        let mut r = vec![0.0; nv * side];
+        for (ci, tx) in cols.iter().enumerate() {
+            let Some(tx) = tx else { continue };
+            let w = &tx.w;
+            for v in 0..nv {
+                let c = &flat[(v0 + v) * nx + tx.first..][..4];
+                r[v * side + ci] = w[0] * c[0] + w[1] * c[1] + w[2] * c[2] + w[3] * c[3];
+            }
+        }
+        Some(RowPass { v0, side, r })
+    }
+
+    /// ψ at grid column `ci` and the grid row of taps `ty`.
+    #[inline]
+    fn sum(&self, ci: usize, ty: &AxisTap) -> f64 {
+        let r = &self.r[(ty.first - self.v0) * self.side + ci..];
+        let (w, s) = (&ty.w, self.side);
+        w[0] * r[0] + w[1] * r[s] + w[2] * r[2 * s] + w[3] * r[3 * s]
     }
 }
 
@@ -444,14 +501,27 @@ fn samples(
     })
 }
 
-/// Weighted least-squares fit of (F, x, y) of one star to ψ: three Gauss–Newton steps from
-/// (x, y) with the flux solved linearly first, on the spline's analytic gradient
-/// ([`Epsf::value_and_gradient`]; model m = F·ψ(i − x, j − y), so ∂m/∂x = −F·∂ψ/∂dx).
-/// Returns (F, x, y, reduced χ²).
-fn fit_star(psf: &Epsf, s: &Samples, x: f64, y: f64) -> (f64, f64, f64, f64) {
+/// Gauss–Newton steps of a star's fit, at most.
+const STAR_FIT_STEPS: usize = 3;
+
+/// A star's fit stops once a step moves it less than this, px: the steps converge
+/// quadratically (in the builder's later iterations the first moves a star ~10⁻⁴ px, the
+/// second ~10⁻⁶, the third ~10⁻⁹), and a star's position is known to ~10⁻² px at best.
+const STAR_FIT_TOLERANCE_PX: f64 = 1e-4;
+
+/// Weighted least-squares fit of (F, x, y) of one star to ψ: Gauss–Newton steps from
+/// (x, y) and `flux` (the flux solved linearly first where `flux` is not positive), on
+/// the spline's analytic gradient ([`Epsf::value_and_gradient`]; model
+/// m = F·ψ(i − x, j − y), so ∂m/∂x = −F·∂ψ/∂dx), at most [`STAR_FIT_STEPS`], until a step
+/// moves the star less than [`STAR_FIT_TOLERANCE_PX`]. Returns (F, x, y, reduced χ²).
+fn fit_star(psf: &Epsf, s: &Samples, x: f64, y: f64, flux: f64) -> (f64, f64, f64, f64) {
     let (mut x, mut y) = (x, y);
-    let mut flux = linear_flux(psf, s, x, y);
-    for _ in 0..3 {
+    let mut flux = if flux > 0.0 && flux.is_finite() {
+        flux
+    } else {
+        linear_flux(psf, s, x, y)
+    };
+    for _ in 0..STAR_FIT_STEPS {
         // Normal equations for (dF, −dx, −dy).
         let mut a = [[0.0f64; 3]; 3];
         let mut b = [0.0f64; 3];
@@ -472,6 +542,9 @@ fn fit_star(psf: &Epsf, s: &Samples, x: f64, y: f64) -> (f64, f64, f64, f64) {
         flux += d[0];
         x -= d[1].clamp(-1.0, 1.0);
         y -= d[2].clamp(-1.0, 1.0);
+        if d[1].abs().max(d[2].abs()) < STAR_FIT_TOLERANCE_PX {
+            break;
+        }
     }
     let taps = StampTaps::new(psf, s, (x, y));
     let chi2: f64 =
@@ -554,12 +627,13 @@ fn convolve(a: &Array2<f64>, taps: &[f64]) -> Array2<f64> {
         return Array2::zeros((ny, nx));
     }
     // Output sample i reads input i + k − half for the taps k that land inside, in k order.
-    let line = |src: &[f64], stride: usize, n: usize, out: &mut [f64]| {
+    let line = |src: &[f64], out: &mut [f64]| {
+        let n = src.len();
         for (i, o) in out.iter_mut().enumerate() {
             let (k0, k1) = (half.saturating_sub(i), taps.len().min(n + half - i));
             let mut acc = 0.0;
             for k in k0..k1 {
-                acc += taps[k] * src[(i + k - half) * stride];
+                acc += taps[k] * src[i + k - half];
             }
             *o = acc;
         }
@@ -568,14 +642,18 @@ fn convolve(a: &Array2<f64>, taps: &[f64]) -> Array2<f64> {
     let flat = a.as_slice().unwrap_or_default();
     let mut rows = vec![0.0; ny * nx];
     for (src, out) in flat.chunks_exact(nx).zip(rows.chunks_exact_mut(nx)) {
-        line(src, 1, nx, out);
+        line(src, out);
     }
+    // Along y, a whole output row at a time: each element still sums its taps in k order
+    // from zero (the same sums as `line` with stride nx), in contiguous, vectorisable rows.
     let mut out = vec![0.0; ny * nx];
-    let mut column = vec![0.0; ny];
-    for i in 0..nx {
-        line(&rows[i..], nx, ny, &mut column);
-        for (j, v) in column.iter().enumerate() {
-            out[j * nx + i] = *v;
+    for (j, dst) in out.chunks_exact_mut(nx).enumerate() {
+        let (k0, k1) = (half.saturating_sub(j), taps.len().min(ny + half - j));
+        for (k, &t) in taps.iter().enumerate().take(k1).skip(k0) {
+            let src = &rows[(j + k - half) * nx..][..nx];
+            for (o, &v) in dst.iter_mut().zip(src) {
+                *o += t * v;
+            }
         }
     }
     Array2::from_shape_vec((ny, nx), out).unwrap_or_else(|_| Array2::zeros((ny, nx)))
@@ -941,7 +1019,7 @@ fn refit_stars(
 ) {
     for (((st, s), &(x0, y0)), psf) in stars.iter_mut().zip(stamps).zip(centres).zip(models) {
         if let Some(s) = s {
-            let (f, x, y, c) = fit_star(psf, s, st.x, st.y);
+            let (f, x, y, c) = fit_star(psf, s, st.x, st.y, st.flux);
             let moved = (x - x0).hypot(y - y0);
             if f > 0.0 && moved < 2.0 && c.is_finite() {
                 *st = EpsfStar {
@@ -1054,30 +1132,34 @@ mod tests {
         let n = 41;
         let sigma =
             Array2::from_shape_fn((n, n), |(j, i)| 1e-3 * (1.0 + (i * 7 + j * 3) as f64 % 5.0));
-        let e = Epsf::from_nodes(gaussian_nodes(4.0, 10, 2), sigma, 2);
-        // Offsets inside, on and past the model's edge (±10 px), at odd phases.
-        let dx: Vec<f64> = (0..57).map(|k| -11.3 + 0.4037 * k as f64).collect();
-        let dy: Vec<f64> = (0..43).map(|k| -10.0 + 0.4871 * k as f64).collect();
-        let (mut v, mut s) = (Array2::zeros((43, 57)), Array2::zeros((43, 57)));
-        e.add_on_grid(&dx, &dy, 0.37, &mut v, Some(&mut s));
-        let mut outside = 0;
-        for j in 0..43 {
-            for i in 0..57 {
-                assert_eq!(
-                    v[[j, i]],
-                    0.37 * e.value(dx[i], dy[j]),
-                    "ψ at ({}, {})",
-                    dx[i],
-                    dy[j]
-                );
-                assert_eq!(s[[j, i]], 0.37 * e.sigma_at(dx[i], dy[j]));
-                outside += usize::from(e.value(dx[i], dy[j]) == 0.0);
-            }
+        // Lopsided, so that a column/row mix-up would show.
+        let mut nodes = gaussian_nodes(4.0, 10, 2);
+        for ((j, i), v) in nodes.indexed_iter_mut() {
+            *v *= 1.0 + 0.3 * (i as f64 / 41.0) - 0.1 * (j as f64 / 41.0).powi(2);
         }
-        assert!(
-            outside > 0 && outside < 43 * 57 / 2,
-            "{outside} points outside"
-        );
+        let e = Epsf::from_nodes(nodes, sigma, 2);
+        // Offsets inside, on and past the model's edge (±10 px), at odd phases: a grid about
+        // as dense as the nodes (evaluated point by point) and one of a trailed template's
+        // density (through the row pass).
+        for (steps, (nx, ny)) in [((0.4037, 0.4871), (57, 43)), ((0.125, 0.1251), (185, 170))] {
+            let dx: Vec<f64> = (0..nx).map(|k| -11.3 + steps.0 * k as f64).collect();
+            let dy: Vec<f64> = (0..ny).map(|k| -10.0 + steps.1 * k as f64).collect();
+            let (mut v, mut s) = (Array2::zeros((ny, nx)), Array2::zeros((ny, nx)));
+            e.add_on_grid(&dx, &dy, 0.37, &mut v, Some(&mut s));
+            let mut outside = 0;
+            for j in 0..ny {
+                for i in 0..nx {
+                    let want = 0.37 * e.value(dx[i], dy[j]);
+                    assert_eq!(v[[j, i]], want, "ψ at ({}, {})", dx[i], dy[j]);
+                    assert_eq!(s[[j, i]], 0.37 * e.sigma_at(dx[i], dy[j]));
+                    outside += usize::from(e.value(dx[i], dy[j]) == 0.0);
+                }
+            }
+            assert!(
+                outside > 0 && outside < ny * nx / 2,
+                "{outside} points outside"
+            );
+        }
     }
 
     /// The builder's stamp evaluation gives `Epsf::value` and `Epsf::value_and_gradient` at

@@ -1,0 +1,76 @@
+#!/usr/bin/env python3
+"""What technique (iii) costs per warp: `binast measure --threads 1` on the same PS1-sized
+warps with technique (iii) and without it, for one build and, side by side, a reference build
+(an earlier commit), best of --repeats interleaved runs each.
+
+    cargo build --release
+    python3 benches/reference/technique3_bench.py --binast target/release/binast \
+        [--reference OLD_BINAST] [--images 10] [--size 1400] [--stars 300] [--repeats 3]
+
+"Without" asks the empirical PSF for more stars than any field holds
+(`[binary_fit.epsf] min_stars = 1000000`): the stage stops at its first check, and everything
+else (sky, stars, techniques (i) and (ii), tables) runs as before. Technique (iii)'s cost is
+the difference; the issue's goal is <= 10 ms per 1400 x 1400 warp per core.
+"""
+import argparse
+import os
+import pathlib
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+
+
+def run(binast, manifest, out, config):
+    shutil.rmtree(out, ignore_errors=True)
+    cmd = [binast, "measure", "--manifest", manifest, "--out", out, "--threads", "1"]
+    if config:
+        cmd += ["--config", config]
+    t0 = time.perf_counter()
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return time.perf_counter() - t0
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--binast", required=True)
+    ap.add_argument("--reference")
+    ap.add_argument("--images", type=int, default=10)
+    ap.add_argument("--size", type=int, default=1400)
+    ap.add_argument("--stars", type=int, default=300)
+    ap.add_argument("--repeats", type=int, default=3)
+    a = ap.parse_args()
+    d = pathlib.Path(tempfile.mkdtemp(prefix="binast-t3-"))
+    try:
+        subprocess.run([a.binast, "simulate", "warps", "--out", d / "w", "--images", str(a.images),
+                        "--size", str(a.size), "--stars", str(a.stars)], check=True,
+                       stdout=subprocess.DEVNULL)
+        off = d / "without.toml"
+        off.write_text("[binary_fit.epsf]\nmin_stars = 1000000\n")
+        builds = [("this build", a.binast)] + ([("reference", a.reference)] if a.reference else [])
+        best = {}
+        for _ in range(a.repeats):
+            for name, b in builds:
+                for mode, cfg in [("with", None), ("without", off)]:
+                    t = run(b, d / "w" / "manifest.csv", d / "out", cfg)
+                    key = (name, mode)
+                    best[key] = min(best.get(key, float("inf")), t)
+        ms = lambda t: 1e3 * t / a.images
+        print(f"{a.images} warps of {a.size} x {a.size} px, {a.stars} stars, one thread, "
+              f"best of {a.repeats} (ms per warp, wall, incl. start-up and writes)")
+        print(f"  {'build':12} {'whole':>9} {'without (iii)':>14} {'(iii)':>9}")
+        cost = {}
+        for name, _ in builds:
+            w, wo = best[(name, "with")], best[(name, "without")]
+            cost[name] = ms(w - wo)
+            print(f"  {name:12} {ms(w):9.1f} {ms(wo):14.1f} {cost[name]:9.1f}")
+        if a.reference:
+            r = cost["reference"] / cost["this build"] if cost["this build"] > 0 else float("nan")
+            print(f"  technique (iii): the reference takes {r:.2f}x this build's time")
+    finally:
+        shutil.rmtree(d, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
