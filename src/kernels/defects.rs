@@ -275,24 +275,39 @@ fn for_each_run(
     mut f: impl FnMut(f64, usize, usize, usize),
 ) {
     for (i, (row, brow)) in image.rows().into_iter().zip(bad.rows()).enumerate() {
-        let nx = row.len();
-        let good = |j: usize| !brow[j] && row[j].is_finite();
-        let mut j = 0;
-        while j < nx {
-            if !good(j) {
-                j += 1;
-                continue;
+        // Contiguous rows (every image read from FITS) are scanned as slices, without a
+        // bounds check and stride per pixel; the same runs either way.
+        match (row.as_slice(), brow.as_slice()) {
+            (Some(row), Some(brow)) => runs_in_row(row, brow, min_len, |v, j, len| f(v, i, j, len)),
+            _ => {
+                let (row, brow) = (row.to_vec(), brow.to_vec());
+                runs_in_row(&row, &brow, min_len, |v, j, len| f(v, i, j, len));
             }
-            let v = row[j];
-            let mut k = j + 1;
-            while k < nx && !brow[k] && row[k] == v {
-                k += 1;
-            }
-            if k - j >= min_len {
-                f(v, i, j, k - j);
-            }
-            j = k;
         }
+    }
+}
+
+/// The runs of [`for_each_run`] in one row: `f(value, first column, length)`.
+fn runs_in_row(row: &[f64], brow: &[bool], min_len: usize, mut f: impl FnMut(f64, usize, usize)) {
+    let nx = row.len().min(brow.len());
+    let (row, brow) = (&row[..nx], &brow[..nx]);
+    let mut j = 0;
+    while j < nx {
+        let v = row[j];
+        if brow[j] || !v.is_finite() {
+            j += 1;
+            continue;
+        }
+        let len = row[j + 1..]
+            .iter()
+            .zip(&brow[j + 1..])
+            .take_while(|&(&x, &b)| !b && x == v)
+            .count()
+            + 1;
+        if len >= min_len {
+            f(v, j, len);
+        }
+        j += len;
     }
 }
 
@@ -372,6 +387,65 @@ mod tests {
     use super::*;
     use rand::{Rng, SeedableRng};
     use rand_distr::{Distribution, Normal};
+
+    /// The runs, found pixel by pixel with no shortcut: every maximal stretch of one good
+    /// value along a row.
+    fn runs_by_definition(
+        image: ArrayView2<f64>,
+        bad: ArrayView2<bool>,
+        min_len: usize,
+    ) -> Vec<(u64, usize, usize, usize)> {
+        let mut out = Vec::new();
+        for i in 0..image.nrows() {
+            let mut j = 0;
+            while j < image.ncols() {
+                let v = image[[i, j]];
+                let good = |k: usize| !bad[[i, k]] && image[[i, k]].is_finite();
+                if !good(j) {
+                    j += 1;
+                    continue;
+                }
+                let mut k = j;
+                while k < image.ncols() && good(k) && image[[i, k]] == v {
+                    k += 1;
+                }
+                if k - j >= min_len {
+                    out.push((v.to_bits(), i, j, k - j));
+                }
+                j = k;
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn runs_are_found_as_by_definition_in_contiguous_and_strided_views() {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(7);
+        // Few distinct values, so runs of every length occur; NaNs and bad pixels break them.
+        let img = Array2::from_shape_fn((37, 53), |_| match rng.random_range(0..20) {
+            0 => f64::NAN,
+            k => (k % 3) as f64,
+        });
+        let bad = Array2::from_shape_fn((37, 53), |(i, j)| (i * 7 + j * 3) % 11 == 0);
+        let found = |im: ArrayView2<f64>, b: ArrayView2<bool>, m| {
+            let mut out = Vec::new();
+            for_each_run(im, b, m, |v, i, j, len| out.push((v.to_bits(), i, j, len)));
+            out
+        };
+        for m in [1, 2, 3] {
+            let (im, b) = (img.view(), bad.view());
+            assert_eq!(found(im, b, m), runs_by_definition(im, b, m));
+            let (im, b) = (
+                img.slice(ndarray::s![.., ..;2]),
+                bad.slice(ndarray::s![.., ..;2]),
+            );
+            assert!(im.row(0).as_slice().is_none(), "not a strided view");
+            assert_eq!(found(im, b, m), runs_by_definition(im, b, m));
+            let (im, b) = (img.t(), bad.t());
+            assert_eq!(found(im, b, m), runs_by_definition(im, b, m));
+        }
+        assert!(!runs_by_definition(img.view(), bad.view(), 3).is_empty());
+    }
 
     #[test]
     fn pure_noise_gives_no_cosmic_ray_and_the_threshold_follows_the_tail() {
