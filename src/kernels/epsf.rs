@@ -514,6 +514,11 @@ const STAR_FIT_TOLERANCE_PX: f64 = 1e-4;
 /// the spline's analytic gradient ([`Epsf::value_and_gradient`]; model
 /// m = F·ψ(i − x, j − y), so ∂m/∂x = −F·∂ψ/∂dx), at most [`STAR_FIT_STEPS`], until a step
 /// moves the star less than [`STAR_FIT_TOLERANCE_PX`]. Returns (F, x, y, reduced χ²).
+///
+/// The χ² of a fit that converged is the last pass's, before its step, less the step's
+/// predicted gain bᵀd (for the normal equations A·d = b, exact in the flux, which enters
+/// linearly, and of second order in a position step below the tolerance): one pass over
+/// the stamp fewer than evaluating it again at the end.
 fn fit_star(psf: &Epsf, s: &Samples, x: f64, y: f64, flux: f64) -> (f64, f64, f64, f64) {
     let (mut x, mut y) = (x, y);
     let mut flux = if flux > 0.0 && flux.is_finite() {
@@ -521,16 +526,19 @@ fn fit_star(psf: &Epsf, s: &Samples, x: f64, y: f64, flux: f64) -> (f64, f64, f6
     } else {
         linear_flux(psf, s, x, y)
     };
+    let mut converged_chi2 = None;
     for _ in 0..STAR_FIT_STEPS {
-        // Normal equations for (dF, −dx, −dy).
+        // Normal equations for (dF, −dx, −dy), and χ² where they are taken.
         let mut a = [[0.0f64; 3]; 3];
         let mut b = [0.0f64; 3];
+        let mut chi2 = 0.0;
         let taps = StampTaps::new(psf, s, (x, y));
         for &(i, j, v, var) in &s.px {
             let [p, px, py] = taps.value_and_gradient(i, j);
             let jrow = [p, flux * px, flux * py];
             let r = v - flux * p;
             let w = 1.0 / var;
+            chi2 += w * r * r;
             for k in 0..3 {
                 b[k] += w * jrow[k] * r;
                 for l in 0..3 {
@@ -543,17 +551,19 @@ fn fit_star(psf: &Epsf, s: &Samples, x: f64, y: f64, flux: f64) -> (f64, f64, f6
         x -= d[1].clamp(-1.0, 1.0);
         y -= d[2].clamp(-1.0, 1.0);
         if d[1].abs().max(d[2].abs()) < STAR_FIT_TOLERANCE_PX {
+            converged_chi2 = Some(chi2 - (b[0] * d[0] + b[1] * d[1] + b[2] * d[2]));
             break;
         }
     }
-    let taps = StampTaps::new(psf, s, (x, y));
-    let chi2: f64 =
+    let chi2 = converged_chi2.unwrap_or_else(|| {
+        let taps = StampTaps::new(psf, s, (x, y));
         s.px.iter()
             .map(|&(i, j, v, var)| {
                 let r = v - flux * taps.value(i, j);
                 r * r / var
             })
-            .sum();
+            .sum()
+    });
     (
         flux,
         x,
@@ -1159,6 +1169,47 @@ mod tests {
                 outside > 0 && outside < ny * nx / 2,
                 "{outside} points outside"
             );
+        }
+    }
+
+    /// A star's fit returns the χ² of the parameters it returns: the converged shortcut
+    /// (last pass less the step's predicted gain) against the sum evaluated there, from a
+    /// start off in flux and position, with noise.
+    #[test]
+    fn a_star_fit_reports_the_chi2_of_its_result() {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        let e = Epsf::from_nodes(gaussian_nodes(4.0, 10, 2), Array2::zeros((41, 41)), 2);
+        let (x0, y0, f0) = (30.3, 28.6, 5e4);
+        let mut rng = rand::rngs::StdRng::seed_from_u64(5);
+        let noise = Normal::new(0.0, 1.0).unwrap();
+        let var = Array2::from_shape_fn((60, 60), |(j, i)| {
+            25.0 + f0 * e.value(i as f64 - x0, j as f64 - y0)
+        });
+        let img = Array2::from_shape_fn((60, 60), |(j, i)| {
+            f0 * e.value(i as f64 - x0, j as f64 - y0) + var[[j, i]].sqrt() * noise.sample(&mut rng)
+        });
+        let bad = Array2::from_elem((60, 60), false);
+        let pv = PixelVariance::Map(var.view());
+        let s = samples(&img.view(), &pv, &bad.view(), 30.0, 29.0, 10).unwrap();
+        for (start, flux) in [
+            ((30.0, 29.0), 4e4),
+            ((30.32, 28.58), f0),
+            ((30.3, 28.6), 0.0),
+        ] {
+            let (f, x, y, chi2) = fit_star(&e, &s, start.0, start.1, flux);
+            assert!((x - x0).abs() < 0.05 && (y - y0).abs() < 0.05 && (f / f0 - 1.0).abs() < 0.02);
+            let direct: f64 = s
+                .px
+                .iter()
+                .map(|&(i, j, v, var)| (v - f * e.value(i as f64 - x, j as f64 - y)).powi(2) / var)
+                .sum::<f64>()
+                / (s.px.len() - 3) as f64;
+            assert!(
+                (chi2 / direct - 1.0).abs() < 1e-6,
+                "{chi2} against {direct}"
+            );
+            assert!((0.8..1.2).contains(&chi2), "reduced χ² {chi2}");
         }
     }
 
