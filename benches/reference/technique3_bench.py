@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """What technique (iii) costs per warp: `binast measure --threads 1` on the same PS1-sized
 warps with technique (iii) and without it (CPU time, user + system), for one build and, side by side, a reference build
-(an earlier commit), best of --repeats interleaved runs each.
+(an earlier commit), the median of --repeats interleaved runs each.
 
     cargo build --release
     python3 benches/reference/technique3_bench.py --binast target/release/binast \
@@ -19,6 +19,7 @@ import os
 import pathlib
 import resource
 import shutil
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -55,7 +56,7 @@ def main():
         every = d / "every.toml"
         every.write_text("[binary_fit.calibration]\nfirst_draws = 0\n")
         builds = [("this build", a.binast)] + ([("reference", a.reference)] if a.reference else [])
-        best = {}
+        times = {}
         for _ in range(a.repeats):
             for name, b in builds:
                 modes = [("with", None), ("without", off)]
@@ -63,11 +64,13 @@ def main():
                     modes.append(("every draw", every))
                 for mode, cfg in modes:
                     t = run(b, d / "w" / "manifest.csv", d / "out", cfg)
-                    key = (name, mode)
-                    best[key] = min(best.get(key, float("inf")), t)
+                    times.setdefault((name, mode), []).append(t)
+        # The median, not the minimum: on a machine whose runs spread by ±10 %, the minimum
+        # of a few runs rewards the noisier build with its one lucky run.
+        best = {k: statistics.median(v) for k, v in times.items()}
         ms = lambda t: 1e3 * t / a.images
         print(f"{a.images} warps of {a.size} x {a.size} px, {a.stars} stars, one thread, "
-              f"best of {a.repeats} (ms of CPU per warp, user + system, incl. start-up and writes)")
+              f"median of {a.repeats} (ms of CPU per warp, user + system, incl. start-up and writes)")
         print(f"  {'build':12} {'whole':>9} {'without (iii)':>14} {'(iii)':>9}")
         cost = {}
         for name, _ in builds:
