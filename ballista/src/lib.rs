@@ -137,11 +137,21 @@ pub async fn run_executor(spec: &ExecutorSpec) -> Result<(), ClusterError> {
     Ok(())
 }
 
+/// Partitions a task may run, at most. Ballista 55's default packs several into one task,
+/// and then a union of 3 or 5 constant rows never answers and one of 7 loses a row
+/// (`tests/cluster.rs::unions_of_constants_keep_their_rows_on_a_cluster`); one per task
+/// answers them right.
+const MAX_PARTITIONS_PER_TASK: usize = 1;
+
 /// binast's session over `data` (a folder the executors see at the same path) whose plans
 /// run on the cluster of the scheduler at `url` (`df://host:port`): the same tables, views
-/// and functions as `binast sql`, registered on a Ballista context.
+/// and functions as `binast sql`, registered on a Ballista context, one partition per task
+/// ([`MAX_PARTITIONS_PER_TASK`]).
 pub async fn remote_session(url: &str, data: &str) -> Result<Session, ClusterError> {
-    let config = Session::config(SessionConfig::new_with_ballista());
+    let config = Session::config(SessionConfig::new_with_ballista()).set_usize(
+        "ballista.scheduler.max_partitions_per_task",
+        MAX_PARTITIONS_PER_TASK,
+    );
     let state = SessionStateBuilder::new()
         .with_config(config)
         .with_default_features()

@@ -129,42 +129,158 @@ fn rows(batches: &[RecordBatch]) -> (Vec<String>, Vec<Vec<Cell>>) {
     (names, out)
 }
 
+/// One scheduler and two executors on 127.0.0.1, stopped when dropped; `url` is the
+/// scheduler's `df://` address.
+struct Cluster {
+    url: String,
+    // Executors first, so they stop before their scheduler.
+    _executors: Vec<Proc>,
+    _scheduler: Proc,
+}
+
+impl Cluster {
+    fn start(dir: &Path) -> Cluster {
+        let sp = free_port();
+        let mut scheduler = spawn(&["scheduler", "--bind", &format!("127.0.0.1:{sp}")]);
+        wait_for(sp, &mut scheduler);
+        let mut executors = Vec::new();
+        for k in 0..2 {
+            let (fp, gp) = (free_port(), free_port());
+            let work = dir.join(format!("executor-{k}"));
+            std::fs::create_dir_all(&work).unwrap();
+            let mut e = spawn(&[
+                "executor",
+                "--scheduler",
+                &format!("127.0.0.1:{sp}"),
+                "--flight-port",
+                &fp.to_string(),
+                "--grpc-port",
+                &gp.to_string(),
+                "--work-dir",
+                work.to_str().unwrap(),
+            ]);
+            wait_for(gp, &mut e);
+            executors.push(e);
+        }
+        Cluster {
+            url: format!("df://127.0.0.1:{sp}"),
+            _executors: executors,
+            _scheduler: scheduler,
+        }
+    }
+}
+
+fn runtime() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .unwrap()
+}
+
+/// Ballista alone, no binast table or function in the query: a union of n constant rows
+/// keeps its n rows, for n = 2 … 7, and a union under an `ORDER BY` gives its rows in
+/// order, with Ballista's default packing of partitions into tasks and with one partition
+/// per task — the reductions of the wrong answers the catalog test found (decision 61).
+/// Measured on Ballista 55.0.0 (one scheduler, two executors): with the default packing,
+/// unions of 3 and 5 rows never answer (each query is given 30 s here) and one of 7 returns
+/// 6; with one partition per task those are right. Under an `ORDER BY`,
+/// `SELECT 1 AS k UNION ALL SELECT 2 AS k` never answers with either packing, and a union of
+/// two `VALUES` lists of 2 and 1 rows is right with the default packing but returns
+/// [3, 2, 2, 2, 1, 1, 1] with one partition per task.
+#[test]
+fn unions_of_constants_keep_their_rows_on_a_cluster() {
+    use ballista::prelude::{SessionConfigExt, SessionContextExt};
+    use datafusion::execution::SessionStateBuilder;
+    use datafusion::prelude::{SessionConfig, SessionContext};
+    let dir = scratch("union");
+    let cluster = Cluster::start(&dir);
+    let mut wrong = Vec::new();
+    runtime().block_on(async {
+        for one_per_task in [false, true] {
+            let mut config = SessionConfig::new_with_ballista();
+            if one_per_task {
+                config = config.set_usize("ballista.scheduler.max_partitions_per_task", 1);
+            }
+            let state = SessionStateBuilder::new()
+                .with_config(config)
+                .with_default_features()
+                .build();
+            let ctx = SessionContext::remote_with_state(&cluster.url, state)
+                .await
+                .unwrap();
+            for n in 2..=7 {
+                let sql = (1..=n)
+                    .map(|k| format!("SELECT {k} AS v"))
+                    .collect::<Vec<_>>()
+                    .join(" UNION ALL ");
+                let run = async { ctx.sql(&sql).await?.collect().await };
+                let packing = if one_per_task {
+                    "one partition per task"
+                } else {
+                    "default packing"
+                };
+                match tokio::time::timeout(Duration::from_secs(30), run).await {
+                    Err(_) => wrong.push(format!("{n} branches, {packing}: no answer in 30 s")),
+                    Ok(Err(e)) => wrong.push(format!("{n} branches, {packing}: {e}")),
+                    Ok(Ok(batches)) => {
+                        let (_, got) = rows(&batches);
+                        let want: Vec<Vec<Cell>> =
+                            (1..=n).map(|k| vec![Cell::Text(k.to_string())]).collect();
+                        if got != want {
+                            wrong.push(format!("{n} branches, {packing}: {} rows", got.len()));
+                        }
+                    }
+                }
+            }
+            for (sql, want) in [
+                (
+                    "SELECT 1 AS k UNION ALL SELECT 2 AS k ORDER BY k DESC",
+                    vec!["2", "1"],
+                ),
+                (
+                    "SELECT k FROM (VALUES (1), (2)) t(k) UNION ALL \
+                     SELECT k FROM (VALUES (3)) u(k) ORDER BY k DESC",
+                    vec!["3", "2", "1"],
+                ),
+            ] {
+                let packing = if one_per_task {
+                    "one partition per task"
+                } else {
+                    "default packing"
+                };
+                let run = async { ctx.sql(sql).await?.collect().await };
+                match tokio::time::timeout(Duration::from_secs(30), run).await {
+                    Err(_) => wrong.push(format!("{sql}, {packing}: no answer in 30 s")),
+                    Ok(Err(e)) => wrong.push(format!("{sql}, {packing}: {e}")),
+                    Ok(Ok(batches)) => {
+                        let got: Vec<String> = batches
+                            .iter()
+                            .flat_map(|b| {
+                                (0..b.num_rows())
+                                    .map(|i| array_value_to_string(b.column(0), i).unwrap())
+                                    .collect::<Vec<_>>()
+                            })
+                            .collect();
+                        if got != want {
+                            wrong.push(format!("{sql}, {packing}: {got:?}"));
+                        }
+                    }
+                }
+            }
+        }
+    });
+    assert!(wrong.is_empty(), "Ballista's unions: {wrong:?}");
+}
+
 #[test]
 fn every_catalog_question_gives_the_in_process_rows_on_a_cluster() {
     let dir = scratch("cluster");
     let data = demo_tables(&dir);
-    let sp = free_port();
-    let mut scheduler = spawn(&["scheduler", "--bind", &format!("127.0.0.1:{sp}")]);
-    wait_for(sp, &mut scheduler);
-    let mut executors = Vec::new();
-    for k in 0..2 {
-        let (fp, gp) = (free_port(), free_port());
-        let work = dir.join(format!("executor-{k}"));
-        std::fs::create_dir_all(&work).unwrap();
-        let mut e = spawn(&[
-            "executor",
-            "--scheduler",
-            &format!("127.0.0.1:{sp}"),
-            "--flight-port",
-            &fp.to_string(),
-            "--grpc-port",
-            &gp.to_string(),
-            "--work-dir",
-            work.to_str().unwrap(),
-        ]);
-        wait_for(gp, &mut e);
-        executors.push(e);
-    }
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .enable_all()
-        .build()
-        .unwrap();
-    rt.block_on(async {
+    let cluster = Cluster::start(&dir);
+    runtime().block_on(async {
         let d = data.to_str().unwrap();
         let local = Session::open(&data, false).await.unwrap();
-        let remote = remote_session(&format!("df://127.0.0.1:{sp}"), d)
-            .await
-            .unwrap();
+        let remote = remote_session(&cluster.url, d).await.unwrap();
         // The plans leave the client: the scheduler answers with the stages it planned.
         let plan = remote
             .run("EXPLAIN SELECT COUNT(*) FROM images")
@@ -211,9 +327,10 @@ fn every_catalog_question_gives_the_in_process_rows_on_a_cluster() {
             }
         }
         eprintln!("same rows: {same:?}; neither side plans: {neither:?}; differ: {differ:?}");
-        // Questions over tables a measurement alone does not write may fail on both sides;
-        // every other one must have run, with rows.
-        assert!(same.len() + 3 >= catalog.queries.len(), "only {same:?} ran");
+        assert!(differ.is_empty(), "wrong rows on the cluster: {differ:?}");
+        // Questions over tables a measurement alone does not write (truth) fail on both
+        // sides; every other one must have run, with rows.
+        assert!(same.len() + neither.len() == catalog.queries.len());
         for must in [
             "binary_fit_candidates",
             "crosstrack_thresholds",
@@ -223,6 +340,4 @@ fn every_catalog_question_gives_the_in_process_rows_on_a_cluster() {
             assert!(n.is_some_and(|k| k > 0), "{must}: {n:?}");
         }
     });
-    drop(executors);
-    drop(scheduler);
 }
