@@ -197,6 +197,11 @@ fn unions_of_constants_keep_their_rows_on_a_cluster() {
     let mut wrong = Vec::new();
     runtime().block_on(async {
         for one_per_task in [false, true] {
+            let packing = if one_per_task {
+                "one partition per task"
+            } else {
+                "default packing"
+            };
             let mut config = SessionConfig::new_with_ballista();
             if one_per_task {
                 config = config.set_usize("ballista.scheduler.max_partitions_per_task", 1);
@@ -214,11 +219,6 @@ fn unions_of_constants_keep_their_rows_on_a_cluster() {
                     .collect::<Vec<_>>()
                     .join(" UNION ALL ");
                 let run = async { ctx.sql(&sql).await?.collect().await };
-                let packing = if one_per_task {
-                    "one partition per task"
-                } else {
-                    "default packing"
-                };
                 match tokio::time::timeout(Duration::from_secs(30), run).await {
                     Err(_) => wrong.push(format!("{n} branches, {packing}: no answer in 30 s")),
                     Ok(Err(e)) => wrong.push(format!("{n} branches, {packing}: {e}")),
@@ -243,11 +243,6 @@ fn unions_of_constants_keep_their_rows_on_a_cluster() {
                     vec!["3", "2", "1"],
                 ),
             ] {
-                let packing = if one_per_task {
-                    "one partition per task"
-                } else {
-                    "default packing"
-                };
                 let run = async { ctx.sql(sql).await?.collect().await };
                 match tokio::time::timeout(Duration::from_secs(30), run).await {
                     Err(_) => wrong.push(format!("{sql}, {packing}: no answer in 30 s")),

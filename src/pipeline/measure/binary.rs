@@ -118,9 +118,9 @@ pub fn binary_fit(
     out.excess = psf_corrected_moments(&frame, &model, &fit, stars.fwhm, cfg);
     if bc.calibration.null_draws > 0 {
         let nulls = NullDraws::plan(
-            &frame, &epsf, &model, &fit, &exclude, stars, &reach, screen, cfg,
+            &frame, &epsf, &model, &fit, &exclude, stars, &reach, screen, l, cfg,
         );
-        let (null, method) = nulls.calibrate(l, row, cfg);
+        let (null, method) = nulls.calibrate(row);
         (out.null, out.null_method) = (null, Some(method));
     }
     if out
@@ -150,6 +150,9 @@ struct NullDraws<'a> {
     fit: &'a BinaryFit,
     exclude: &'a [(f64, f64, f64)],
     fwhm: f64,
+    /// The image's gain, e⁻/DN (its header's, else the survey's): the injected photon noise.
+    gain: f64,
+    cfg: &'a Config,
     method: NullMethod,
     /// The injection sites, nearest the target first (empty for the parametric null).
     sites: Vec<(f64, f64)>,
@@ -166,7 +169,8 @@ impl<'a> NullDraws<'a> {
         stars: &FieldStars,
         reach: &[f64],
         screen: &SiteScreen,
-        cfg: &Config,
+        l: &Loaded,
+        cfg: &'a Config,
     ) -> NullDraws<'a> {
         let bc = &cfg.binary_fit;
         let n = bc.calibration.null_draws;
@@ -177,6 +181,8 @@ impl<'a> NullDraws<'a> {
             fit,
             exclude,
             fwhm: stars.fwhm,
+            gain: l.meta.gain.unwrap_or(cfg.survey.gain_e_per_dn),
+            cfg,
             method: bc.calibration.method,
             sites: Vec::new(),
         };
@@ -208,14 +214,8 @@ impl<'a> NullDraws<'a> {
 
     /// Δχ² of draws `k` (indices into the image's one sequence of draws), taken from `rng`
     /// in order: drawing 0..a, then a..b, from one stream gives the draws of 0..b.
-    fn draw<R: rand::Rng>(
-        &self,
-        k: std::ops::Range<usize>,
-        l: &Loaded,
-        rng: &mut R,
-        cfg: &Config,
-    ) -> Vec<f64> {
-        let bc = &cfg.binary_fit;
+    fn draw<R: rand::Rng>(&self, k: std::ops::Range<usize>, rng: &mut R) -> Vec<f64> {
+        let bc = &self.cfg.binary_fit;
         let (frame, model, fit) = (self.frame, self.model, self.fit);
         match self.method {
             NullMethod::Parametric => {
@@ -228,7 +228,7 @@ impl<'a> NullDraws<'a> {
                 model,
                 fit,
                 &self.sites[k],
-                l.meta.gain.unwrap_or(cfg.survey.gain_e_per_dn),
+                self.gain,
                 self.fwhm,
                 &bc.fit,
                 bc.calibration.psf_replicate,
@@ -241,8 +241,8 @@ impl<'a> NullDraws<'a> {
     /// `first_draws`; then, unless their `p_single` is above `stop_above_p`, the rest of the
     /// draws, and the fit on all of them with the replicate stream an unstaged run uses —
     /// so an image that goes on gets exactly the unstaged values.
-    fn calibrate(&self, l: &Loaded, row: u64, cfg: &Config) -> (Option<NullFit>, NullMethod) {
-        let c = &cfg.binary_fit.calibration;
+    fn calibrate(&self, row: u64) -> (Option<NullFit>, NullMethod) {
+        let c = &self.cfg.binary_fit.calibration;
         let observed = self.fit.delta_chi2;
         let n = self.available(c.null_draws);
         let first = if c.first_draws == 0 {
@@ -251,14 +251,14 @@ impl<'a> NullDraws<'a> {
             c.first_draws.min(n)
         };
         let mut rng = item_rng(CALIBRATION_SEED, row);
-        let mut draws = self.draw(0..first, l, &mut rng, cfg);
+        let mut draws = self.draw(0..first, &mut rng);
         if first < n {
             let mut early_rng = item_rng(FIRST_DRAWS_PREPIVOT_SEED, row);
             let early = scaled_chi2_fit(&draws, observed, c.replicates, &mut early_rng);
             if early.as_ref().is_some_and(|e| e.p_single > c.stop_above_p) {
                 return (early, self.method);
             }
-            draws.extend(self.draw(first..n, l, &mut rng, cfg));
+            draws.extend(self.draw(first..n, &mut rng));
         }
         let mut prepivot = item_rng(PREPIVOT_SEED, row);
         let null = scaled_chi2_fit(&draws, observed, c.replicates, &mut prepivot);
