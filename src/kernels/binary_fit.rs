@@ -762,8 +762,11 @@ fn accumulate<const K: usize>(
 }
 
 /// A refinement has converged when a step lowers χ² by less than this: far below the
-/// Δχ² of 1 that separates parameter values by 1σ.
-const LM_TOLERANCE: f64 = 1e-4;
+/// Δχ² of 1 that separates parameter values by 1σ, and below the precision of any
+/// `p_single` (a null's Δχ² spread is several units). Traced on the synthetic survey, the
+/// gains fall ~10-fold or faster per step near the optimum, so a refinement stops within
+/// ~10⁻³ of its minimum χ² (0.03σ in its parameters); 10⁻⁴ took a fifth more steps.
+const LM_TOLERANCE: f64 = 1e-2;
 
 /// Levenberg–Marquardt (Marquardt 1963, J. SIAM 11, 431) over the positions `start` (one
 /// source or two), run to convergence: [`Refinement`]. Returns (positions, χ²).

@@ -13,7 +13,7 @@
 //! **Building it.** Start from a circular Gaussian of the measured seeing. Then iterate:
 //! (1) fit each star's flux and position to the current ψ by weighted least squares
 //! (Gauss–Newton steps from its previous fit, weights 1/variance, at most three, until a
-//! step moves it less than 10⁻⁴ px); (2) remove the stars' mean position shift, so the
+//! step moves it less than 3·10⁻³ px, which leaves it ~3·10⁻⁵ px from its optimum); (2) remove the stars' mean position shift, so the
 //! model stays centred where the windowed centroids put the stars (the gauge of the model);
 //! (3) reject stars whose reduced χ² is an outlier (median + `star_clip` × 1.4826 MAD — blends,
 //! galaxies, cosmic rays) and single samples beyond `pixel_clip` σ; (4) add to each node the
@@ -219,17 +219,29 @@ impl Epsf {
             return;
         };
         let pass = RowPass::of(flat, nx, &cols, &rows);
+        let inside = inside_columns(&cols);
         for (j, row) in rows.iter().enumerate() {
             let Some(ty) = row else { continue };
-            for (i, col) in cols.iter().enumerate() {
-                let Some(tx) = col else { continue };
-                let psi = match &pass {
-                    Some(p) => p.sum(i, ty),
-                    None => spline::interior_sum(flat, ty.rows(nx, tx), &tx.w, &ty.w),
-                };
-                values[[j, i]] += weight * psi;
-                if let Some(s) = sigma.as_deref_mut() {
-                    s[[j, i]] += weight * self.sigma[[ty.node, tx.node]];
+            let mut out = values.row_mut(j);
+            match (&pass, inside.clone(), out.as_slice_mut()) {
+                (Some(p), Some(range), Some(out)) => p.add_row(ty, range, weight, out),
+                _ => {
+                    for (i, col) in cols.iter().enumerate() {
+                        let Some(tx) = col else { continue };
+                        let psi = match &pass {
+                            Some(p) => p.sum(i, ty),
+                            None => spline::interior_sum(flat, ty.rows(nx, tx), &tx.w, &ty.w),
+                        };
+                        out[i] += weight * psi;
+                    }
+                }
+            }
+            if let Some(s) = sigma.as_deref_mut() {
+                let node_row = self.sigma.row(ty.node);
+                let mut out = s.row_mut(j);
+                for (i, col) in cols.iter().enumerate() {
+                    let Some(tx) = col else { continue };
+                    out[i] += weight * node_row[tx.node];
                 }
             }
         }
@@ -371,6 +383,30 @@ impl RowPass {
         let (w, s) = (&ty.w, self.side);
         w[0] * r[0] + w[1] * r[s] + w[2] * r[2 * s] + w[3] * r[3 * s]
     }
+
+    /// `weight`·ψ added to `out[ci]` for every grid column `ci` in `cols` (all inside the
+    /// model) on the grid row of taps `ty`: [`RowPass::sum`] over a whole row at once, the
+    /// four coefficient rows read as contiguous slices (vectorisable; the same products,
+    /// added in the same order).
+    fn add_row(&self, ty: &AxisTap, cols: std::ops::Range<usize>, weight: f64, out: &mut [f64]) {
+        let (w, s) = (&ty.w, self.side);
+        let base = (ty.first - self.v0) * s;
+        let row = |a: usize| &self.r[base + a * s..][..s][cols.clone()];
+        let (r0, r1, r2, r3) = (row(0), row(1), row(2), row(3));
+        for ((((o, &a), &b), &c), &d) in
+            out[cols.clone()].iter_mut().zip(r0).zip(r1).zip(r2).zip(r3)
+        {
+            *o += weight * (w[0] * a + w[1] * b + w[2] * c + w[3] * d);
+        }
+    }
+}
+
+/// The grid columns inside the model when they form one run (as a grid of increasing
+/// offsets does), `None` otherwise.
+fn inside_columns(cols: &[Option<AxisTap>]) -> Option<std::ops::Range<usize>> {
+    let lo = cols.iter().position(Option::is_some)?;
+    let hi = cols.iter().rposition(Option::is_some)? + 1;
+    cols[lo..hi].iter().all(Option::is_some).then_some(lo..hi)
 }
 
 /// One axis's spline taps at an offset inside the model ([`Epsf::axis_taps`]): the first
@@ -504,48 +540,75 @@ fn samples(
 /// Gauss–Newton steps of a star's fit, at most.
 const STAR_FIT_STEPS: usize = 3;
 
-/// A star's fit stops once a step moves it less than this, px: the steps converge
-/// quadratically (in the builder's later iterations the first moves a star ~10⁻⁴ px, the
-/// second ~10⁻⁶, the third ~10⁻⁹), and a star's position is known to ~10⁻² px at best.
-const STAR_FIT_TOLERANCE_PX: f64 = 1e-4;
+/// A star's fit stops once a step moves it less than this, px. The steps shrink ~100-fold
+/// each (traced on the synthetic survey: in the builder's later iterations the first moves
+/// a star 4·10⁻⁴ … 2·10⁻³ px, the second ~10⁻⁵), so the star is then left within ~3·10⁻⁵ px
+/// of its optimum, while a star's position is known to ~4·10⁻³ px at best (S/N 500 at
+/// 4 px FWHM). In those iterations one pass over the stamp fits a star.
+const STAR_FIT_TOLERANCE_PX: f64 = 3e-3;
+
+/// A star's last pass serves its residuals at positions this close to the pass (px; see
+/// [`StarPass::value`]); farther, ψ is evaluated again.
+const PASS_REUSE_PX: f64 = 1e-2;
+
+/// A star's fit: flux (DN), position (px), reduced χ² at that position, and its last pass.
+struct StarFit {
+    flux: f64,
+    x: f64,
+    y: f64,
+    chi2_red: f64,
+    pass: StarPass,
+}
+
+/// ψ and its gradient `[ψ, ∂ψ/∂dx, ∂ψ/∂dy]` at every sample of one star's stamp (in the
+/// order of `Samples::px`) for the source at `at` (px), as the last pass of its fit
+/// evaluated them.
+#[derive(Default)]
+struct StarPass {
+    at: (f64, f64),
+    psi: Vec<[f64; 3]>,
+}
+
+impl StarPass {
+    /// ψ at sample `k` for the source at (x, y), to first order from the pass:
+    /// ψ(dx − Δx, dy − Δy) ≈ ψ − ∂ψ/∂dx·Δx − ∂ψ/∂dy·Δy with Δ = (x, y) − `at`. The error,
+    /// ½Δᵀ∇²ψΔ, is below 5·10⁻⁵·|∇²ψ| for |Δ| ≤ [`PASS_REUSE_PX`] (~10⁻⁵ of ψ's peak at
+    /// 4 px FWHM). `None` farther away or for a pass of other samples.
+    fn value(&self, k: usize, (x, y): (f64, f64)) -> Option<f64> {
+        let (ddx, ddy) = (x - self.at.0, y - self.at.1);
+        if ddx.abs().max(ddy.abs()) > PASS_REUSE_PX {
+            return None;
+        }
+        let [p, gx, gy] = *self.psi.get(k)?;
+        Some(p - gx * ddx - gy * ddy)
+    }
+}
 
 /// Weighted least-squares fit of (F, x, y) of one star to ψ: Gauss–Newton steps from
 /// (x, y) and `flux` (the flux solved linearly first where `flux` is not positive), on
 /// the spline's analytic gradient ([`Epsf::value_and_gradient`]; model
 /// m = F·ψ(i − x, j − y), so ∂m/∂x = −F·∂ψ/∂dx), at most [`STAR_FIT_STEPS`], until a step
-/// moves the star less than [`STAR_FIT_TOLERANCE_PX`]. Returns (F, x, y, reduced χ²).
+/// moves the star less than [`STAR_FIT_TOLERANCE_PX`].
 ///
 /// The χ² of a fit that converged is the last pass's, before its step, less the step's
 /// predicted gain bᵀd (for the normal equations A·d = b, exact in the flux, which enters
 /// linearly, and of second order in a position step below the tolerance): one pass over
-/// the stamp fewer than evaluating it again at the end.
-fn fit_star(psf: &Epsf, s: &Samples, x: f64, y: f64, flux: f64) -> (f64, f64, f64, f64) {
+/// the stamp fewer than evaluating it again at the end. A fit that did not converge makes
+/// one more pass at its result, for its χ² and its [`StarPass`].
+fn fit_star(psf: &Epsf, s: &Samples, x: f64, y: f64, flux: f64) -> StarFit {
     let (mut x, mut y) = (x, y);
     let mut flux = if flux > 0.0 && flux.is_finite() {
         flux
     } else {
         linear_flux(psf, s, x, y)
     };
+    let mut pass = StarPass {
+        at: (x, y),
+        psi: Vec::with_capacity(s.px.len()),
+    };
     let mut converged_chi2 = None;
     for _ in 0..STAR_FIT_STEPS {
-        // Normal equations for (dF, −dx, −dy), and χ² where they are taken.
-        let mut a = [[0.0f64; 3]; 3];
-        let mut b = [0.0f64; 3];
-        let mut chi2 = 0.0;
-        let taps = StampTaps::new(psf, s, (x, y));
-        for &(i, j, v, var) in &s.px {
-            let [p, px, py] = taps.value_and_gradient(i, j);
-            let jrow = [p, flux * px, flux * py];
-            let r = v - flux * p;
-            let w = 1.0 / var;
-            chi2 += w * r * r;
-            for k in 0..3 {
-                b[k] += w * jrow[k] * r;
-                for l in 0..3 {
-                    a[k][l] += w * jrow[k] * jrow[l];
-                }
-            }
-        }
+        let (a, b, chi2) = normal_equations(psf, s, (x, y), flux, &mut pass);
         let Some(d) = solve3(a, b) else { break };
         flux += d[0];
         x -= d[1].clamp(-1.0, 1.0);
@@ -555,21 +618,51 @@ fn fit_star(psf: &Epsf, s: &Samples, x: f64, y: f64, flux: f64) -> (f64, f64, f6
             break;
         }
     }
-    let chi2 = converged_chi2.unwrap_or_else(|| {
-        let taps = StampTaps::new(psf, s, (x, y));
-        s.px.iter()
-            .map(|&(i, j, v, var)| {
-                let r = v - flux * taps.value(i, j);
-                r * r / var
-            })
-            .sum()
-    });
-    (
+    let chi2 =
+        converged_chi2.unwrap_or_else(|| normal_equations(psf, s, (x, y), flux, &mut pass).2);
+    StarFit {
         flux,
         x,
         y,
-        chi2 / (s.px.len().saturating_sub(3)).max(1) as f64,
-    )
+        chi2_red: chi2 / (s.px.len().saturating_sub(3)).max(1) as f64,
+        pass,
+    }
+}
+
+/// One pass of a star's fit at (x, y) and `flux`: the normal equations A·d = b for
+/// (dF, −dx, −dy) (A symmetric, its six distinct sums taken once) and χ² there, with ψ and
+/// its gradient at every sample recorded in `pass`.
+fn normal_equations(
+    psf: &Epsf,
+    s: &Samples,
+    (x, y): (f64, f64),
+    flux: f64,
+    pass: &mut StarPass,
+) -> ([[f64; 3]; 3], [f64; 3], f64) {
+    let (mut a, mut b, mut chi2) = ([0.0f64; 6], [0.0f64; 3], 0.0);
+    let taps = StampTaps::new(psf, s, (x, y));
+    pass.at = (x, y);
+    pass.psi.clear();
+    for &(i, j, v, var) in &s.px {
+        let g = taps.value_and_gradient(i, j);
+        pass.psi.push(g);
+        let jr = [g[0], flux * g[1], flux * g[2]];
+        let r = v - flux * g[0];
+        let w = 1.0 / var;
+        chi2 += w * r * r;
+        let (wj, wr) = ([w * jr[0], w * jr[1], w * jr[2]], w * r);
+        b[0] += wr * jr[0];
+        b[1] += wr * jr[1];
+        b[2] += wr * jr[2];
+        a[0] += wj[0] * jr[0];
+        a[1] += wj[0] * jr[1];
+        a[2] += wj[0] * jr[2];
+        a[3] += wj[1] * jr[1];
+        a[4] += wj[1] * jr[2];
+        a[5] += wj[2] * jr[2];
+    }
+    let a = [[a[0], a[1], a[2]], [a[1], a[3], a[4]], [a[2], a[4], a[5]]];
+    (a, b, chi2)
 }
 
 /// The weighted least-squares flux of ψ at (x, y).
@@ -636,16 +729,20 @@ fn convolve(a: &Array2<f64>, taps: &[f64]) -> Array2<f64> {
     if ny == 0 || nx == 0 {
         return Array2::zeros((ny, nx));
     }
-    // Output sample i reads input i + k − half for the taps k that land inside, in k order.
+    // Output sample i reads input i + k − half for the taps k that land inside, in k order
+    // from zero: tap by tap over the whole line (each tap one contiguous, vectorisable
+    // slice), which adds the same products to each sample in the same order.
     let line = |src: &[f64], out: &mut [f64]| {
         let n = src.len();
-        for (i, o) in out.iter_mut().enumerate() {
-            let (k0, k1) = (half.saturating_sub(i), taps.len().min(n + half - i));
-            let mut acc = 0.0;
-            for k in k0..k1 {
-                acc += taps[k] * src[i + k - half];
+        for (k, &t) in taps.iter().enumerate() {
+            let (lo, hi) = (half.saturating_sub(k), n.min((n + half).saturating_sub(k)));
+            if lo >= hi {
+                continue;
             }
-            *o = acc;
+            let input = &src[lo + k - half..hi + k - half];
+            for (o, &v) in out[lo..hi].iter_mut().zip(input) {
+                *o += t * v;
+            }
         }
     };
     let a = a.as_standard_layout();
@@ -716,19 +813,24 @@ pub fn build_epsf(
     let mut grad = (Array2::zeros((n, n)), Array2::zeros((n, n)));
     for it in 0..p.iterations {
         let models = star_models(&psf, &grad, &stars, place, linear);
-        refit_stars(&models, &stamps, &mut stars, centres);
+        let passes = refit_stars(&models, &stamps, &mut stars, centres);
         reject_stars(&mut stars, p.star_clip);
         let last = it + 1 == p.iterations;
-        let models = star_models(&psf, &grad, &stars, place, linear);
-        let (delta, sigma) = node_update(&models, &stamps, &stars, place, linear, p.pixel_clip);
+        let fit = StarsFit {
+            models: &models,
+            stamps: &stamps,
+            passes: &passes,
+            stars: &stars,
+        };
+        let (delta, sigma) = node_update(&fit, place, linear, p.pixel_clip, last);
         let mut values = &psf.values + &delta.a;
         values.mapv_inplace(|v| if v.is_finite() { v } else { 0.0 });
         grad.0 += &delta.bx;
         grad.1 += &delta.by;
-        psf = Epsf::from_nodes(values, if last { sigma } else { psf.sigma.clone() }, os);
+        psf = Epsf::from_nodes(values, sigma.unwrap_or_else(|| psf.sigma.clone()), os);
     }
     let models = star_models(&psf, &grad, &stars, place, linear);
-    refit_stars(&models, &stamps, &mut stars, centres);
+    let passes = refit_stars(&models, &stamps, &mut stars, centres);
     let kept = stars.iter().filter(|s| s.kept).count();
     if kept < p.min_stars {
         return Err(KernelError::TooFewStars {
@@ -736,8 +838,13 @@ pub fn build_epsf(
             got: kept,
         });
     }
-    let models = star_models(&psf, &grad, &stars, place, linear);
-    psf.residuals = star_residuals(&models, &stamps, &stars, place, p.pixel_clip);
+    let fit = StarsFit {
+        models: &models,
+        stamps: &stamps,
+        passes: &passes,
+        stars: &stars,
+    };
+    psf.residuals = star_residuals(&fit, place, p.pixel_clip);
     let ones = vec![1.0; psf.residuals.len()];
     psf.base_correction = correction(&psf.residuals, &ones, os, linear).a;
     psf.star_deviations = star_deviations(&psf.residuals, &psf.base_correction, os);
@@ -774,21 +881,23 @@ fn star_models<'a>(
         .collect()
 }
 
-/// Each kept star's residual sums per node against its model (`models`, one per star) and
-/// its offset from `at`.
-fn star_residuals(
-    models: &[Cow<Epsf>],
-    stamps: &[Option<Samples>],
-    stars: &[EpsfStar],
-    at: (f64, f64),
-    pixel_clip: f64,
-) -> Vec<NodeSums> {
-    let n = models.first().map_or(0, |m| m.values.nrows());
-    stars
+/// The stars as their last fits left them: per star its model, samples, last pass and fit.
+struct StarsFit<'a, 'm> {
+    models: &'a [Cow<'m, Epsf>],
+    stamps: &'a [Option<Samples>],
+    passes: &'a [StarPass],
+    stars: &'a [EpsfStar],
+}
+
+/// Each kept star's residual sums per node against its model and its offset from `at`.
+fn star_residuals(fit: &StarsFit, at: (f64, f64), pixel_clip: f64) -> Vec<NodeSums> {
+    let n = fit.models.first().map_or(0, |m| m.values.nrows());
+    fit.stars
         .iter()
-        .zip(stamps)
-        .zip(models)
-        .filter_map(|((st, s), psf)| {
+        .zip(fit.stamps)
+        .zip(fit.models)
+        .zip(fit.passes)
+        .filter_map(|(((st, s), psf), pass)| {
             let s = s.as_ref().filter(|_| st.kept)?;
             let mut acc = NodeSums {
                 sum: Array2::zeros((n, n)),
@@ -799,7 +908,7 @@ fn star_residuals(
                     (st.y - at.1) / OFFSET_UNIT_PX,
                 ),
             };
-            for (node, wt, r) in residual_samples(psf, s, st, pixel_clip) {
+            for (node, wt, r) in residual_samples(psf, s, st, pass, pixel_clip) {
                 acc.sum[node] += wt * r;
                 acc.w[node] += wt;
                 acc.sum2[node] += wt * wt * r * r;
@@ -946,27 +1055,37 @@ impl Correction {
 }
 
 /// The samples of one star as (nearest node, weight F²/V, normalised residual
-/// pixel/F − ψ), those beyond `pixel_clip` σ or off the grid left out.
+/// pixel/F − ψ), those beyond `pixel_clip` σ or off the grid left out. ψ is the star's last
+/// `pass` moved to the star's position where that lies within [`PASS_REUSE_PX`], else
+/// evaluated there.
 fn residual_samples<'a>(
     psf: &'a Epsf,
     s: &'a Samples,
     st: &'a EpsfStar,
+    pass: &'a StarPass,
     pixel_clip: f64,
 ) -> impl Iterator<Item = ([usize; 2], f64, f64)> + 'a {
     let n = psf.values.nrows() as f64;
     let os = psf.oversampling as f64;
     let c = psf.centre();
-    let taps = StampTaps::new(psf, s, (st.x, st.y));
-    s.px.iter().filter_map(move |&(i, j, v, var)| {
-        let (dx, dy) = (i as f64 - st.x, j as f64 - st.y);
-        let (u, q) = ((dx * os + c).round(), (dy * os + c).round());
-        if u < 0.0 || q < 0.0 || u >= n || q >= n {
-            return None;
-        }
-        let r = v / st.flux - taps.value(i, j);
-        let wt = st.flux * st.flux / var;
-        (r * r * wt <= pixel_clip * pixel_clip).then_some(([q as usize, u as usize], wt, r))
-    })
+    let reuse = pass.psi.len() == s.px.len() && pass.value(0, (st.x, st.y)).is_some();
+    let taps = (!reuse).then(|| StampTaps::new(psf, s, (st.x, st.y)));
+    let psi = move |k: usize, i: usize, j: usize| match &taps {
+        Some(t) => t.value(i, j),
+        None => pass.value(k, (st.x, st.y)).unwrap_or(0.0),
+    };
+    s.px.iter()
+        .enumerate()
+        .filter_map(move |(k, &(i, j, v, var))| {
+            let (dx, dy) = (i as f64 - st.x, j as f64 - st.y);
+            let (u, q) = ((dx * os + c).round(), (dy * os + c).round());
+            if u < 0.0 || q < 0.0 || u >= n || q >= n {
+                return None;
+            }
+            let r = v / st.flux - psi(k, i, j);
+            let wt = st.flux * st.flux / var;
+            (r * r * wt <= pixel_clip * pixel_clip).then_some(([q as usize, u as usize], wt, r))
+        })
 }
 
 /// The model's half-size, px: `radius_fwhm` × FWHM rounded up, within 4 … 64.
@@ -1019,34 +1138,40 @@ fn check_params(
     Ok(())
 }
 
-/// Fits every usable star to `psf`, then removes the stars' mean shift from their windowed
-/// centroids (the model's gauge).
+/// Fits every usable star to its model (`models`, one per star), then removes the stars'
+/// mean shift from their windowed centroids (the model's gauge). Returns each star's last
+/// pass (empty for a star without samples), from which its residuals against the same
+/// models are taken.
 fn refit_stars(
     models: &[Cow<Epsf>],
     stamps: &[Option<Samples>],
     stars: &mut [EpsfStar],
     centres: &[(f64, f64)],
-) {
+) -> Vec<StarPass> {
+    let mut passes = Vec::with_capacity(stars.len());
     for (((st, s), &(x0, y0)), psf) in stars.iter_mut().zip(stamps).zip(centres).zip(models) {
-        if let Some(s) = s {
-            let (f, x, y, c) = fit_star(psf, s, st.x, st.y, st.flux);
-            let moved = (x - x0).hypot(y - y0);
-            if f > 0.0 && moved < 2.0 && c.is_finite() {
-                *st = EpsfStar {
-                    x,
-                    y,
-                    flux: f,
-                    chi2_red: c,
-                    kept: st.kept,
-                };
-            } else {
-                st.kept = false;
-            }
+        let Some(s) = s else {
+            passes.push(StarPass::default());
+            continue;
+        };
+        let fit = fit_star(psf, s, st.x, st.y, st.flux);
+        let moved = (fit.x - x0).hypot(fit.y - y0);
+        if fit.flux > 0.0 && moved < 2.0 && fit.chi2_red.is_finite() {
+            *st = EpsfStar {
+                x: fit.x,
+                y: fit.y,
+                flux: fit.flux,
+                chi2_red: fit.chi2_red,
+                kept: st.kept,
+            };
+        } else {
+            st.kept = false;
         }
+        passes.push(fit.pass);
     }
     let kept: Vec<usize> = (0..stars.len()).filter(|&k| stars[k].kept).collect();
     if kept.is_empty() {
-        return;
+        return passes;
     }
     let (mut sx, mut sy) = (0.0, 0.0);
     for &k in &kept {
@@ -1058,6 +1183,7 @@ fn refit_stars(
         st.x -= mx;
         st.y -= my;
     }
+    passes
 }
 
 /// Marks as not kept the stars whose reduced χ² lies above median + `clip` × 1.4826 MAD.
@@ -1081,20 +1207,22 @@ fn reject_stars(stars: &mut [EpsfStar], clip: f64) {
     }
 }
 
-/// The correction per node ([`correction`]) and the per-node standard error of its
-/// intercept, both in units of ψ, from the kept stars' residuals against their `models`.
+/// The correction per node ([`correction`]) and, `with_sigma`, the per-node standard error
+/// of its intercept, both in units of ψ, from the kept stars' residuals against their models.
 fn node_update(
-    models: &[Cow<Epsf>],
-    stamps: &[Option<Samples>],
-    stars: &[EpsfStar],
+    fit: &StarsFit,
     at: (f64, f64),
     linear: bool,
     pixel_clip: f64,
-) -> (Correction, Array2<f64>) {
-    let psf = &models[0];
-    let sums = star_residuals(models, stamps, stars, at, pixel_clip);
+    with_sigma: bool,
+) -> (Correction, Option<Array2<f64>>) {
+    let psf = &fit.models[0];
+    let sums = star_residuals(fit, at, pixel_clip);
     let ones = vec![1.0; sums.len()];
     let delta = correction(&sums, &ones, psf.oversampling, linear);
+    if !with_sigma {
+        return (delta, None);
+    }
     let n = psf.values.nrows();
     let (mut w, mut sum2) = (Array2::zeros((n, n)), Array2::zeros((n, n)));
     for r in &sums {
@@ -1118,7 +1246,7 @@ fn node_update(
                 0.0
             }
         });
-    (delta, sigma)
+    (delta, Some(sigma))
 }
 
 #[cfg(test)]
@@ -1197,8 +1325,30 @@ mod tests {
             ((30.32, 28.58), f0),
             ((30.3, 28.6), 0.0),
         ] {
-            let (f, x, y, chi2) = fit_star(&e, &s, start.0, start.1, flux);
+            let fit = fit_star(&e, &s, start.0, start.1, flux);
+            let (f, x, y, chi2) = (fit.flux, fit.x, fit.y, fit.chi2_red);
             assert!((x - x0).abs() < 0.05 && (y - y0).abs() < 0.05 && (f / f0 - 1.0).abs() < 0.02);
+            // Left within 10⁻⁴ px of the optimum: a fit from the result hardly moves it.
+            let again = fit_star(&e, &s, x, y, f);
+            assert!(
+                (again.x - x).abs().max((again.y - y).abs()) < 1e-4,
+                "{:?} then {:?}",
+                (x, y),
+                (again.x, again.y)
+            );
+            // The last pass gives ψ at the result to first order, within 10⁻⁶ of its peak.
+            let peak = e.value(0.0, 0.0);
+            for (k, &(i, j, _, _)) in s.px.iter().enumerate() {
+                let want = e.value(i as f64 - x, j as f64 - y);
+                let got = fit
+                    .pass
+                    .value(k, (x, y))
+                    .expect("the result is near its last pass");
+                assert!(
+                    (got - want).abs() < 1e-6 * peak,
+                    "sample {k}: {got} against {want}"
+                );
+            }
             let direct: f64 = s
                 .px
                 .iter()
