@@ -1,22 +1,28 @@
 #!/usr/bin/env python3
 """What technique (iii) costs per warp: `binast measure --threads 1` on the same PS1-sized
-warps with technique (iii) and without it (CPU time, user + system), for one build and, side by side, a reference build
-(an earlier commit), the median of --repeats interleaved runs each.
+warps, for one build and, side by side, a reference build (an earlier commit).
 
     cargo build --release
     python3 benches/reference/technique3_bench.py --binast target/release/binast \
-        [--reference OLD_BINAST] [--images 10] [--size 1400] [--stars 300] [--repeats 3]
+        [--reference OLD_BINAST] [--images 10] [--size 1400] [--stars 300] [--repeats 5]
+
+Two measures, each the median over --repeats:
+- the stage timer (`measure --stage-times`, builds that have it): the wall-clock time spent
+  inside technique (iii) per image, with one thread. It sees only (iii), so the machine's
+  run-to-run spread (±10 % of a whole run, as large as (iii) itself) does not enter it;
+- the paired difference of whole runs with and without (iii) (CPU time, user + system, back
+  to back, their order alternating between repeats), for any build. "Without" asks the
+  empirical PSF for more stars than any field holds (`[binary_fit.epsf] min_stars =
+  1000000`): the stage stops at its first check. This one also counts what (iii) costs
+  outside its stage (memory, cache), but it is the difference of two noisy numbers.
 
 A warp of `simulate warps` holds a single, which the staged calibration (decision 62) stops
 after its first draws; the last line gives the cost when every image gets all its draws, as
-a candidate does. "Without" asks the empirical PSF for more stars than any field holds
-(`[binary_fit.epsf] min_stars = 1000000`): the stage stops at its first check, and everything
-else (sky, stars, techniques (i) and (ii), tables) runs as before. Technique (iii)'s cost is
-the difference; the issue's goal is <= 10 ms per 1400 x 1400 warp per core.
+a candidate does. The issue's goal is <= 10 ms per 1400 x 1400 warp per core.
 """
 import argparse
-import os
 import pathlib
+import re
 import resource
 import shutil
 import statistics
@@ -24,17 +30,32 @@ import subprocess
 import sys
 import tempfile
 
+STAGE = re.compile(r"^\s+technique \(iii\)\s+[0-9.]+ s\s+([0-9.]+) ms")
 
-def run(binast, manifest, out, config):
+
+def has_stage_times(binast):
+    h = subprocess.run([binast, "measure", "--help"], capture_output=True, text=True).stdout
+    return "--stage-times" in h
+
+
+def run(binast, manifest, out, config, stage_times):
+    """(CPU seconds of the run, technique (iii)'s ms per image by the stage timer or None)."""
     shutil.rmtree(out, ignore_errors=True)
     cmd = [binast, "measure", "--manifest", manifest, "--out", out, "--threads", "1"]
     if config:
         cmd += ["--config", config]
+    if stage_times:
+        cmd += ["--stage-times"]
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    p = subprocess.run(cmd, check=True, capture_output=True, text=True)
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    # CPU time of the one-thread run: the cost per core, free of the wall clock's waits.
-    return (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    stage = None
+    for line in p.stdout.splitlines():
+        m = STAGE.match(line)
+        if m:
+            stage = float(m.group(1))
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return cpu, stage
 
 
 def main():
@@ -44,7 +65,7 @@ def main():
     ap.add_argument("--images", type=int, default=10)
     ap.add_argument("--size", type=int, default=1400)
     ap.add_argument("--stars", type=int, default=300)
-    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--repeats", type=int, default=5)
     a = ap.parse_args()
     d = pathlib.Path(tempfile.mkdtemp(prefix="binast-t3-"))
     try:
@@ -56,33 +77,41 @@ def main():
         every = d / "every.toml"
         every.write_text("[binary_fit.calibration]\nfirst_draws = 0\n")
         builds = [("this build", a.binast)] + ([("reference", a.reference)] if a.reference else [])
-        times = {}
-        for _ in range(a.repeats):
-            for name, b in builds:
+        timed = {name: has_stage_times(b) for name, b in builds}
+        runs = {}
+        for k in range(a.repeats):
+            order = builds if k % 2 == 0 else builds[::-1]
+            for name, b in order:
                 modes = [("with", None), ("without", off)]
                 if name == "this build":
                     modes.append(("every draw", every))
-                for mode, cfg in modes:
-                    t = run(b, d / "w" / "manifest.csv", d / "out", cfg)
-                    times.setdefault((name, mode), []).append(t)
-        # The median, not the minimum: on a machine whose runs spread by ±10 %, the minimum
-        # of a few runs rewards the noisier build with its one lucky run.
-        best = {k: statistics.median(v) for k, v in times.items()}
+                if k % 2:
+                    modes = modes[::-1]
+                t = {mode: run(b, d / "w" / "manifest.csv", d / "out", cfg, timed[name])
+                     for mode, cfg in modes}
+                runs.setdefault(name, []).append(t)
         ms = lambda t: 1e3 * t / a.images
+        med = lambda name, f: statistics.median(f(t) for t in runs[name])
         print(f"{a.images} warps of {a.size} x {a.size} px, {a.stars} stars, one thread, "
-              f"median of {a.repeats} (ms of CPU per warp, user + system, incl. start-up and writes)")
-        print(f"  {'build':12} {'whole':>9} {'without (iii)':>14} {'(iii)':>9}")
+              f"median of {a.repeats} repeats (ms per warp)")
+        print(f"  {'build':12} {'whole (CPU)':>12} {'(iii) stage timer':>18} "
+              f"{'(iii) paired diff':>18}")
         cost = {}
         for name, _ in builds:
-            w, wo = best[(name, "with")], best[(name, "without")]
-            cost[name] = ms(w - wo)
-            print(f"  {name:12} {ms(w):9.1f} {ms(wo):14.1f} {cost[name]:9.1f}")
-        e = best[("this build", "every draw")] - best[("this build", "without")]
-        print(f"  this build, every image given all its draws (first_draws = 0, as a hit is): "
-              f"(iii) {ms(e):.1f}")
+            whole = ms(med(name, lambda t: t["with"][0]))
+            diff = ms(med(name, lambda t: t["with"][0] - t["without"][0]))
+            stage = med(name, lambda t: t["with"][1]) if timed[name] else None
+            cost[name] = stage if stage is not None else diff
+            st = f"{stage:18.1f}" if stage is not None else f"{'(no timer)':>18}"
+            print(f"  {name:12} {whole:12.1f} {st} {diff:18.1f}")
+        if timed["this build"]:
+            e = med("this build", lambda t: t["every draw"][1])
+            print(f"  this build, every image given all its draws (first_draws = 0, as a hit "
+                  f"is): (iii) {e:.1f} by the stage timer")
         if a.reference:
+            how = "stage timers" if all(timed.values()) else "stage timer against paired difference"
             r = cost["reference"] / cost["this build"] if cost["this build"] > 0 else float("nan")
-            print(f"  technique (iii): the reference takes {r:.2f}x this build's time")
+            print(f"  technique (iii): the reference takes {r:.2f}x this build's time ({how})")
     finally:
         shutil.rmtree(d, ignore_errors=True)
 

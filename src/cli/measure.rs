@@ -7,6 +7,7 @@ use std::time::Instant;
 
 use anyhow::Context;
 use binast::core::Config;
+use binast::pipeline::measure::clock::{Stage, StageTimes};
 use binast::pipeline::{
     Manifest, RunInputs, RunOptions, RunSummary, StaticSources, run, run_into_store,
 };
@@ -57,6 +58,10 @@ pub struct MeasureArgs {
     /// Permit absolute paths and `..` in the manifest.
     #[arg(long)]
     allow_outside_paths: bool,
+    /// Print where the images spent their time, per stage (wall clock summed over images:
+    /// with --threads 1, the cost per core).
+    #[arg(long)]
+    stage_times: bool,
 }
 
 fn parse_shard(s: &str) -> Result<(usize, usize), String> {
@@ -149,6 +154,9 @@ pub fn run_cmd(a: MeasureArgs) -> anyhow::Result<()> {
     })??;
     pb.finish_and_clear();
     print_summary(&summary, t0.elapsed().as_secs_f64(), a.shard);
+    if a.stage_times {
+        print_stage_times(&summary.times);
+    }
     if let (Some(m), None) = (&mirror, &a.staging) {
         // Everything is in the store: the default staging folder has nothing left to resume.
         let _ = std::fs::remove_dir_all(&m.local);
@@ -207,6 +215,31 @@ fn print_summary(summary: &RunSummary, dt: f64, shard: (usize, usize)) {
     for (t, k) in &summary.written {
         println!("  {t:24} {k}");
     }
+}
+
+/// Seconds and milliseconds per image in each stage, and each stage's share.
+fn print_stage_times(t: &StageTimes) {
+    let per = |s: f64| 1e3 * s / t.images.max(1) as f64;
+    println!(
+        "time per stage over {} image(s) (wall clock; ms per image):",
+        t.images
+    );
+    for stage in Stage::ALL {
+        let s = t.seconds(stage);
+        println!(
+            "  {:28} {:9.3} s {:9.2} ms {:5.1} %",
+            stage.name(),
+            s,
+            per(s),
+            100.0 * s / t.total().max(1e-12)
+        );
+    }
+    println!(
+        "  {:28} {:9.3} s {:9.2} ms",
+        "all stages",
+        t.total(),
+        per(t.total())
+    );
 }
 
 /// The staging folder of a run into a store when none is given: one per prefix and shard.

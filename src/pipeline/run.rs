@@ -28,6 +28,7 @@ use datafusion::arrow::array::{Array, StringArray};
 use rayon::prelude::*;
 
 use super::manifest::Manifest;
+use super::measure::clock::StageTimes;
 use super::measure::{Context, ImageResult, internal_error, measure_image, rejected_row};
 use super::static_sources::StaticSources;
 use crate::core::Config;
@@ -129,6 +130,8 @@ pub struct RunSummary {
     /// Chunks of an interrupted run that were measured again because a part was damaged:
     /// the chunk's `images` part and why.
     pub remeasured: Vec<(PathBuf, String)>,
+    /// Where the images measured in this run spent their time, per stage.
+    pub times: StageTimes,
 }
 
 /// Why a run could not proceed (per-image problems are rejections, not errors).
@@ -270,6 +273,7 @@ pub(crate) fn run_chunks(
             .collect();
         let mut parts = MeasurementParts::default();
         for r in results {
+            summary.times.add(&r.times);
             parts.stars.extend(r.stars);
             parts.major_axis.extend(r.major_axis);
             parts.crosstrack.extend(r.crosstrack);

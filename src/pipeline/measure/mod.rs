@@ -13,6 +13,7 @@
 //! Nothing here panics on input.
 
 mod binary;
+pub mod clock;
 mod exposure;
 mod field_stars;
 pub mod rows;
@@ -29,6 +30,7 @@ use crate::kernels::baseline::BaselineMap;
 use crate::table::Status;
 use crate::table::binary_fit::BinaryFitRow;
 use crate::table::measurements::{CrossTrackRow, ImageRow, MajorAxisRow, StarRow};
+use clock::{Stage, StageTimes};
 
 pub use binary::{BinaryStage, PsfSummary};
 pub use exposure::{BadPixels, Exposure, Loaded};
@@ -88,6 +90,8 @@ pub struct ImageResult {
     pub crosstrack: Option<CrossTrackRow>,
     /// Technique (iii), for accepted images.
     pub binary_fit: Option<BinaryFitRow>,
+    /// Where its measurement spent its time (never written to a table).
+    pub times: StageTimes,
 }
 
 /// The `images` row of a manifest row that failed validation.
@@ -115,7 +119,10 @@ pub fn measure_image(m: &ManifestRow, ctx: &Context) -> ImageResult {
         image: rows::image_row(m),
         ..ImageResult::default()
     };
-    if let Err(r) = run_stages(m, ctx, &mut out) {
+    let mut times = StageTimes::of_one_image();
+    let done = run_stages(m, ctx, &mut out, &mut times);
+    out.times = times;
+    if let Err(r) = done {
         out.image.status = r.status;
         // Every reason names the image, so a log line or a CSV export stands on its own.
         out.image.reason = Some(if r.reason.contains(&m.image_path) {
@@ -130,16 +137,30 @@ pub fn measure_image(m: &ManifestRow, ctx: &Context) -> ImageResult {
     out
 }
 
-/// The stages in order; each result is recorded on the rows as soon as it exists.
-fn run_stages(m: &ManifestRow, ctx: &Context, out: &mut ImageResult) -> Result<(), Rejection> {
-    let cfg = ctx.config;
+/// An image read and placed: what every later stage starts from.
+struct Prepared {
+    loaded: Loaded,
+    wcs: crate::fits::Wcs,
+    bad: BadPixels,
+    place: Placement,
+    motion: Motion,
+}
+
+/// The stages from reading the image to the target's place and motion.
+fn prepare(
+    m: &ManifestRow,
+    ctx: &Context,
+    out: &mut ImageResult,
+    lap: &mut clock::Lap,
+) -> Result<Prepared, Rejection> {
     let loaded = exposure::load(m, ctx)?;
     rows::record_loaded(&mut out.image, m, &loaded);
+    lap.next(Stage::Exposure);
     let exp = exposure::exposure(m, &loaded)?;
     rows::record_exposure(&mut out.image, &exp);
     let wcs = exposure::wcs(&loaded)?;
     rows::record_wcs(&mut out.image, &wcs);
-    let mut bad = exposure::bad_pixels(m, ctx, &loaded)?;
+    let bad = exposure::bad_pixels(m, ctx, &loaded)?;
     rows::record_bad_pixels(&mut out.image, &bad);
     bad.require_valid(&loaded.path)?;
 
@@ -147,16 +168,45 @@ fn run_stages(m: &ManifestRow, ctx: &Context, out: &mut ImageResult) -> Result<(
     rows::record_placement(&mut out.image, &place);
     let motion = target::motion(m, &wcs, exp.exptime_s)?;
     rows::record_motion(&mut out.image, &motion);
+    Ok(Prepared {
+        loaded,
+        wcs,
+        bad,
+        place,
+        motion,
+    })
+}
+
+/// The stages in order; each result is recorded on the rows as soon as it exists, and the
+/// time of each group of stages in `times`.
+fn run_stages(
+    m: &ManifestRow,
+    ctx: &Context,
+    out: &mut ImageResult,
+    times: &mut StageTimes,
+) -> Result<(), Rejection> {
+    let cfg = ctx.config;
+    let mut lap = times.lap(Stage::Load);
+    let Prepared {
+        loaded,
+        wcs,
+        mut bad,
+        place,
+        motion,
+    } = prepare(m, ctx, out, &mut lap)?;
+    lap.next(Stage::Sky);
     let bg = sky::estimate(&loaded, &bad, &cfg.detection)?;
     rows::record_background(&mut out.image, &bg);
     let sky = Sky::subtract(&loaded, bg)?;
     bad.add_cosmic_rays(&sky, cfg);
     rows::record_bad_pixels(&mut out.image, &bad);
 
+    lap.next(Stage::FieldStars);
     let stars = field_stars::select(&sky, &bad, &loaded, &wcs, &place, cfg)?;
     rows::record_field_stars(&mut out.image, &stars, &cfg.star_filter);
     out.stars = rows::star_rows(m, &stars, &[]);
 
+    lap.next(Stage::Target);
     let aperture = target::aperture(&loaded, &sky, &bad, &place, stars.fwhm, cfg)?;
     rows::record_aperture(&mut out.image, &aperture);
     target::check_viability(&aperture, &sky, &stars, cfg)?;
@@ -167,6 +217,7 @@ fn run_stages(m: &ManifestRow, ctx: &Context, out: &mut ImageResult) -> Result<(
     }
     let screen = target::site_screen(ctx.catalog, m.vmag, &wcs, loaded.img.data.dim(), cfg);
 
+    lap.next(Stage::MajorAxis);
     let ma = techniques::major_axis(&sky, &bad, &place, &motion, &aperture, &stars, ctx)?;
     out.major_axis = Some(rows::major_axis_row(m, &ma));
     // Technique (ii) centres on the windowed centroid when technique (i) found one.
@@ -175,6 +226,7 @@ fn run_stages(m: &ManifestRow, ctx: &Context, out: &mut ImageResult) -> Result<(
     } else {
         (place.x, place.y)
     };
+    lap.next(Stage::CrossTrack);
     let variance = sky.variance(&bad, &loaded, cfg);
     let (at, row) = ((px, py), m.row as u64);
     let ct = techniques::crosstrack(
@@ -193,6 +245,7 @@ fn run_stages(m: &ManifestRow, ctx: &Context, out: &mut ImageResult) -> Result<(
         motion.angle_rad,
         &cfg.crosstrack,
     ));
+    lap.next(Stage::BinaryFit);
     let b = binary::binary_fit(
         &sky,
         &bad,
@@ -205,5 +258,7 @@ fn run_stages(m: &ManifestRow, ctx: &Context, out: &mut ImageResult) -> Result<(
         cfg,
     );
     out.binary_fit = Some(rows::binary_fit_row(m, &b, &wcs, &motion));
+    // The image's arrays are dropped after this, while the lap still runs.
+    lap.next(Stage::Release);
     Ok(())
 }
