@@ -6,15 +6,15 @@ warps, for one build and, side by side, a reference build (an earlier commit).
     python3 benches/reference/technique3_bench.py --binast target/release/binast \
         [--reference OLD_BINAST] [--images 10] [--size 1400] [--stars 300] [--repeats 5]
 
-Two measures, each the median over --repeats:
-- the stage timer (`measure --stage-times`, builds that have it): the wall-clock time spent
-  inside technique (iii) per image, with one thread. It sees only (iii), so the machine's
-  run-to-run spread (±10 % of a whole run, as large as (iii) itself) does not enter it;
-- the paired difference of whole runs with and without (iii) (CPU time, user + system, back
-  to back, their order alternating between repeats), for any build. "Without" asks the
-  empirical PSF for more stars than any field holds (`[binary_fit.epsf] min_stars =
-  1000000`): the stage stops at its first check. This one also counts what (iii) costs
-  outside its stage (memory, cache), but it is the difference of two noisy numbers.
+Technique (iii)'s cost is the median over --repeats of the stage timer (`measure
+--stage-times`): the wall-clock time spent inside technique (iii) per image, with one
+thread. It sees only (iii), so the machine's run-to-run spread (±10 % of a whole run, as
+large as (iii) itself) does not enter it. For a reference build without the timer (before
+it existed) the bench falls back to the paired difference of whole runs with and without
+(iii) (CPU time, back to back, their order alternating between repeats; "without" asks the
+empirical PSF for more stars than any field holds, `[binary_fit.epsf] min_stars = 1000000`).
+That is the difference of two noisy numbers: on this machine it gave 2–14 ms for builds
+whose timers say 21–32 ms, so treat it as a rough guide only.
 
 A warp of `simulate warps` holds a single, which the staged calibration (decision 62) stops
 after its first draws; the last line gives the cost when every image gets all its draws, as
@@ -82,7 +82,7 @@ def main():
         for k in range(a.repeats):
             order = builds if k % 2 == 0 else builds[::-1]
             for name, b in order:
-                modes = [("with", None), ("without", off)]
+                modes = [("with", None)] + ([] if timed[name] else [("without", off)])
                 if name == "this build":
                     modes.append(("every draw", every))
                 if k % 2:
@@ -94,24 +94,23 @@ def main():
         med = lambda name, f: statistics.median(f(t) for t in runs[name])
         print(f"{a.images} warps of {a.size} x {a.size} px, {a.stars} stars, one thread, "
               f"median of {a.repeats} repeats (ms per warp)")
-        print(f"  {'build':12} {'whole (CPU)':>12} {'(iii) stage timer':>18} "
-              f"{'(iii) paired diff':>18}")
+        print(f"  {'build':12} {'whole (CPU)':>12} {'(iii)':>9}  how")
         cost = {}
         for name, _ in builds:
             whole = ms(med(name, lambda t: t["with"][0]))
-            diff = ms(med(name, lambda t: t["with"][0] - t["without"][0]))
-            stage = med(name, lambda t: t["with"][1]) if timed[name] else None
-            cost[name] = stage if stage is not None else diff
-            st = f"{stage:18.1f}" if stage is not None else f"{'(no timer)':>18}"
-            print(f"  {name:12} {whole:12.1f} {st} {diff:18.1f}")
+            if timed[name]:
+                cost[name], how = med(name, lambda t: t["with"][1]), "stage timer"
+            else:
+                cost[name] = ms(med(name, lambda t: t["with"][0] - t["without"][0]))
+                how = "paired difference (no timer in this build; rough)"
+            print(f"  {name:12} {whole:12.1f} {cost[name]:9.1f}  {how}")
         if timed["this build"]:
             e = med("this build", lambda t: t["every draw"][1])
             print(f"  this build, every image given all its draws (first_draws = 0, as a hit "
                   f"is): (iii) {e:.1f} by the stage timer")
         if a.reference:
-            how = "stage timers" if all(timed.values()) else "stage timer against paired difference"
             r = cost["reference"] / cost["this build"] if cost["this build"] > 0 else float("nan")
-            print(f"  technique (iii): the reference takes {r:.2f}x this build's time ({how})")
+            print(f"  technique (iii): the reference takes {r:.2f}x this build's time")
     finally:
         shutil.rmtree(d, ignore_errors=True)
 

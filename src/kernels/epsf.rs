@@ -570,17 +570,38 @@ struct StarPass {
 }
 
 impl StarPass {
-    /// ψ at sample `k` for the source at (x, y), to first order from the pass:
+    /// ψ at sample `k` for the source at `at` ([`StarPass::moved`]).
+    #[cfg(test)]
+    fn value(&self, k: usize, at: (f64, f64)) -> Option<f64> {
+        self.moved(at, k + 1)?.at(k)
+    }
+
+    /// The pass as moved to a source at (x, y), for samples `0..samples`, to first order:
     /// ψ(dx − Δx, dy − Δy) ≈ ψ − ∂ψ/∂dx·Δx − ∂ψ/∂dy·Δy with Δ = (x, y) − `at`. The error,
     /// ½Δᵀ∇²ψΔ, is below 5·10⁻⁵·|∇²ψ| for |Δ| ≤ [`PASS_REUSE_PX`] (~10⁻⁵ of ψ's peak at
-    /// 4 px FWHM). `None` farther away or for a pass of other samples.
-    fn value(&self, k: usize, (x, y): (f64, f64)) -> Option<f64> {
+    /// 4 px FWHM). `None` farther away or for a pass of fewer samples.
+    fn moved(&self, (x, y): (f64, f64), samples: usize) -> Option<MovedPass<'_>> {
         let (ddx, ddy) = (x - self.at.0, y - self.at.1);
-        if ddx.abs().max(ddy.abs()) > PASS_REUSE_PX {
-            return None;
-        }
+        (ddx.abs().max(ddy.abs()) <= PASS_REUSE_PX && self.psi.len() >= samples).then_some(
+            MovedPass {
+                psi: &self.psi,
+                shift: (ddx, ddy),
+            },
+        )
+    }
+}
+
+/// A [`StarPass`] moved by `shift` px (see [`StarPass::value`]).
+struct MovedPass<'a> {
+    psi: &'a [[f64; 3]],
+    shift: (f64, f64),
+}
+
+impl MovedPass<'_> {
+    #[inline]
+    fn at(&self, k: usize) -> Option<f64> {
         let [p, gx, gy] = *self.psi.get(k)?;
-        Some(p - gx * ddx - gy * ddy)
+        Some(p - gx * self.shift.0 - gy * self.shift.1)
     }
 }
 
@@ -984,35 +1005,60 @@ fn star_deviations(sums: &[NodeSums], base: &Array2<f64>, os: usize) -> Vec<Arra
 /// [`MAX_INFLATION`] or with a singular M take the mean).
 fn correction(sums: &[NodeSums], counts: &[f64], os: usize, linear: bool) -> Correction {
     let n = sums.first().map_or(0, |s| s.w.nrows());
-    let t = taps(os);
-    // Smoothed moments: W·[1, dx, dy, dx², dx·dy, dy²] and S·[1, dx, dy].
-    let terms = if linear { 6 } else { 1 };
-    let mut wm = vec![Array2::<f64>::zeros((n, n)); terms];
-    let mut sm = vec![Array2::<f64>::zeros((n, n)); terms.min(3)];
+    let mut m = Moments::new(n, linear);
     for (r, &c) in sums.iter().zip(counts) {
-        let (x, y) = r.d;
-        let f = [1.0, x, y, x * x, x * y, y * y];
-        for (k, g) in wm.iter_mut().enumerate() {
+        let f = offset_terms(r.d);
+        for (k, g) in m.wm.iter_mut().enumerate() {
             g.scaled_add(c * f[k], &r.w);
         }
-        for (k, g) in sm.iter_mut().enumerate() {
+        for (k, g) in m.sm.iter_mut().enumerate() {
             g.scaled_add(c * f[k], &r.sum);
         }
     }
-    let wm: Vec<Array2<f64>> = wm.iter().map(|g| convolve(g, &t)).collect();
-    let sm: Vec<Array2<f64>> = sm.iter().map(|g| convolve(g, &t)).collect();
-    let mut out = Correction {
-        a: Array2::zeros((n, n)),
-        bx: Array2::zeros((n, n)),
-        by: Array2::zeros((n, n)),
-        inflation: Array2::from_elem((n, n), 1.0),
-    };
-    for j in 0..n {
-        for i in 0..n {
-            out.solve_node([j, i], &wm, &sm, linear);
+    m.correction(os, linear)
+}
+
+/// The offset terms [1, dx, dy, dx², dx·dy, dy²] of a star at offset `d`.
+fn offset_terms((x, y): (f64, f64)) -> [f64; 6] {
+    [1.0, x, y, x * x, x * y, y * y]
+}
+
+/// The stars' residual sums pooled per node before smoothing: W·[1, dx, dy, dx², dx·dy,
+/// dy²] (`wm`, the first term only without `linear`) and S·[1, dx, dy] (`sm`).
+struct Moments {
+    wm: Vec<Array2<f64>>,
+    sm: Vec<Array2<f64>>,
+}
+
+impl Moments {
+    fn new(n: usize, linear: bool) -> Moments {
+        let terms = if linear { 6 } else { 1 };
+        Moments {
+            wm: vec![Array2::<f64>::zeros((n, n)); terms],
+            sm: vec![Array2::<f64>::zeros((n, n)); terms.min(3)],
         }
     }
-    out
+
+    /// The correction of every node from these moments (see [`correction`]).
+    fn correction(&self, os: usize, linear: bool) -> Correction {
+        let (wm, sm) = (&self.wm, &self.sm);
+        let n = wm[0].nrows();
+        let t = taps(os);
+        let wm: Vec<Array2<f64>> = wm.iter().map(|g| convolve(g, &t)).collect();
+        let sm: Vec<Array2<f64>> = sm.iter().map(|g| convolve(g, &t)).collect();
+        let mut out = Correction {
+            a: Array2::zeros((n, n)),
+            bx: Array2::zeros((n, n)),
+            by: Array2::zeros((n, n)),
+            inflation: Array2::from_elem((n, n), 1.0),
+        };
+        for j in 0..n {
+            for i in 0..n {
+                out.solve_node([j, i], &wm, &sm, linear);
+            }
+        }
+        out
+    }
 }
 
 /// Per node: the intercept a (the correction at the target), the slopes b (the gradient's
@@ -1068,23 +1114,33 @@ fn residual_samples<'a>(
     let n = psf.values.nrows() as f64;
     let os = psf.oversampling as f64;
     let c = psf.centre();
-    let reuse = pass.psi.len() == s.px.len() && pass.value(0, (st.x, st.y)).is_some();
-    let taps = (!reuse).then(|| StampTaps::new(psf, s, (st.x, st.y)));
-    let psi = move |k: usize, i: usize, j: usize| match &taps {
-        Some(t) => t.value(i, j),
-        None => pass.value(k, (st.x, st.y)).unwrap_or(0.0),
+    // The nearest node of each column and each row of the stamp, rounded once per column
+    // and row rather than per sample (the same numbers).
+    let nodes = |o: usize, x: f64| -> Vec<Option<usize>> {
+        (o..o + s.side)
+            .map(|k| {
+                let u = ((k as f64 - x) * os + c).round();
+                (u >= 0.0 && u < n).then_some(u as usize)
+            })
+            .collect()
+    };
+    let (cols, rows) = (nodes(s.i0, st.x), nodes(s.j0, st.y));
+    let moved = pass.moved((st.x, st.y), s.px.len());
+    let taps = moved
+        .is_none()
+        .then(|| StampTaps::new(psf, s, (st.x, st.y)));
+    let psi = move |k: usize, i: usize, j: usize| match (&moved, &taps) {
+        (Some(m), _) => m.at(k).unwrap_or(0.0),
+        (None, Some(t)) => t.value(i, j),
+        (None, None) => 0.0,
     };
     s.px.iter()
         .enumerate()
         .filter_map(move |(k, &(i, j, v, var))| {
-            let (dx, dy) = (i as f64 - st.x, j as f64 - st.y);
-            let (u, q) = ((dx * os + c).round(), (dy * os + c).round());
-            if u < 0.0 || q < 0.0 || u >= n || q >= n {
-                return None;
-            }
+            let (u, q) = (cols[i - s.i0]?, rows[j - s.j0]?);
             let r = v / st.flux - psi(k, i, j);
             let wt = st.flux * st.flux / var;
-            (r * r * wt <= pixel_clip * pixel_clip).then_some(([q as usize, u as usize], wt, r))
+            (r * r * wt <= pixel_clip * pixel_clip).then_some(([q, u], wt, r))
         })
 }
 
@@ -1207,8 +1263,11 @@ fn reject_stars(stars: &mut [EpsfStar], clip: f64) {
     }
 }
 
-/// The correction per node ([`correction`]) and, `with_sigma`, the per-node standard error
-/// of its intercept, both in units of ψ, from the kept stars' residuals against their models.
+/// The correction per node ([`correction`], every kept star counted once) and, `with_sigma`,
+/// the per-node standard error of its intercept, both in units of ψ, from the kept stars'
+/// residuals against their models. The samples go straight into the pooled moments: each
+/// star puts at most one sample on a node (its pixels lie `os` nodes apart), so the sums
+/// are those of [`correction`] over [`star_residuals`], bit for bit, without a grid per star.
 fn node_update(
     fit: &StarsFit,
     at: (f64, f64),
@@ -1217,17 +1276,36 @@ fn node_update(
     with_sigma: bool,
 ) -> (Correction, Option<Array2<f64>>) {
     let psf = &fit.models[0];
-    let sums = star_residuals(fit, at, pixel_clip);
-    let ones = vec![1.0; sums.len()];
-    let delta = correction(&sums, &ones, psf.oversampling, linear);
+    let n = psf.values.nrows();
+    let mut m = Moments::new(n, linear);
+    let mut sum2 = Array2::<f64>::zeros((n, n));
+    for (((st, s), model), pass) in fit
+        .stars
+        .iter()
+        .zip(fit.stamps)
+        .zip(fit.models)
+        .zip(fit.passes)
+    {
+        let Some(s) = s.as_ref().filter(|_| st.kept) else {
+            continue;
+        };
+        let f = offset_terms((
+            (st.x - at.0) / OFFSET_UNIT_PX,
+            (st.y - at.1) / OFFSET_UNIT_PX,
+        ));
+        for (node, wt, r) in residual_samples(model, s, st, pass, pixel_clip) {
+            for (k, g) in m.wm.iter_mut().enumerate() {
+                g[node] += f[k] * wt;
+            }
+            for (k, g) in m.sm.iter_mut().enumerate() {
+                g[node] += f[k] * (wt * r);
+            }
+            sum2[node] += wt * wt * r * r;
+        }
+    }
+    let delta = m.correction(psf.oversampling, linear);
     if !with_sigma {
         return (delta, None);
-    }
-    let n = psf.values.nrows();
-    let (mut w, mut sum2) = (Array2::zeros((n, n)), Array2::zeros((n, n)));
-    for r in &sums {
-        w += &r.w;
-        sum2 += &r.sum2;
     }
     // The smoothed mean is Σ_K t·S / Σ_K t·W with S = Σ w·r per node; its variance, with
     // Var(S) estimated by the samples' own Σ w²r², is Σ_K t²·Σw²r² / (Σ_K t·W)²; the
@@ -1235,7 +1313,7 @@ fn node_update(
     let t = taps(psf.oversampling);
     let t2: Vec<f64> = t.iter().map(|v| v * v).collect();
     let num = convolve(&sum2, &t2);
-    let den = convolve(&w, &t);
+    let den = convolve(&m.wm[0], &t);
     let sigma = ndarray::Zip::from(&num)
         .and(&den)
         .and(&delta.inflation)
