@@ -659,13 +659,21 @@ impl ShiftedTemplate {
         }
     }
 
-    /// Into `out`, the template of the source moved by (`gx`, `gy`) px at every fitted pixel.
-    fn shifted(&self, px: &Pixels, (gx, gy): (i64, i64), out: &mut Vec<f64>) {
+    /// Into `out`, the template of the source moved by (`gx`, `gy`) px at every fitted pixel
+    /// (`at`: each pixel's index in the unshifted table, [`ShiftedTemplate::indices`]).
+    fn shifted(&self, at: &[i64], (gx, gy): (i64, i64), out: &mut Vec<f64>) {
+        let by = gy * self.width + gx;
         out.clear();
-        out.extend(px.x.iter().zip(&px.y).map(|(&i, &j)| {
-            let (u, v) = (i as i64 - gx - self.i0, j as i64 - gy - self.j0);
-            self.values[(v * self.width + u) as usize]
-        }));
+        out.extend(at.iter().map(|&k| self.values[(k - by) as usize]));
+    }
+
+    /// Each fitted pixel's index in the table for no shift: the shift then moves every
+    /// index by one constant.
+    fn indices(&self, px: &Pixels) -> Vec<i64> {
+        px.x.iter()
+            .zip(&px.y)
+            .map(|(&i, &j)| (j as i64 - self.j0) * self.width + (i as i64 - self.i0))
+            .collect()
     }
 }
 
@@ -1019,6 +1027,10 @@ fn search_binary(
     // read shifted (the default 1-px grid); any other step interpolates each trial.
     let whole = (step.fract() == 0.0).then_some(step as i64);
     let shifted = whole.map(|w| ShiftedTemplate::new(model, px, (xs, ys), k * w));
+    let at = shifted
+        .as_ref()
+        .map(|st| st.indices(px))
+        .unwrap_or_default();
     let mut t2 = Vec::with_capacity(px.len());
     for gy in -k..=k {
         for gx in -k..=k {
@@ -1030,7 +1042,7 @@ fn search_binary(
             let q = [xs, ys, xs + dx, ys + dy];
             let chi2 = match (&shifted, whole) {
                 (Some(st), Some(w)) => {
-                    st.shifted(px, (gx * w, gy * w), &mut t2);
+                    st.shifted(&at, (gx * w, gy * w), &mut t2);
                     binary_with_template(px, (&t1, &s1), &t2).0
                 }
                 _ => binary_with(model, px, (&t1, &s1), (q[2], q[3])).0,
@@ -1490,9 +1502,9 @@ mod tests {
         );
         let (xs, ys) = (20.37, 19.58);
         let st = ShiftedTemplate::new(&model, &px, (xs, ys), 6);
-        let mut got = Vec::new();
+        let (mut got, at) = (Vec::new(), st.indices(&px));
         for (gx, gy) in [(0, 0), (3, -2), (-6, 6), (1, 5)] {
-            st.shifted(&px, (gx, gy), &mut got);
+            st.shifted(&at, (gx, gy), &mut got);
             let want = template(&model, &px, xs + gx as f64, ys + gy as f64);
             for (a, b) in got.iter().zip(&want) {
                 assert!(

@@ -975,25 +975,33 @@ fn star_deviations(sums: &[NodeSums], base: &Array2<f64>, os: usize) -> Vec<Arra
     }
     let kf = k as f64;
     let shape = base.dim();
-    let mut out = vec![Array2::zeros(shape); k];
-    for j in 0..shape.0 {
-        for i in 0..shape.1 {
-            let with: Vec<usize> = (0..k).filter(|&s| noise[s][[j, i]].is_finite()).collect();
-            if with.len() < 2 {
-                continue;
-            }
-            let m = with.len() as f64;
-            let v = with.iter().map(|&s| devs[s][[j, i]].powi(2)).sum::<f64>() / (m - 1.0);
-            let n_mean = with.iter().map(|&s| noise[s][[j, i]]).sum::<f64>() / m;
-            let tau2 = (v - n_mean).max(0.0);
-            let want = tau2 + (tau2 + n_mean) / kf;
-            for &s in &with {
-                let g2 = want / ((tau2 + noise[s][[j, i]]) * (1.0 - 1.0 / kf));
-                out[s][[j, i]] = g2.sqrt() * devs[s][[j, i]];
-            }
+    // Per node, over the stars that sampled it (finite noise), in star order.
+    let flat = |a: &Array2<f64>| a.iter().copied().collect::<Vec<f64>>();
+    let (devs, noise): (Vec<Vec<f64>>, Vec<Vec<f64>>) = (
+        devs.iter().map(flat).collect(),
+        noise.iter().map(flat).collect(),
+    );
+    let mut out = vec![vec![0.0; shape.0 * shape.1]; k];
+    for at in 0..shape.0 * shape.1 {
+        let noise = &noise;
+        let with = || (0..k).filter(move |&s| noise[s][at].is_finite());
+        let m = with().count();
+        if m < 2 {
+            continue;
+        }
+        let m = m as f64;
+        let v = with().map(|s| devs[s][at].powi(2)).sum::<f64>() / (m - 1.0);
+        let n_mean = with().map(|s| noise[s][at]).sum::<f64>() / m;
+        let tau2 = (v - n_mean).max(0.0);
+        let want = tau2 + (tau2 + n_mean) / kf;
+        for s in with() {
+            let g2 = want / ((tau2 + noise[s][at]) * (1.0 - 1.0 / kf));
+            out[s][at] = g2.sqrt() * devs[s][at];
         }
     }
-    out
+    out.into_iter()
+        .map(|v| Array2::from_shape_vec(shape, v).unwrap_or_else(|_| Array2::zeros(shape)))
+        .collect()
 }
 
 /// The correction of every node from the stars' residual sums, each star counted `counts`
