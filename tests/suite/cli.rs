@@ -374,6 +374,7 @@ fn manifest_then_measure_from_the_command_line() {
         out_dir.to_str().unwrap(),
         "--threads",
         "2",
+        "--stage-times",
     ]);
     assert!(ok, "{err}");
     assert!(
@@ -388,6 +389,35 @@ fn manifest_then_measure_from_the_command_line() {
                 .is_file(),
             "{t}"
         );
+    }
+    // --stage-times: every stage's wall-clock time, and none of it in the tables.
+    assert!(out.contains("time per stage over 1 image(s)"), "{out}");
+    for stage in binast::pipeline::measure::clock::Stage::ALL {
+        let line = out
+            .lines()
+            .find(|l| l.trim_start().starts_with(stage.name()))
+            .unwrap_or_else(|| panic!("no line for {}: {out}", stage.name()));
+        let ms: f64 = line[2 + stage.name().len()..]
+            .split_whitespace()
+            .nth(2)
+            .and_then(|v| v.parse().ok())
+            .unwrap_or_else(|| panic!("{line}"));
+        assert!(ms >= 0.0, "{line}");
+    }
+    let untimed = dir.join("untimed");
+    let (ok, _, err) = binast(&[
+        "measure",
+        "--manifest",
+        manifest.to_str().unwrap(),
+        "--out",
+        untimed.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    for t in binast::table::measurements::TABLES {
+        let part = |d: &std::path::Path| {
+            std::fs::read(d.join(t).join("shard=0/part-000000.parquet")).unwrap()
+        };
+        assert_eq!(part(&out_dir), part(&untimed), "{t}");
     }
     // Again without --resume: refused, nothing overwritten.
     let (ok, _, err) = binast(&[
