@@ -837,6 +837,8 @@ pub fn build_epsf(
         let passes = refit_stars(&models, &stamps, &mut stars, centres);
         reject_stars(&mut stars, p.star_clip);
         let last = it + 1 == p.iterations;
+        let (models, passes) =
+            at_fitted_offsets(models, passes, &psf, &grad, &stars, place, linear);
         let fit = StarsFit {
             models: &models,
             stamps: &stamps,
@@ -852,6 +854,7 @@ pub fn build_epsf(
     }
     let models = star_models(&psf, &grad, &stars, place, linear);
     let passes = refit_stars(&models, &stamps, &mut stars, centres);
+    let (models, passes) = at_fitted_offsets(models, passes, &psf, &grad, &stars, place, linear);
     let kept = stars.iter().filter(|s| s.kept).count();
     if kept < p.min_stars {
         return Err(KernelError::TooFewStars {
@@ -900,6 +903,25 @@ fn star_models<'a>(
             Cow::Owned(Epsf::from_nodes(v, psf.sigma.clone(), psf.oversampling))
         })
         .collect()
+}
+
+/// The models and passes the residuals are taken against once the stars are refitted: as
+/// fitted, or with `linear` each star's model at its new offset (the stars moved) and no
+/// passes, so that the residuals are evaluated there.
+fn at_fitted_offsets<'a>(
+    models: Vec<Cow<'a, Epsf>>,
+    passes: Vec<StarPass>,
+    psf: &'a Epsf,
+    grad: &(Array2<f64>, Array2<f64>),
+    stars: &[EpsfStar],
+    at: (f64, f64),
+    linear: bool,
+) -> (Vec<Cow<'a, Epsf>>, Vec<StarPass>) {
+    if !linear {
+        return (models, passes);
+    }
+    let none = stars.iter().map(|_| StarPass::default()).collect();
+    (star_models(psf, grad, stars, at, linear), none)
 }
 
 /// The stars as their last fits left them: per star its model, samples, last pass and fit.
