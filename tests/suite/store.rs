@@ -67,16 +67,30 @@ impl S3Server {
     }
 
     /// Creates a bucket (the S3 `CreateBucket` call, unsigned: the server does not check).
+    /// The server accepts connections a moment before it answers them (a reset was seen
+    /// under load), so the call is retried for up to 10 s before the test fails.
     fn create_bucket(&self, name: &str) {
-        let mut s = TcpStream::connect(("127.0.0.1", self.port)).unwrap();
-        write!(
-            s,
-            "PUT /{name} HTTP/1.1\r\nHost: 127.0.0.1:{}\r\nContent-Length: 0\r\nConnection: close\r\n\r\n",
-            self.port
-        )
-        .unwrap();
-        let mut reply = String::new();
-        s.read_to_string(&mut reply).unwrap();
+        let once = || -> std::io::Result<String> {
+            let mut s = TcpStream::connect(("127.0.0.1", self.port))?;
+            write!(
+                s,
+                "PUT /{name} HTTP/1.1\r\nHost: 127.0.0.1:{}\r\nContent-Length: 0\r\nConnection: close\r\n\r\n",
+                self.port
+            )?;
+            let mut reply = String::new();
+            s.read_to_string(&mut reply)?;
+            Ok(reply)
+        };
+        let t0 = Instant::now();
+        let reply = loop {
+            match once() {
+                Ok(r) if r.starts_with("HTTP/1.1 200") => break r,
+                other if t0.elapsed() > Duration::from_secs(10) => {
+                    panic!("CreateBucket {name}: {other:?}")
+                }
+                _ => std::thread::sleep(Duration::from_millis(200)),
+            }
+        };
         assert!(reply.starts_with("HTTP/1.1 200"), "CreateBucket: {reply}");
     }
 
