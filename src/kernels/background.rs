@@ -46,6 +46,39 @@ fn median_mut(v: &mut [f64]) -> f64 {
     }
 }
 
+/// [`median_mut`] of the values of `v` within `lim` of `med`, where `v` is as [`median_mut`]
+/// left it when it found `med` (every value before index n/2 ≤ every value from it on);
+/// `None` when none is kept. The kept values keep that split, so the median is an order
+/// statistic of one side only: selected there, among about half the values. Keeps only
+/// the kept values in `v`.
+fn kept_median(v: &mut Vec<f64>, med: f64, lim: f64) -> Option<f64> {
+    let half = v.len() / 2;
+    let mut lower = 0;
+    let mut k = 0;
+    v.retain(|x| {
+        let keep = (x - med).abs() <= lim;
+        lower += usize::from(keep && k < half);
+        k += 1;
+        keep
+    });
+    let m = v.len();
+    if m == 0 {
+        return None;
+    }
+    let r = m / 2;
+    let (lo_side, hi_side) = v.split_at_mut(lower);
+    // The order statistic of rank `r` of the kept values, and the largest below it.
+    let (hi, below) = if r < lower {
+        let (below, at, _) = lo_side.select_nth_unstable_by(r, f64::total_cmp);
+        (*at, below.iter().copied().fold(f64::NEG_INFINITY, f64::max))
+    } else {
+        let (below, at, _) = hi_side.select_nth_unstable_by(r - lower, f64::total_cmp);
+        let below = below.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        (*at, lo_side.iter().copied().fold(below, f64::max))
+    };
+    Some(if m % 2 == 1 { hi } else { 0.5 * (below + hi) })
+}
+
 /// σ-clipped (level, σ) of `v` (see the module docs); `None` for fewer than 3 values.
 pub fn clipped_stats(v: &mut Vec<f64>, clip: f64) -> Option<(f64, f64)> {
     if v.len() < 3 {
@@ -84,8 +117,7 @@ pub fn clipped_stats(v: &mut Vec<f64>, clip: f64) -> Option<(f64, f64)> {
     }
     // Median of the kept set, for the mode estimate.
     let lim = clip * sigma.max(f64::MIN_POSITIVE);
-    v.retain(|x| (x - med).abs() <= lim);
-    let kmed = if v.is_empty() { med } else { median_mut(v) };
+    let kmed = kept_median(v, med, lim).unwrap_or(med);
     let level = if std > 0.0 && (mean - kmed).abs() < 0.3 * std {
         2.5 * kmed - 1.5 * mean
     } else {
@@ -291,6 +323,38 @@ mod tests {
     use super::*;
     use rand::SeedableRng;
     use rand_distr::{Distribution, Normal};
+
+    /// The one-sided selection of the kept values' median is the median of the kept values
+    /// (retain, then [`median_mut`]) bit for bit: odd and even counts, ties at the median,
+    /// clipping that keeps everything, one side only, or nothing.
+    #[test]
+    fn the_kept_median_is_the_median_of_the_kept_values() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let n = Normal::new(0.0, 10.0).unwrap();
+        for case in 0..400 {
+            let len = 3 + case % 97;
+            let mut v: Vec<f64> = (0..len)
+                .map(|_| {
+                    let x: f64 = n.sample(&mut rng);
+                    if case % 3 == 0 { x.round() } else { x }
+                })
+                .collect();
+            let med = median_mut(&mut v);
+            let lim = [0.0, 0.5, 3.0, 15.0, 1e9][case % 5];
+            let mut want: Vec<f64> = v
+                .iter()
+                .copied()
+                .filter(|x| (x - med).abs() <= lim)
+                .collect();
+            let want = (!want.is_empty()).then(|| median_mut(&mut want));
+            let got = kept_median(&mut v, med, lim);
+            assert_eq!(
+                got.map(f64::to_bits),
+                want.map(f64::to_bits),
+                "case {case}: {got:?} against {want:?}"
+            );
+        }
+    }
 
     #[test]
     fn gaussian_noise_gives_its_mean_and_sigma() {
