@@ -959,6 +959,27 @@ pub fn fit_single_and_binary(
     fwhm_px: f64,
     p: &FitParams,
 ) -> Result<BinaryFit, KernelError> {
+    let f = fit_both(frame, model, start, exclude, fwhm_px, p)?;
+    let (s, chi2_s, cs) = &f.single;
+    let (b, chi2_b, cb) = &f.binary;
+    Ok(summarise(
+        model,
+        &f.px,
+        f.weighted_at,
+        (s, *chi2_s, *cs),
+        (b, *chi2_b, *cb),
+    ))
+}
+
+/// The single and binary fits of [`fit_single_and_binary`], not yet summarised.
+fn fit_both(
+    frame: &Frame,
+    model: &TrailedPsf,
+    start: (f64, f64),
+    exclude: &[(f64, f64, f64)],
+    fwhm_px: f64,
+    p: &FitParams,
+) -> Result<Fitted, KernelError> {
     if !(fwhm_px > 0.0 && fwhm_px.is_finite()) {
         return Err(KernelError::InvalidParameter {
             name: "fwhm_px",
@@ -1000,13 +1021,43 @@ pub fn fit_single_and_binary(
     let (_, cs) = single_at(model, &px, s[0], s[1]);
     let (b, chi2_b) = search_binary(model, &px, (s[0], s[1]), fwhm_px, p);
     let (_, cb) = binary_at(model, &px, &b);
-    Ok(summarise(
-        model,
-        &px,
+    Ok(Fitted {
+        px,
         weighted_at,
-        (&s, chi2_s, cs),
-        (&b, chi2_b, cb),
-    ))
+        single: (s, chi2_s, cs),
+        binary: (b, chi2_b, cb),
+    })
+}
+
+/// The two fits before they are summarised: the pixels (with their final weights), the
+/// place the model's variance was evaluated, and per model its positions, χ² and linear
+/// solution.
+struct Fitted {
+    px: Pixels,
+    weighted_at: Source,
+    single: (Vec<f64>, f64, Linear),
+    binary: (Vec<f64>, f64, Linear),
+}
+
+impl Fitted {
+    /// Δχ² = χ²_single − χ²_binary, at least 0 (as [`BinaryFit::delta_chi2`]).
+    fn delta_chi2(&self) -> f64 {
+        (self.single.1 - self.binary.1).max(0.0)
+    }
+}
+
+/// [`fit_single_and_binary`]'s Δχ² alone, without the uncertainties of the binary's
+/// parameters (the Fisher matrix and its propagation): what a null draw needs, bit for bit
+/// the same number.
+pub fn fit_delta_chi2(
+    frame: &Frame,
+    model: &TrailedPsf,
+    start: (f64, f64),
+    exclude: &[(f64, f64, f64)],
+    fwhm_px: f64,
+    p: &FitParams,
+) -> Result<f64, KernelError> {
+    fit_both(frame, model, start, exclude, fwhm_px, p).map(|f| f.delta_chi2())
 }
 
 /// Grid search of the companion, then local refinement of the best starts.
@@ -1287,8 +1338,8 @@ pub fn null_delta_chi2<R: rand::Rng>(
             variance: PixelVariance::Map(pixel_var.view()),
             bad: box_bad.view(),
         };
-        if let Ok(fit) = fit_single_and_binary(&f, model, start, &shifted, fwhm_px, p) {
-            out.push(fit.delta_chi2);
+        if let Ok(d) = fit_delta_chi2(&f, model, start, &shifted, fwhm_px, p) {
+            out.push(d);
         }
     }
     out

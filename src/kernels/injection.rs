@@ -32,7 +32,7 @@
 use ndarray::Array2;
 
 use super::binary_fit::{
-    BinaryFit, FitParams, Frame, TrailedPsf, fit_single_and_binary, trail_nodes, trailed_on_grid,
+    BinaryFit, FitParams, Frame, TrailedPsf, fit_delta_chi2, trail_nodes, trailed_on_grid,
 };
 use super::epsf::Epsf;
 use super::noise::PixelVariance;
@@ -212,8 +212,8 @@ pub fn injected_null<R: rand::Rng>(
             bad: frame.bad.slice(ndarray::s![j0..j1, i0..i1]),
         };
         let start = (xs - i0 as f64, ys - j0 as f64);
-        if let Ok(fit) = fit_single_and_binary(&f, model, start, &[], fwhm_px, p) {
-            out.push(fit.delta_chi2);
+        if let Ok(d) = fit_delta_chi2(&f, model, start, &[], fwhm_px, p) {
+            out.push(d);
         }
     }
     out

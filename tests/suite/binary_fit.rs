@@ -6,8 +6,8 @@
 
 use binast::core::config::MomentParams;
 use binast::kernels::binary_fit::{
-    BinaryFit, FitBackground, FitParams, Frame, TrailedPsf, fit_single_and_binary, null_delta_chi2,
-    stamps,
+    BinaryFit, FitBackground, FitParams, Frame, TrailedPsf, fit_delta_chi2, fit_single_and_binary,
+    null_delta_chi2, stamps,
 };
 use binast::kernels::epsf::{Epsf, EpsfParams, build_epsf};
 use binast::kernels::injection::PsfReplicate;
@@ -332,6 +332,35 @@ fn fit_stamp(img: &Array2<f64>, model: &TrailedPsf, start: (f64, f64)) -> Binary
         bad: bad.view(),
     };
     fit_single_and_binary(&frame, model, start, &[], 4.6, &FitParams::default()).unwrap()
+}
+
+/// The null draws' Δχ² alone (no uncertainties propagated) is the full fit's, bit for bit,
+/// for a single and for a binary.
+#[test]
+fn the_delta_chi2_alone_is_the_full_fits() {
+    let (l, phi) = (1.2, 0.3);
+    let model = trailed_model(23, l, phi);
+    let bad = Array2::from_elem((61, 61), false);
+    for (k, companion) in [None, Some(((32.0, 31.5), 6e4))].into_iter().enumerate() {
+        let img = target((30.2, 29.7), 1.5e5, companion, (l, phi), 40 + k as u64);
+        let frame = Frame {
+            image: img.view(),
+            variance: variance(),
+            bad: bad.view(),
+        };
+        let p = FitParams::default();
+        let full = fit_single_and_binary(&frame, &model, (30.0, 30.0), &[], 4.6, &p).unwrap();
+        let alone = fit_delta_chi2(&frame, &model, (30.0, 30.0), &[], 4.6, &p).unwrap();
+        assert_eq!(
+            alone.to_bits(),
+            full.delta_chi2.to_bits(),
+            "{alone} against {full:?}"
+        );
+        assert!(
+            k == 0 || full.delta_chi2 > 25.0,
+            "the binary is seen: {full:?}"
+        );
+    }
 }
 
 #[test]
