@@ -932,31 +932,52 @@ struct StarsFit<'a, 'm> {
     stars: &'a [EpsfStar],
 }
 
+impl StarsFit<'_, '_> {
+    /// Per kept star, in order: its offset from `at` (in [`OFFSET_UNIT_PX`]) and its
+    /// [`residual_samples`] against its model.
+    fn kept(
+        &self,
+        at: (f64, f64),
+        pixel_clip: f64,
+    ) -> impl Iterator<
+        Item = (
+            (f64, f64),
+            impl Iterator<Item = ([usize; 2], f64, f64)> + '_,
+        ),
+    > + '_ {
+        self.stars
+            .iter()
+            .zip(self.stamps)
+            .zip(self.models)
+            .zip(self.passes)
+            .filter_map(move |(((st, s), model), pass)| {
+                let s = s.as_ref().filter(|_| st.kept)?;
+                let d = (
+                    (st.x - at.0) / OFFSET_UNIT_PX,
+                    (st.y - at.1) / OFFSET_UNIT_PX,
+                );
+                Some((d, residual_samples(model, s, st, pass, pixel_clip)))
+            })
+    }
+}
+
 /// Each kept star's residual sums per node against its model and its offset from `at`.
 fn star_residuals(fit: &StarsFit, at: (f64, f64), pixel_clip: f64) -> Vec<NodeSums> {
     let n = fit.models.first().map_or(0, |m| m.values.nrows());
-    fit.stars
-        .iter()
-        .zip(fit.stamps)
-        .zip(fit.models)
-        .zip(fit.passes)
-        .filter_map(|(((st, s), psf), pass)| {
-            let s = s.as_ref().filter(|_| st.kept)?;
+    fit.kept(at, pixel_clip)
+        .map(|(d, samples)| {
             let mut acc = NodeSums {
                 sum: Array2::zeros((n, n)),
                 w: Array2::zeros((n, n)),
                 sum2: Array2::zeros((n, n)),
-                d: (
-                    (st.x - at.0) / OFFSET_UNIT_PX,
-                    (st.y - at.1) / OFFSET_UNIT_PX,
-                ),
+                d,
             };
-            for (node, wt, r) in residual_samples(psf, s, st, pass, pixel_clip) {
+            for (node, wt, r) in samples {
                 acc.sum[node] += wt * r;
                 acc.w[node] += wt;
                 acc.sum2[node] += wt * wt * r * r;
             }
-            Some(acc)
+            acc
         })
         .collect()
 }
@@ -1309,21 +1330,9 @@ fn node_update(
     let n = psf.values.nrows();
     let mut m = Moments::new(n, linear);
     let mut sum2 = Array2::<f64>::zeros((n, n));
-    for (((st, s), model), pass) in fit
-        .stars
-        .iter()
-        .zip(fit.stamps)
-        .zip(fit.models)
-        .zip(fit.passes)
-    {
-        let Some(s) = s.as_ref().filter(|_| st.kept) else {
-            continue;
-        };
-        let f = offset_terms((
-            (st.x - at.0) / OFFSET_UNIT_PX,
-            (st.y - at.1) / OFFSET_UNIT_PX,
-        ));
-        for (node, wt, r) in residual_samples(model, s, st, pass, pixel_clip) {
+    for (d, samples) in fit.kept(at, pixel_clip) {
+        let f = offset_terms(d);
+        for (node, wt, r) in samples {
             for (k, g) in m.wm.iter_mut().enumerate() {
                 g[node] += f[k] * wt;
             }
