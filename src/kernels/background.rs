@@ -12,7 +12,7 @@
 //!
 //! Units are those of the image (DN); σ is per pixel.
 
-use ndarray::{Array2, ArrayView2};
+use ndarray::{Array2, ArrayView2, s};
 
 use super::KernelError;
 
@@ -46,17 +46,51 @@ fn median_mut(v: &mut [f64]) -> f64 {
     }
 }
 
-/// [`median_mut`] of the values of `v` within `lim` of `med`, where `v` is as [`median_mut`]
-/// left it when it found `med` (every value before index n/2 ≤ every value from it on);
-/// `None` when none is kept. The kept values keep that split, so the median is an order
-/// statistic of one side only: selected there, among about half the values. Keeps only
-/// the kept values in `v`.
-fn kept_median(v: &mut Vec<f64>, med: f64, lim: f64) -> Option<f64> {
+/// The integer that orders as `x` does under [`f64::total_cmp`] (the same bit map). The
+/// mesh statistics select on these keys: integer comparisons are cheaper than
+/// `total_cmp`'s, and the selection, comparing the same way, leaves the elements in the
+/// same order as on the values, so every later sum adds them in the same order. The map is
+/// its own inverse ([`key_value`]).
+#[inline]
+fn order_key(x: f64) -> i64 {
+    let b = x.to_bits() as i64;
+    b ^ ((((b >> 63) as u64) >> 1) as i64)
+}
+
+/// The value of an [`order_key`].
+#[inline]
+fn key_value(k: i64) -> f64 {
+    f64::from_bits((k ^ ((((k >> 63) as u64) >> 1) as i64)) as u64)
+}
+
+/// [`median_mut`] of the values whose keys are `k`, reordering `k` as [`median_mut`] would
+/// reorder the values (the same selection, the same comparisons).
+fn median_of_keys(k: &mut [i64]) -> f64 {
+    let n = k.len();
+    if n == 0 {
+        return f64::NAN;
+    }
+    let (lo, mid, _) = k.select_nth_unstable(n / 2);
+    let hi = key_value(*mid);
+    if n % 2 == 1 {
+        hi
+    } else {
+        let below = lo.iter().map(|&k| key_value(k));
+        0.5 * (below.fold(f64::NEG_INFINITY, f64::max) + hi)
+    }
+}
+
+/// The median of the values (keys `v`) within `lim` of `med`, where `v` is as
+/// [`median_of_keys`] left it when it found `med` (every key before index n/2 ≤ every key
+/// from it on); `None` when none is kept. The kept keys keep that split, so the median is
+/// an order statistic of one side only: selected there, among about half the values. Keeps
+/// only the kept keys in `v`.
+fn kept_median(v: &mut Vec<i64>, med: f64, lim: f64) -> Option<f64> {
     let half = v.len() / 2;
     let mut lower = 0;
     let mut k = 0;
-    v.retain(|x| {
-        let keep = (x - med).abs() <= lim;
+    v.retain(|&x| {
+        let keep = (key_value(x) - med).abs() <= lim;
         lower += usize::from(keep && k < half);
         k += 1;
         keep
@@ -67,45 +101,59 @@ fn kept_median(v: &mut Vec<f64>, med: f64, lim: f64) -> Option<f64> {
     }
     let r = m / 2;
     let (lo_side, hi_side) = v.split_at_mut(lower);
+    let largest = |s: &[i64], from: f64| s.iter().map(|&k| key_value(k)).fold(from, f64::max);
     // The order statistic of rank `r` of the kept values, and the largest below it.
     let (hi, below) = if r < lower {
-        let (below, at, _) = lo_side.select_nth_unstable_by(r, f64::total_cmp);
-        (*at, below.iter().copied().fold(f64::NEG_INFINITY, f64::max))
+        let (below, at, _) = lo_side.select_nth_unstable(r);
+        (key_value(*at), largest(below, f64::NEG_INFINITY))
     } else {
-        let (below, at, _) = hi_side.select_nth_unstable_by(r - lower, f64::total_cmp);
-        let below = below.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        (*at, lo_side.iter().copied().fold(below, f64::max))
+        let (below, at, _) = hi_side.select_nth_unstable(r - lower);
+        let below = largest(below, f64::NEG_INFINITY);
+        (key_value(*at), largest(lo_side, below))
     };
     Some(if m % 2 == 1 { hi } else { 0.5 * (below + hi) })
 }
 
 /// σ-clipped (level, σ) of `v` (see the module docs); `None` for fewer than 3 values.
-pub fn clipped_stats(v: &mut Vec<f64>, clip: f64) -> Option<(f64, f64)> {
+pub fn clipped_stats(v: &[f64], clip: f64) -> Option<(f64, f64)> {
+    clipped_stats_of_keys(&mut v.iter().map(|&x| order_key(x)).collect(), clip)
+}
+
+/// [`clipped_stats`] of the values whose [`order_key`]s are `v` (reorders and shortens `v`).
+fn clipped_stats_of_keys(v: &mut Vec<i64>, clip: f64) -> Option<(f64, f64)> {
     if v.len() < 3 {
         return None;
     }
-    let med = median_mut(v);
-    let mut dev: Vec<f64> = v.iter().map(|x| (x - med).abs()).collect();
-    let mut sigma = 1.4826 * median_mut(&mut dev);
-    let mut centre = med;
+    let med = median_of_keys(v);
+    let mut dev: Vec<i64> = v
+        .iter()
+        .map(|&k| order_key((key_value(k) - med).abs()))
+        .collect();
+    let mut sigma = 1.4826 * median_of_keys(&mut dev);
     let mut kept = v.len();
     let (mut mean, mut std) = (med, sigma);
-    for _ in 0..8 {
+    for pass in 0..8 {
         let lim = clip * sigma.max(f64::MIN_POSITIVE);
-        let (mut n, mut s, mut s2) = (0usize, 0.0, 0.0);
-        for &x in v.iter() {
-            let d = x - centre;
+        let within = |k: i64| (key_value(k) - med).abs() <= lim;
+        let n = v.iter().filter(|&&k| within(k)).count();
+        if n < 3 {
+            break;
+        }
+        // The kept sets are nested in `lim`: the same count is the same set as the last
+        // pass, whose sums (the same values in the same order) gave `mean` and `std`.
+        if pass > 0 && n == kept {
+            break;
+        }
+        let (mut s, mut s2) = (0.0, 0.0);
+        for &k in v.iter() {
+            let d = key_value(k) - med;
             if d.abs() <= lim {
-                n += 1;
                 s += d;
                 s2 += d * d;
             }
         }
-        if n < 3 {
-            break;
-        }
         let m = s / n as f64;
-        mean = centre + m;
+        mean = med + m;
         std = (s2 / n as f64 - m * m).max(0.0).sqrt();
         let done = n == kept;
         kept = n;
@@ -113,7 +161,6 @@ pub fn clipped_stats(v: &mut Vec<f64>, clip: f64) -> Option<(f64, f64)> {
         if done || sigma == 0.0 {
             break;
         }
-        centre = med;
     }
     // Median of the kept set, for the mode estimate.
     let lim = clip * sigma.max(f64::MIN_POSITIVE);
@@ -212,25 +259,33 @@ pub fn estimate_background(
     let (my, mx) = (ny.div_ceil(box_px), nx.div_ceil(box_px));
     let mut level = Array2::from_elem((my, mx), f64::NAN);
     let mut rms = Array2::from_elem((my, mx), f64::NAN);
-    let mut buf = Vec::with_capacity(box_px * box_px);
+    // One band of cells at a time, read row by row (the cells' values in row-major
+    // order within each cell, as a cell-by-cell walk gathers them): a 1400-px warp is read
+    // in long runs the prefetcher follows, not 64 short ones per cell.
+    let mut cells: Vec<Vec<i64>> = (0..mx)
+        .map(|_| Vec::with_capacity(box_px * box_px))
+        .collect();
     for ci in 0..my {
-        for cj in 0..mx {
-            buf.clear();
-            let (y0, y1) = (ci * box_px, ((ci + 1) * box_px).min(ny));
-            let (x0, x1) = (cj * box_px, ((cj + 1) * box_px).min(nx));
-            for y in y0..y1 {
-                for x in x0..x1 {
-                    let v = image[[y, x]];
-                    if v.is_finite() && !bad[[y, x]] {
-                        buf.push(v);
+        let (y0, y1) = (ci * box_px, ((ci + 1) * box_px).min(ny));
+        cells.iter_mut().for_each(Vec::clear);
+        for y in y0..y1 {
+            let (row, flags) = (image.row(y), bad.row(y));
+            for (cj, buf) in cells.iter_mut().enumerate() {
+                let (x0, x1) = (cj * box_px, ((cj + 1) * box_px).min(nx));
+                let (row, flags) = (row.slice(s![x0..x1]), flags.slice(s![x0..x1]));
+                for (&v, &b) in row.iter().zip(flags) {
+                    if v.is_finite() && !b {
+                        buf.push(order_key(v));
                     }
                 }
             }
-            let area = (y1 - y0) * (x1 - x0);
+        }
+        for (cj, buf) in cells.iter_mut().enumerate() {
+            let area = (y1 - y0) * (((cj + 1) * box_px).min(nx) - cj * box_px);
             if buf.len() * 2 < area {
                 continue;
             }
-            if let Some((l, s)) = clipped_stats(&mut buf, clip) {
+            if let Some((l, s)) = clipped_stats_of_keys(buf, clip) {
                 level[[ci, cj]] = l;
                 rms[[ci, cj]] = s;
             }
@@ -285,7 +340,30 @@ impl Background {
     /// Subtracts the interpolated background from `image` in place (the same values as
     /// [`Background::level_at`] at every pixel centre).
     pub fn subtract_from(&self, image: &mut Array2<f64>) {
-        let (ny, nx) = image.dim();
+        self.for_each_row(image.dim(), |y, levels| {
+            for (v, l) in image.row_mut(y).iter_mut().zip(levels) {
+                *v -= l;
+            }
+        });
+    }
+
+    /// `image` minus the interpolated background, as a new array: the values of
+    /// [`Background::subtract_from`], written in one pass without a copy of `image` first.
+    pub fn subtracted(&self, image: ArrayView2<f64>) -> Array2<f64> {
+        let mut out = Vec::with_capacity(image.len());
+        self.for_each_row(image.dim(), |y, levels| {
+            let row = image.row(y);
+            match row.as_slice() {
+                Some(r) => out.extend(r.iter().zip(levels).map(|(v, l)| v - l)),
+                None => out.extend(row.iter().zip(levels).map(|(v, l)| v - l)),
+            }
+        });
+        Array2::from_shape_vec(image.dim(), out).expect("one value per pixel")
+    }
+
+    /// Calls `each(y, levels)` for every row y of an image of shape `(ny, nx)`, `levels`
+    /// being the interpolated background at each pixel centre of the row.
+    fn for_each_row(&self, (ny, nx): (usize, usize), mut each: impl FnMut(usize, &[f64])) {
         let (my, mx) = self.mesh_level.dim();
         // Interpolation index and weight along each axis, computed once.
         let axis = |n: usize, m: usize| -> Vec<(usize, usize, f64)> {
@@ -305,15 +383,30 @@ impl Background {
                 .collect()
         };
         let (ax, ay) = (axis(nx, mx), axis(ny, my));
+        // Along x, runs of pixels between the same two cell centres: within a run the
+        // interpolation is `a·(1 − f) + b·f` with fixed a, b, which vectorises.
+        let (near, far): (Vec<f64>, Vec<f64>) = ax.iter().map(|&(_, _, f)| (1.0 - f, f)).unzip();
+        let mut runs: Vec<(usize, usize, usize, usize)> = Vec::new();
+        for (x, &(j0, j1, _)) in ax.iter().enumerate() {
+            match runs.last_mut() {
+                Some(r) if (r.2, r.3) == (j0, j1) => r.1 = x + 1,
+                _ => runs.push((x, x + 1, j0, j1)),
+            }
+        }
         let mut row_mesh = vec![0.0; mx];
+        let mut levels = vec![0.0; nx];
         for (y, &(i0, i1, fy)) in ay.iter().enumerate() {
             for (j, r) in row_mesh.iter_mut().enumerate() {
                 *r = self.mesh_level[[i0, j]] * (1.0 - fy) + self.mesh_level[[i1, j]] * fy;
             }
-            let mut row = image.row_mut(y);
-            for (v, &(j0, j1, f)) in row.iter_mut().zip(&ax) {
-                *v -= row_mesh[j0] * (1.0 - f) + row_mesh[j1] * f;
+            for &(x0, x1, j0, j1) in &runs {
+                let (a, b) = (row_mesh[j0], row_mesh[j1]);
+                let weights = near[x0..x1].iter().zip(&far[x0..x1]);
+                for (l, (&p, &q)) in levels[x0..x1].iter_mut().zip(weights) {
+                    *l = a * p + b * q;
+                }
             }
+            each(y, &levels);
         }
     }
 }
@@ -326,7 +419,8 @@ mod tests {
 
     /// The one-sided selection of the kept values' median is the median of the kept values
     /// (retain, then [`median_mut`]) bit for bit: odd and even counts, ties at the median,
-    /// clipping that keeps everything, one side only, or nothing.
+    /// clipping that keeps everything, one side only, or nothing. The selection on order
+    /// keys finds the same median and leaves the keys in the values' order.
     #[test]
     fn the_kept_median_is_the_median_of_the_kept_values() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
@@ -339,7 +433,18 @@ mod tests {
                     if case % 3 == 0 { x.round() } else { x }
                 })
                 .collect();
+            let mut keys: Vec<i64> = v.iter().map(|&x| order_key(x)).collect();
             let med = median_mut(&mut v);
+            assert_eq!(
+                median_of_keys(&mut keys).to_bits(),
+                med.to_bits(),
+                "case {case}"
+            );
+            // The keys are left in the order of the values: the same selection moved them.
+            assert!(
+                v.iter().zip(&keys).all(|(&x, &k)| order_key(x) == k),
+                "case {case}"
+            );
             let lim = [0.0, 0.5, 3.0, 15.0, 1e9][case % 5];
             let mut want: Vec<f64> = v
                 .iter()
@@ -347,12 +452,135 @@ mod tests {
                 .filter(|x| (x - med).abs() <= lim)
                 .collect();
             let want = (!want.is_empty()).then(|| median_mut(&mut want));
-            let got = kept_median(&mut v, med, lim);
+            let got = kept_median(&mut keys, med, lim);
             assert_eq!(
                 got.map(f64::to_bits),
                 want.map(f64::to_bits),
                 "case {case}: {got:?} against {want:?}"
             );
+        }
+    }
+
+    /// The σ-clipped statistics as first written, on the values with `total_cmp` and one
+    /// full pass per iteration: the slow reference for [`clipped_stats`].
+    fn reference_clipped_stats(v: &mut Vec<f64>, clip: f64) -> Option<(f64, f64)> {
+        if v.len() < 3 {
+            return None;
+        }
+        let med = median_mut(v);
+        let mut dev: Vec<f64> = v.iter().map(|x| (x - med).abs()).collect();
+        let mut sigma = 1.4826 * median_mut(&mut dev);
+        let mut kept = v.len();
+        let (mut mean, mut std) = (med, sigma);
+        for _ in 0..8 {
+            let lim = clip * sigma.max(f64::MIN_POSITIVE);
+            let (mut n, mut s, mut s2) = (0usize, 0.0, 0.0);
+            for &x in v.iter() {
+                let d = x - med;
+                if d.abs() <= lim {
+                    n += 1;
+                    s += d;
+                    s2 += d * d;
+                }
+            }
+            if n < 3 {
+                break;
+            }
+            let m = s / n as f64;
+            mean = med + m;
+            std = (s2 / n as f64 - m * m).max(0.0).sqrt();
+            let done = n == kept;
+            kept = n;
+            sigma = std;
+            if done || sigma == 0.0 {
+                break;
+            }
+        }
+        let lim = clip * sigma.max(f64::MIN_POSITIVE);
+        v.retain(|x| (x - med).abs() <= lim);
+        let kmed = if v.is_empty() { med } else { median_mut(v) };
+        let level = if std > 0.0 && (mean - kmed).abs() < 0.3 * std {
+            2.5 * kmed - 1.5 * mean
+        } else {
+            kmed
+        };
+        Some((level, std))
+    }
+
+    /// The clipped statistics on order keys, with the last pass skipped when it keeps the
+    /// same set, are the reference's bit for bit: sky with stars and cosmic rays, ties
+    /// (integer DN), negative values, clip widths that keep everything or little, and
+    /// cells of 3 to 5 000 values.
+    #[test]
+    fn clipped_stats_are_the_reference_bit_for_bit() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let sky = Normal::new(-5.0, 30.0).unwrap();
+        for case in 0..300 {
+            let len = [3, 4, 17, 640, 4096, 5000][case % 6];
+            let mut v: Vec<f64> = (0..len)
+                .map(|i| {
+                    let x: f64 = sky.sample(&mut rng);
+                    let x = if case % 4 == 0 { x.round() } else { x };
+                    if i % (7 + case % 13) == 0 {
+                        x + 3e3 * (i % 5) as f64
+                    } else {
+                        x
+                    }
+                })
+                .collect();
+            let clip = [3.0, 2.5, 0.5, 1e6][case % 4];
+            let got = clipped_stats(&v, clip);
+            let want = reference_clipped_stats(&mut v, clip);
+            let bits = |r: Option<(f64, f64)>| r.map(|(a, b)| (a.to_bits(), b.to_bits()));
+            assert_eq!(
+                bits(got),
+                bits(want),
+                "case {case}: {got:?} against {want:?}"
+            );
+        }
+    }
+
+    /// The background as first interpolated, pixel by pixel: along y between the mesh rows,
+    /// then along x (the reference for the vectorised rows).
+    fn reference_level(bg: &Background, x: usize, y: usize) -> f64 {
+        let (my, mx) = bg.mesh_level.dim();
+        let coord = |p: usize, m: usize| {
+            let c = (p as f64 + 0.5) / bg.box_px as f64 - 0.5;
+            if m == 1 || c <= 0.0 {
+                (0, 0, 0.0)
+            } else if c >= (m - 1) as f64 {
+                (m - 1, m - 1, 0.0)
+            } else {
+                let i = c.floor() as usize;
+                (i, i + 1, c - i as f64)
+            }
+        };
+        let ((i0, i1, fy), (j0, j1, fx)) = (coord(y, my), coord(x, mx));
+        let m = &bg.mesh_level;
+        let r0 = m[[i0, j0]] * (1.0 - fy) + m[[i1, j0]] * fy;
+        let r1 = m[[i0, j1]] * (1.0 - fy) + m[[i1, j1]] * fy;
+        r0 * (1.0 - fx) + r1 * fx
+    }
+
+    /// Both subtractions give the pixel-by-pixel reference bit for bit, on a mesh of 7 × 9
+    /// cells with partial last cells, and agree with [`Background::level_at`] to rounding.
+    #[test]
+    fn the_subtracted_rows_are_the_reference_interpolation() {
+        let img = Array2::from_shape_fn((100, 130), |(y, x)| {
+            3.0 * x as f64 - 0.7 * y as f64 + ((x * 7 + y * 3) % 11) as f64 / 3.0
+        });
+        let bad = Array2::from_elem(img.dim(), false);
+        let bg = estimate_background(img.view(), bad.view(), 16, 3, 3.0).unwrap();
+        assert_eq!(bg.mesh_level.dim(), (7, 9));
+        let mut in_place = img.clone();
+        bg.subtract_from(&mut in_place);
+        let copy = bg.subtracted(img.view());
+        for ((y, x), &v) in img.indexed_iter() {
+            let want = v - reference_level(&bg, x, y);
+            assert_eq!(copy[[y, x]].to_bits(), want.to_bits(), "({x}, {y})");
+            assert_eq!(in_place[[y, x]].to_bits(), want.to_bits(), "({x}, {y})");
+            let scalar = v - bg.level_at(x as f64, y as f64);
+            assert!((copy[[y, x]] - scalar).abs() < 1e-9, "({x}, {y})");
         }
     }
 

@@ -48,8 +48,7 @@ impl Sky {
                 format!("background noise is {rms}; no detection possible"),
             ));
         }
-        let mut sub = l.img.data.clone();
-        bg.subtract_from(&mut sub);
+        let sub = bg.subtracted(l.img.data.view());
         Ok(Sky {
             background: bg,
             sub,

@@ -91,7 +91,7 @@ fn local_sky(
         }
     }
     let n = v.len();
-    crate::kernels::background::clipped_stats(&mut v, clip)
+    crate::kernels::background::clipped_stats(&v, clip)
         .filter(|_| n >= 20)
         .map(|(level, _)| (level, n))
 }
