@@ -293,6 +293,15 @@ fn runs_in_row(row: &[f64], brow: &[bool], min_len: usize, mut f: impl FnMut(f64
     let (row, brow) = (&row[..nx], &brow[..nx]);
     let mut j = 0;
     while j < nx {
+        // Noise seldom repeats a value: where no two neighbours in row[j..=j + 8] are
+        // equal, every run starting at j..j + 8 has length 1, whatever is bad.
+        if min_len > 1 && j + 8 < nx {
+            let w = &row[j..=j + 8];
+            if !w.windows(2).fold(false, |eq, p| eq | (p[0] == p[1])) {
+                j += 8;
+                continue;
+            }
+        }
         let v = row[j];
         if brow[j] || !v.is_finite() {
             j += 1;
@@ -445,6 +454,28 @@ mod tests {
             assert_eq!(found(im, b, m), runs_by_definition(im, b, m));
         }
         assert!(!runs_by_definition(img.view(), bad.view(), 3).is_empty());
+        // Mostly distinct values (noise, where rows are skipped eight pixels at a time) with
+        // runs of 2 to 6 at random places, some broken by bad pixels or NaNs.
+        let img = Array2::from_shape_fn((41, 97), |_| f64::from(rng.random_range(0..1000)));
+        let mut img = img;
+        for _ in 0..120 {
+            let (i, j, len) = (
+                rng.random_range(0..41),
+                rng.random_range(0..90),
+                rng.random_range(2..7),
+            );
+            let v = img[[i, j]];
+            img.slice_mut(ndarray::s![i, j..j + len]).fill(v);
+            if rng.random_range(0..4) == 0 {
+                img[[i, j + 1]] = f64::NAN;
+            }
+        }
+        let bad = Array2::from_shape_fn(img.dim(), |(i, j)| (i * 5 + j * 7) % 23 == 0);
+        for m in [1, 2, 3, 5] {
+            let (im, b) = (img.view(), bad.view());
+            assert_eq!(found(im, b, m), runs_by_definition(im, b, m), "min_len {m}");
+        }
+        assert!(runs_by_definition(img.view(), bad.view(), 5).len() > 10);
     }
 
     #[test]

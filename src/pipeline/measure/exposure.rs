@@ -292,11 +292,16 @@ fn add_saturation(
 /// Marks `extra`'s pixels bad in `map`; returns how many were not bad already.
 fn merge_into(map: &mut Array2<bool>, extra: &Array2<bool>) -> usize {
     let mut n = 0;
-    map.zip_mut_with(extra, |b, &e| {
-        if e && !*b {
-            n += 1;
-            *b = true;
+    let mut merge = |b: &mut bool, e: bool| {
+        n += usize::from(e & !*b);
+        *b |= e;
+    };
+    // Both maps are made in standard layout: branch-free over slices, which vectorises.
+    match (map.as_slice_mut(), extra.as_slice()) {
+        (Some(m), Some(x)) if m.len() == x.len() => {
+            m.iter_mut().zip(x).for_each(|(b, &e)| merge(b, e));
         }
-    });
+        _ => map.zip_mut_with(extra, |b, &e| merge(b, e)),
+    }
     n
 }
