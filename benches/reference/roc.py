@@ -7,7 +7,11 @@ per-target rates at a combined FAP of 10^-3, with bootstrap intervals over targe
     cargo build --release
     python3 benches/reference/roc.py [--binary target/release/binast] [--seeds 1] [--targets 40]
         [--images-per-target 8] [--size 800] [--stars 600] [--binary-fraction 0.5] [--psf moffat]
-        [--keep DIR]
+        [--keep DIR] [--config binast.toml]
+
+With --keep, a seed's survey and baselines are made once and kept; a seed whose `data` folder is
+missing is measured again, so that `rm -r DIR/seed*/data` and a rerun with another --config
+compare two settings on the same images.
 
 Each seed simulates a survey (`binast simulate survey`), computes a small baseline grid, measures
 it and reads the joined per-image table through `binast sql` (no Python packages needed). The
@@ -148,6 +152,7 @@ def main():
     ap.add_argument("--binary-fraction", type=float, default=0.5)
     ap.add_argument("--psf", default="moffat", choices=["moffat", "gaussian"])
     ap.add_argument("--keep")
+    ap.add_argument("--config", help="a binast.toml passed to measure")
     a = ap.parse_args()
     work = pathlib.Path(a.keep) if a.keep else pathlib.Path(tempfile.mkdtemp(prefix="binast-roc-"))
     rows, targets = [], []
@@ -155,13 +160,16 @@ def main():
     cand = "\n".join(l for l in cand.splitlines() if not l.startswith("--")).rstrip().rstrip(";")
     for seed in range(a.first_seed, a.first_seed + a.seeds):
         d = work / f"seed{seed}"
-        if not (d / "data" / "images").exists():
+        if not (d / "manifest.csv").exists():
             sh([a.binary, "simulate", "survey", "--out", d, "--targets", a.targets, "--images-per-target",
                 a.images_per_target, "--size", a.size, "--stars", a.stars, "--binary-fraction", a.binary_fraction,
                 "--psf", a.psf, "--seed", seed])
+        if not (d / "baselines.parquet").exists():
             sh([a.binary, "baseline", "--out", d / "baselines.parquet", "--iterations", 20000, "--poisson", "normal"])
+        if not (d / "data" / "images").exists():
+            config = ["--config", a.config] if a.config else []
             sh([a.binary, "measure", "--manifest", d / "manifest.csv", "--out", d / "data", "--catalog",
-                d / "catalog.csv", "--baselines", d / "baselines.parquet"])
+                d / "catalog.csv", "--baselines", d / "baselines.parquet", *config])
             shutil.copy(d / "truth.parquet", d / "data" / "truth.parquet")
             if not a.keep:
                 # The tables are all that is read from here on; a seed's warps take 2.3 GB.

@@ -2,7 +2,9 @@
 //! threshold, and the isolation test (paper §5: the star model needs isolated point sources;
 //! the paper does not give its detection rule, so this is the simplest one that serves).
 
-use ndarray::ArrayView2;
+use std::borrow::Cow;
+
+use ndarray::{ArrayView1, ArrayView2};
 
 /// A local maximum.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -30,11 +32,19 @@ pub fn local_maxima(
     if ny <= 2 * b || nx <= 2 * b || bad.dim() != sub.dim() {
         return out;
     }
+    // Rows as slices (borrowed where the view is contiguous, as every image read from
+    // FITS is): the scan for values above the threshold, which almost every pixel fails,
+    // then runs without a stride and bounds check per pixel.
     for y in b..ny - b {
-        let (r0, r1, r2) = (sub.row(y - 1), sub.row(y), sub.row(y + 1));
+        let (r0, r1, r2) = (
+            row_slice(sub.row(y - 1)),
+            row_slice(sub.row(y)),
+            row_slice(sub.row(y + 1)),
+        );
+        let flags = bad.row(y);
         for x in b..nx - b {
             let v = r1[x];
-            if !(v > threshold) || bad[[y, x]] {
+            if !(v > threshold) || flags[x] {
                 continue;
             }
             // Earlier neighbours (row above, left) must be strictly lower, later ones ≤.
@@ -46,6 +56,14 @@ pub fn local_maxima(
         }
     }
     out
+}
+
+/// A row as a slice: borrowed where the view is contiguous, else copied.
+fn row_slice(r: ArrayView1<'_, f64>) -> Cow<'_, [f64]> {
+    match r.to_slice() {
+        Some(s) => Cow::Borrowed(s),
+        None => Cow::Owned(r.to_vec()),
+    }
 }
 
 /// For each peak, whether no *other* peak brighter than `fraction` × its value lies within
@@ -175,6 +193,50 @@ mod tests {
         let mut bad2 = bad.clone();
         bad2[[5, 5]] = true;
         assert_eq!(local_maxima(img.view(), bad2.view(), 1.0, 2).len(), 1);
+    }
+
+    /// The maxima are those of the definition, pixel by pixel over the 3 × 3 neighbourhood
+    /// (ties to the first in row-major order), on noise with plateaus and bad pixels, for a
+    /// contiguous image and a strided view of it.
+    #[test]
+    fn maxima_are_those_of_the_definition_in_contiguous_and_strided_views() {
+        let img = Array2::from_shape_fn((60, 90), |(y, x)| ((x * 37 + y * 91) % 17) as f64);
+        let bad = Array2::from_shape_fn(img.dim(), |(y, x)| (x * 3 + y * 5) % 29 == 0);
+        let by_definition = |im: ArrayView2<f64>, b: ArrayView2<bool>, border: usize| {
+            let (ny, nx) = im.dim();
+            let mut out = Vec::new();
+            for y in border..ny - border {
+                for x in border..nx - border {
+                    let v = im[[y, x]];
+                    let wins = (0..3).all(|a| {
+                        (0..3).all(|c| {
+                            let u = im[[y + a - 1, x + c - 1]];
+                            let earlier = (a, c) < (1, 1);
+                            (a, c) == (1, 1) || if earlier { u < v } else { u <= v }
+                        })
+                    });
+                    if v > 10.0 && !b[[y, x]] && wins {
+                        out.push(Peak { x, y, value: v });
+                    }
+                }
+            }
+            out
+        };
+        for border in [1, 3] {
+            let (im, b) = (img.view(), bad.view());
+            let got = local_maxima(im, b, 10.0, border);
+            assert!(got.len() > 20, "{}", got.len());
+            assert_eq!(got, by_definition(im, b, border));
+            let (im, b) = (
+                img.slice(ndarray::s![.., ..;2]),
+                bad.slice(ndarray::s![.., ..;2]),
+            );
+            assert!(im.row(0).as_slice().is_none(), "not a strided view");
+            assert_eq!(
+                local_maxima(im, b, 10.0, border),
+                by_definition(im, b, border)
+            );
+        }
     }
 
     #[test]
