@@ -19,7 +19,9 @@ pub struct Peak {
 
 /// Pixels strictly above `threshold` that are the maximum of their 3×3 neighbourhood (ties
 /// go to the first pixel in row-major order), unmasked, finite, and at least `border` pixels
-/// from every edge. Returned in row-major order.
+/// from every edge. Returned in row-major order. A non-finite neighbour vetoes the pixel when
+/// it comes first in row-major order and not after (the comparisons as they fall: earlier
+/// neighbours must be strictly lower, later ones not higher).
 pub fn local_maxima(
     sub: ArrayView2<f64>,
     bad: ArrayView2<bool>,
@@ -33,8 +35,10 @@ pub fn local_maxima(
         return out;
     }
     // Rows as slices (borrowed where the view is contiguous, as every image read from
-    // FITS is): the scan for values above the threshold, which almost every pixel fails,
-    // then runs without a stride and bounds check per pixel.
+    // FITS is), scanned in chunks: almost every pixel is below the threshold, and a chunk's
+    // test, branch-free, vectorises; only a chunk holding a value above it is looked at
+    // pixel by pixel, in order, so the peaks and their order are the definition's.
+    const CHUNK: usize = 8;
     for y in b..ny - b {
         let (r0, r1, r2) = (
             row_slice(sub.row(y - 1)),
@@ -42,16 +46,22 @@ pub fn local_maxima(
             row_slice(sub.row(y + 1)),
         );
         let flags = bad.row(y);
-        for x in b..nx - b {
-            let v = r1[x];
-            if !(v > threshold) || flags[x] {
+        for (c, chunk) in r1[b..nx - b].chunks(CHUNK).enumerate() {
+            if !chunk.iter().fold(false, |any, &v| any | (v > threshold)) {
                 continue;
             }
-            // Earlier neighbours (row above, left) must be strictly lower, later ones ≤.
-            let earlier = [r0[x - 1], r0[x], r0[x + 1], r1[x - 1]];
-            let later = [r1[x + 1], r2[x - 1], r2[x], r2[x + 1]];
-            if earlier.iter().all(|&u| u < v) && later.iter().all(|&u| !(u > v)) {
-                out.push(Peak { x, y, value: v });
+            let x0 = b + c * CHUNK;
+            for x in x0..x0 + chunk.len() {
+                let v = r1[x];
+                if !(v > threshold) || flags[x] {
+                    continue;
+                }
+                // Earlier neighbours (row above, left) must be strictly lower, later ones ≤.
+                let earlier = [r0[x - 1], r0[x], r0[x + 1], r1[x - 1]];
+                let later = [r1[x + 1], r2[x - 1], r2[x], r2[x + 1]];
+                if earlier.iter().all(|&u| u < v) && later.iter().all(|&u| !(u > v)) {
+                    out.push(Peak { x, y, value: v });
+                }
             }
         }
     }
@@ -212,7 +222,7 @@ mod tests {
                         (0..3).all(|c| {
                             let u = im[[y + a - 1, x + c - 1]];
                             let earlier = (a, c) < (1, 1);
-                            (a, c) == (1, 1) || if earlier { u < v } else { u <= v }
+                            (a, c) == (1, 1) || if earlier { u < v } else { !(u > v) }
                         })
                     });
                     if v > 10.0 && !b[[y, x]] && wins {
@@ -222,6 +232,33 @@ mod tests {
             }
             out
         };
+        // Sparse peaks on a flat floor (most chunks of a row hold nothing above the
+        // threshold): at the first and last phase of a chunk and between, in the last
+        // column scanned, two side by side, a plateau, on a bad pixel and before a NaN.
+        let mut sparse = Array2::<f64>::zeros((40, 83));
+        for (k, (y, x)) in [
+            (3, 1),
+            (3, 2),
+            (5, 8),
+            (9, 15),
+            (12, 16),
+            (20, 81),
+            (30, 40),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            sparse[[y, x]] = 20.0 + k as f64;
+        }
+        sparse[[25, 30]] = 30.0;
+        sparse[[25, 31]] = 30.0;
+        sparse[[33, 50]] = 25.0;
+        sparse[[33, 51]] = f64::NAN;
+        let mut sparse_bad = Array2::from_elem(sparse.dim(), false);
+        sparse_bad[[30, 40]] = true;
+        let got = local_maxima(sparse.view(), sparse_bad.view(), 10.0, 1);
+        assert_eq!(got.len(), 7, "{got:?}");
+        assert_eq!(got, by_definition(sparse.view(), sparse_bad.view(), 1));
         for border in [1, 3] {
             let (im, b) = (img.view(), bad.view());
             let got = local_maxima(im, b, 10.0, border);
