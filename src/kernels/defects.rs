@@ -275,15 +275,9 @@ fn for_each_run(
     mut f: impl FnMut(f64, usize, usize, usize),
 ) {
     for (i, (row, brow)) in image.rows().into_iter().zip(bad.rows()).enumerate() {
-        // Contiguous rows (every image read from FITS) are scanned as slices, without a
-        // bounds check and stride per pixel; the same runs either way.
-        match (row.as_slice(), brow.as_slice()) {
-            (Some(row), Some(brow)) => runs_in_row(row, brow, min_len, |v, j, len| f(v, i, j, len)),
-            _ => {
-                let (row, brow) = (row.to_vec(), brow.to_vec());
-                runs_in_row(&row, &brow, min_len, |v, j, len| f(v, i, j, len));
-            }
-        }
+        // Rows as slices (borrowed where contiguous): the same runs either way.
+        let (row, brow) = (super::row_slice(row), super::row_slice(brow));
+        runs_in_row(&row, &brow, min_len, |v, j, len| f(v, i, j, len));
     }
 }
 

@@ -2,9 +2,9 @@
 //! threshold, and the isolation test (paper §5: the star model needs isolated point sources;
 //! the paper does not give its detection rule, so this is the simplest one that serves).
 
-use std::borrow::Cow;
+use ndarray::ArrayView2;
 
-use ndarray::{ArrayView1, ArrayView2};
+use super::row_slice;
 
 /// A local maximum.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -66,14 +66,6 @@ pub fn local_maxima(
         }
     }
     out
-}
-
-/// A row as a slice: borrowed where the view is contiguous, else copied.
-fn row_slice(r: ArrayView1<'_, f64>) -> Cow<'_, [f64]> {
-    match r.to_slice() {
-        Some(s) => Cow::Borrowed(s),
-        None => Cow::Owned(r.to_vec()),
-    }
 }
 
 /// For each peak, whether no *other* peak brighter than `fraction` × its value lies within

@@ -25,6 +25,20 @@ pub mod stats;
 pub mod tail;
 pub mod wings;
 
+use std::borrow::Cow;
+
+use ndarray::ArrayView1;
+
+/// A row (or any 1-D view) as a slice: borrowed where the view is contiguous, as every
+/// image read from FITS is, else copied; for scans that want no stride or bounds check per
+/// pixel.
+pub(crate) fn row_slice<T: Clone>(r: ArrayView1<'_, T>) -> Cow<'_, [T]> {
+    match r.to_slice() {
+        Some(s) => Cow::Borrowed(s),
+        None => Cow::Owned(r.to_vec()),
+    }
+}
+
 /// Why a kernel could not measure.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum KernelError {
