@@ -477,8 +477,9 @@ impl Default for CalibrationConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum PsfReplicate {
-    /// As one more star of the field would show it (`Epsf::star_replicate`): the model's
-    /// error at a place of its own, the PSF's variation across the field included.
+    /// As one more star of the field would show it, carried to the target's place along
+    /// the PSF's fitted smooth variation (`Epsf::star_replicate`): the model's error at the
+    /// target, the variation no plane explains included.
     #[default]
     Star,
     /// A bootstrap replicate of the model (`Epsf::bootstrap`): the mean's sampling error

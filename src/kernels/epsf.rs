@@ -40,8 +40,9 @@
 //!
 //! **Replicates** for technique (iii)'s null draws: [`Epsf::bootstrap`] gives the model's own
 //! sampling error (the mean's); [`Epsf::star_replicate`] the PSF as one more star of the
-//! field would show it (the spread of the stars about the mean: the PSF's variation across
-//! the field and each star's noise), which is what the target's PSF is to the model.
+//! field would show it, carried along the PSF's fitted smooth variation to the target's
+//! place (the stars' spread about that variation, each star's noise replaced by the mean's
+//! sampling error), which is what the target's PSF is to the model.
 //!
 //! Fails (typed [`KernelError`]) with fewer than `min_stars` usable stars or bad parameters.
 
@@ -302,19 +303,22 @@ impl Epsf {
         Some(self.moved_by(&moved, 1.0))
     }
 
-    /// The PSF as one more star of the field would show it: ψ + gₛ·(r̄ₛ − r̄) for one kept
-    /// star s drawn uniformly, r̄ₛ its smoothed residual (as the build smooths them), r̄ the
-    /// stars' mean. Per node, the stars' scatter about their mean has variance
-    /// (τ² + nₛ)(1 − 1/k) for k stars, τ² the PSF's own variation across the field and nₛ the
-    /// star's noise (from its weights, `star_deviations`); a new place (the target) differs
-    /// from the k-star mean by τ² + (τ² + n̄)/k, hence
-    /// gₛ² = (τ² + (τ² + n̄)/k) / ((τ² + nₛ)(1 − 1/k)), with τ² = max(0, V − n̄) from the
-    /// scatter V. The replicate so has the target's prediction error, with the star's noise
-    /// taken out and the variation's shape (smooth, correlated between nodes) kept; where the
-    /// stars agree within their noise it reduces to the mean's sampling error, as
-    /// [`Epsf::bootstrap`]. Pixels the build clipped (> `pixel_clip` σ) are not in r̄ₛ, so
-    /// for stars at very high S/N part of a strong variation is lost. `None` for fewer than
-    /// two kept stars or a model not built from stars.
+    /// The PSF as one more star of the field would show it, carried to the model's place:
+    /// ψ + a + gₛ·eₛ for one kept star s drawn uniformly, where per node uₛ = r̄ₛ − r̄ is the
+    /// star's smoothed residual (as the build smooths them) less the stars' mean, a + b·dₛ a
+    /// weighted plane fitted to the uₛ over the stars' offsets dₛ from the place (the PSF's
+    /// smooth variation), and eₛ = uₛ − a − b·dₛ what no plane explains ([`node_replicates`]).
+    /// About the plane the stars scatter with variance (τ² + nₛ)(1 − 3/m) for m stars at the
+    /// node, τ² the variation left and nₛ the star's noise (from its weights); the place
+    /// differs from the k-star mean by a plus a variation of variance τ² + (τ² + n̄)/k, hence
+    /// gₛ² = (τ² + (τ² + n̄)/k) / ((τ² + nₛ)(1 − 3/m)), with τ² = max(0, V − n̄) from the
+    /// scatter V about the plane. The replicate so has the target's prediction error, with
+    /// the star's noise taken out and the variation's shape (smooth, correlated between nodes)
+    /// kept; where the stars agree within their noise it reduces to the mean's sampling
+    /// error, as [`Epsf::bootstrap`]. Nodes with too few stars or stars all on one side take
+    /// uₛ whole (a = 0, no plane). Pixels the build clipped (> `pixel_clip` σ) are not in r̄ₛ,
+    /// so for stars at very high S/N part of a strong variation is lost. `None` for fewer
+    /// than two kept stars or a model not built from stars.
     pub fn star_replicate<R: rand::Rng>(&self, rng: &mut R) -> Option<Epsf> {
         let k = self.star_deviations.len();
         if k < 2 {
@@ -982,9 +986,10 @@ fn star_residuals(fit: &StarsFit, at: (f64, f64), pixel_clip: f64) -> Vec<NodeSu
         .collect()
 }
 
-/// Each star's smoothed residual minus the stars' mean `base`, scaled per node by gₛ so that it
-/// has the variance of the model's error at a new place (see [`Epsf::star_replicate`]); zero
-/// where the star has no samples. Empty for fewer than two stars.
+/// Each star's smoothed residual minus the stars' mean `base`, carried to the model's place
+/// and scaled per node so that it has the distribution of the model's error there (see
+/// [`Epsf::star_replicate`] and [`node_replicates`]); zero where the star has no samples.
+/// Empty for fewer than two stars.
 fn star_deviations(sums: &[NodeSums], base: &Array2<f64>, os: usize) -> Vec<Array2<f64>> {
     let k = sums.len();
     if k < 2 {
@@ -1016,35 +1021,137 @@ fn star_deviations(sums: &[NodeSums], base: &Array2<f64>, os: usize) -> Vec<Arra
         );
         noise.push(n);
     }
-    let kf = k as f64;
     let shape = base.dim();
-    // Per node, over the stars that sampled it (finite noise), in star order.
     let flat = |a: &Array2<f64>| a.iter().copied().collect::<Vec<f64>>();
     let (devs, noise): (Vec<Vec<f64>>, Vec<Vec<f64>>) = (
         devs.iter().map(flat).collect(),
         noise.iter().map(flat).collect(),
     );
     let mut out = vec![vec![0.0; shape.0 * shape.1]; k];
+    let mut node = NodeStars::default();
     for at in 0..shape.0 * shape.1 {
-        let noise = &noise;
-        let with = || (0..k).filter(move |&s| noise[s][at].is_finite());
-        let m = with().count();
-        if m < 2 {
-            continue;
+        // Per node, over the stars that sampled it (finite noise), in star order.
+        node.clear();
+        for (s, star) in sums.iter().enumerate() {
+            if noise[s][at].is_finite() {
+                node.push(s, devs[s][at], noise[s][at], star.d);
+            }
         }
-        let m = m as f64;
-        let v = with().map(|s| devs[s][at].powi(2)).sum::<f64>() / (m - 1.0);
-        let n_mean = with().map(|s| noise[s][at]).sum::<f64>() / m;
-        let tau2 = (v - n_mean).max(0.0);
-        let want = tau2 + (tau2 + n_mean) / kf;
-        for s in with() {
-            let g2 = want / ((tau2 + noise[s][at]) * (1.0 - 1.0 / kf));
-            out[s][at] = g2.sqrt() * devs[s][at];
+        for (&s, v) in node.star.iter().zip(node_replicates(&node, k)) {
+            out[s][at] = v;
         }
     }
     out.into_iter()
         .map(|v| Array2::from_shape_vec(shape, v).unwrap_or_else(|_| Array2::zeros(shape)))
         .collect()
+}
+
+/// The stars that sampled one node: index, deviation uₛ = r̄ₛ − r̄, its noise variance nₛ and
+/// the star's offset dₛ from the model's place (in [`OFFSET_UNIT_PX`]).
+#[derive(Default)]
+struct NodeStars {
+    star: Vec<usize>,
+    dev: Vec<f64>,
+    noise: Vec<f64>,
+    d: Vec<(f64, f64)>,
+}
+
+impl NodeStars {
+    fn clear(&mut self) {
+        self.star.clear();
+        self.dev.clear();
+        self.noise.clear();
+        self.d.clear();
+    }
+
+    fn push(&mut self, s: usize, dev: f64, noise: f64, d: (f64, f64)) {
+        self.star.push(s);
+        self.dev.push(dev);
+        self.noise.push(noise);
+        self.d.push(d);
+    }
+}
+
+/// Fewest stars at a node for [`node_replicates`] to fit the variation's plane (three
+/// parameters, and enough left over to measure the scatter about it).
+const MIN_PLANE_STARS: usize = 6;
+
+/// One node's star replicate values, for the m stars that sampled it, of k in the model.
+///
+/// The PSF varies across the field: a star's deviation uₛ from the mean is the variation
+/// between its place and the stars' mean place, plus the variation no smooth field explains,
+/// plus its noise. What the target's PSF is to the model is the variation at the *target's*
+/// place: where the stars surround the target, the smooth part nearly cancels in the mean,
+/// and a star's deviation taken whole overstates the model's error there (on the synthetic
+/// survey, whose PSF varies linearly, that made singles' p_single conservative, most at
+/// sharp seeing and high S/N). So, per node, a weighted plane uₛ ≈ a + b·dₛ is fitted
+/// (weights 1/(τ₀² + nₛ), τ₀² = max(0, Σu²/(m − 1) − n̄), dₛ from the target), and star s
+/// carried to the target's place along it: a + gₛ·eₛ with eₛ = uₛ − a − b·dₛ. The scatter
+/// about the plane gives τ² = max(0, Σe²/(m − 3) − n̄), the variation no plane explains;
+/// gₛ² = (τ² + (τ² + n̄)/k) / ((τ² + nₛ)(1 − 3/m)) replaces the star's noise by the mean's
+/// sampling error, as before. The intercept a, the plane's estimate of the mean's error at
+/// the target, is common to every replicate.
+///
+/// With fewer than [`MIN_PLANE_STARS`] stars, or offsets that fix no plane (the intercept's
+/// variance more than [`MAX_INFLATION`] times the mean's: stars all on one side), the node
+/// takes the stars' deviations whole: a = 0, eₛ = uₛ, τ² from m − 1 degrees of freedom and
+/// the factor (1 − 1/k). With fewer than two stars, all zero.
+fn node_replicates(node: &NodeStars, k: usize) -> Vec<f64> {
+    let m = node.dev.len();
+    if m < 2 {
+        return vec![0.0; m];
+    }
+    let mf = m as f64;
+    let n_mean = node.noise.iter().sum::<f64>() / mf;
+    let scatter =
+        |e: &[f64], dof: f64| (e.iter().map(|v| v * v).sum::<f64>() / dof - n_mean).max(0.0);
+    let tau0 = scatter(&node.dev, mf - 1.0);
+    let (shift, resid, dof, lev) = match variation_plane(node, tau0) {
+        Some((a, e)) => (a, e, mf - 3.0, 3.0 / mf),
+        None => (0.0, node.dev.clone(), mf - 1.0, 1.0 / k as f64),
+    };
+    let tau2 = scatter(&resid, dof);
+    let want = tau2 + (tau2 + n_mean) / k as f64;
+    resid
+        .iter()
+        .zip(&node.noise)
+        .map(|(&e, &n)| {
+            // No scatter and no noise (an exact plane): nothing to scale.
+            let g2 = want / ((tau2 + n) * (1.0 - lev));
+            shift + if g2.is_finite() { g2.sqrt() * e } else { 0.0 }
+        })
+        .collect()
+}
+
+/// The weighted plane uₛ ≈ a + b·dₛ of [`node_replicates`] (weights 1/(`tau0` + nₛ)): its
+/// intercept and the residuals about it; `None` with fewer than [`MIN_PLANE_STARS`] stars or
+/// an intercept whose variance exceeds the weighted mean's by more than [`MAX_INFLATION`].
+fn variation_plane(node: &NodeStars, tau0: f64) -> Option<(f64, Vec<f64>)> {
+    if node.dev.len() < MIN_PLANE_STARS {
+        return None;
+    }
+    let (mut m, mut rhs) = ([[0.0; 3]; 3], [0.0; 3]);
+    for ((&u, &n), &(dx, dy)) in node.dev.iter().zip(&node.noise).zip(&node.d) {
+        let (w, f) = (1.0 / (tau0 + n), [1.0, dx, dy]);
+        for ((row, r), &fr) in m.iter_mut().zip(&mut rhs).zip(&f) {
+            *r += w * fr * u;
+            for (v, &fc) in row.iter_mut().zip(&f) {
+                *v += w * fr * fc;
+            }
+        }
+    }
+    let inflation = solve3(m, [1.0, 0.0, 0.0])?[0] * m[0][0];
+    if !(inflation.is_finite() && inflation <= MAX_INFLATION) {
+        return None;
+    }
+    let b = solve3(m, rhs)?;
+    let resid = node
+        .dev
+        .iter()
+        .zip(&node.d)
+        .map(|(&u, &(dx, dy))| u - b[0] - b[1] * dx - b[2] * dy)
+        .collect();
+    Some((b[0], resid))
 }
 
 /// The correction of every node from the stars' residual sums, each star counted `counts`
@@ -1380,6 +1487,63 @@ mod tests {
             assert!((got[k] - x[k]).abs() < 1e-12);
         }
         assert!(solve3([[0.0; 3]; 3], b).is_none());
+    }
+
+    /// A node's replicates from the stars that sampled it: under an exact plane of
+    /// deviations every replicate is the plane's intercept at the place (the variation
+    /// carried there, nothing left to scatter); a scatter about the plane is kept, scaled by
+    /// gₛ = √((τ² + (τ² + n̄)/k) / ((τ² + nₛ)(1 − 3/m))); with too few stars, or all on one
+    /// side of the place, the deviations are taken whole with the factor (1 − 1/k).
+    #[test]
+    fn node_replicates_carry_the_plane_to_the_place_and_keep_the_scatter_about_it() {
+        let node = |dev: &[f64], noise: f64, d: &[(f64, f64)]| {
+            let mut n = NodeStars::default();
+            for (s, (&u, &d)) in dev.iter().zip(d).enumerate() {
+                n.push(s, u, noise, d);
+            }
+            n
+        };
+        let d: Vec<(f64, f64)> = (0..8)
+            .map(|s| (f64::from(s % 4) - 1.5, f64::from(s / 4) - 0.5))
+            .collect();
+        let plane: Vec<f64> = d.iter().map(|&(x, y)| 0.2 + 3.0 * x - 1.0 * y).collect();
+        for v in node_replicates(&node(&plane, 1e-12, &d), 8) {
+            assert!((v - 0.2).abs() < 1e-9, "{v}");
+        }
+        // ±e about the plane, orthogonal to it (alternating within each row and column
+        // pattern): τ² = 8e²/5 − n.
+        let e = [1.0, -1.0, 1.0, -1.0, -1.0, 1.0, -1.0, 1.0];
+        let dev: Vec<f64> = plane.iter().zip(&e).map(|(p, e)| p + e).collect();
+        let (noise, k) = (0.1f64, 8.0f64);
+        let tau2: f64 = 8.0 / 5.0 - noise;
+        let g = ((tau2 + (tau2 + noise) / k) / ((tau2 + noise) * (1.0 - 3.0 / 8.0))).sqrt();
+        for (v, e) in node_replicates(&node(&dev, noise, &d), 8).iter().zip(&e) {
+            assert!(
+                (v - (0.2 + g * e)).abs() < 1e-9,
+                "{v} against {}",
+                0.2 + g * e
+            );
+        }
+        // Five stars: no plane; the deviations whole.
+        let few = node(&dev[..5], noise, &d[..5]);
+        let v0 = dev[..5].iter().map(|u| u * u).sum::<f64>() / 4.0;
+        let tau2 = v0 - noise;
+        let g = ((tau2 + (tau2 + noise) / k) / ((tau2 + noise) * (1.0 - 1.0 / k))).sqrt();
+        for (v, u) in node_replicates(&few, 8).iter().zip(&dev) {
+            assert!((v - g * u).abs() < 1e-9);
+        }
+        // All on one side of the place (offsets 10 ± 0.5): the intercept is too uncertain.
+        let far: Vec<(f64, f64)> = d.iter().map(|&(x, y)| (10.0 + x / 3.0, y / 3.0)).collect();
+        let v0 = dev.iter().map(|u| u * u).sum::<f64>() / 7.0;
+        let tau2 = v0 - noise;
+        let g = ((tau2 + (tau2 + noise) / k) / ((tau2 + noise) * (1.0 - 1.0 / k))).sqrt();
+        for (v, u) in node_replicates(&node(&dev, noise, &far), 8)
+            .iter()
+            .zip(&dev)
+        {
+            assert!((v - g * u).abs() < 1e-9);
+        }
+        assert!(node_replicates(&node(&[0.5], noise, &d[..1]), 8) == vec![0.0]);
     }
 
     #[test]

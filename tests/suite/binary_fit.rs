@@ -931,6 +931,85 @@ fn star_replicates_carry_the_psf_variation_not_the_stars_noise() {
     );
 }
 
+/// Star replicates are the PSF at the target's place, not at a random star's: under a PSF
+/// whose FWHM grows linearly to the east (±6 % across the stars), a star's deviation from
+/// the mean is mostly the gradient, which the mean of stars around the target cancels.
+/// With the target at the stars' centre, the replicates' second moments centre on the
+/// target's PSF and spread less than a fifth as wide as the stars' own (deviations taken
+/// whole, as before the plane, spread half as wide); with the target far west (the plain
+/// model still the stars' mean, biased east of it), they centre nearer the target's PSF
+/// than the model does (within 0.22 of the model's bias here; deviations taken whole, 0.95).
+#[test]
+fn star_replicates_carry_a_linear_variation_to_the_targets_place() {
+    let fwhm_at = |x: f64| 4.6 * (1.0 + 0.06 * (x - 120.0) / 95.0);
+    let mut img = Array2::zeros((240, 240));
+    let mut rng = item_rng(31, 0);
+    let (mut centres, mut stars_m2) = (Vec::new(), Vec::new());
+    let m2_of = |fwhm: f64| {
+        let p = Moffat { fwhm, ..psf() };
+        second_moment(|dx, dy| p.pixel(0, 0, -dx, -dy, 0.0, 0.0), 10)
+    };
+    for k in 0..24 {
+        let (gx, gy) = (k % 6, k / 6);
+        let x = 25.0 + gx as f64 * 38.0 + rng.random_range(-0.5..0.5);
+        let y = 25.0 + gy as f64 * 50.0 + rng.random_range(-0.5..0.5);
+        let star = Moffat {
+            fwhm: fwhm_at(x),
+            ..psf()
+        };
+        add_source(&mut img, &star, (x, y), 3e5, (0.0, 0.0), 14);
+        centres.push((x, y));
+        stars_m2.push(m2_of(fwhm_at(x)));
+    }
+    add_noise(&mut img, 31, 1);
+    let bad = Array2::from_elem(img.dim(), false);
+    let replicates = |at: (f64, f64)| {
+        let e = build_epsf(
+            img.view(),
+            &variance(),
+            bad.view(),
+            &centres,
+            4.6,
+            Some(at),
+            &EpsfParams::default(),
+        )
+        .unwrap();
+        let mut rng = item_rng(32, at.0 as u64);
+        let m2: Vec<f64> = (0..200)
+            .map(|_| {
+                let r = e.star_replicate(&mut rng).unwrap();
+                second_moment(|dx, dy| r.value(dx, dy), 10)
+            })
+            .collect();
+        (second_moment(|dx, dy| e.value(dx, dy), 10), m2)
+    };
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    let sd = |v: &[f64]| {
+        let m = mean(v);
+        (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len() - 1) as f64).sqrt()
+    };
+    let s_stars = sd(&stars_m2);
+    let (_, centred) = replicates((120.0, 100.0));
+    let want = m2_of(fwhm_at(120.0));
+    assert!(
+        sd(&centred) < 0.2 * s_stars && (mean(&centred) - want).abs() < 0.5 * s_stars,
+        "centred: replicates {:.4} ± {:.4} px², target {want:.4}, stars' spread {s_stars:.4}",
+        mean(&centred),
+        sd(&centred)
+    );
+    let (model, west) = replicates((30.0, 100.0));
+    let want = m2_of(fwhm_at(30.0));
+    assert!(
+        (model - want).abs() > s_stars,
+        "the test needs a biased model: {model:.4} against {want:.4}"
+    );
+    assert!(
+        (mean(&west) - want).abs() < 0.5 * (model - want).abs(),
+        "west: replicates {:.4}, model {model:.4}, target {want:.4}",
+        mean(&west)
+    );
+}
+
 /// Racing the binary starts (`race_steps`, successive halving) ends at the minimum that
 /// converging every start finds for binaries the fit can see, and never below it (a raced
 /// fit converges one of the same starts).
