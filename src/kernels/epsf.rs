@@ -1082,9 +1082,9 @@ const MIN_PLANE_STARS: usize = 6;
 /// between its place and the stars' mean place, plus the variation no smooth field explains,
 /// plus its noise. What the target's PSF is to the model is the variation at the *target's*
 /// place: where the stars surround the target, the smooth part nearly cancels in the mean,
-/// and a star's deviation taken whole overstates the model's error there (on the synthetic
-/// survey, whose PSF varies linearly, that made singles' p_single conservative, most at
-/// sharp seeing and high S/N). So, per node, a weighted plane uₛ ≈ a + b·dₛ is fitted
+/// and a star's deviation taken whole overstates the model's error there (under a linear
+/// gradient of ±4 % in FWHM it made the injected null about twice as heavy as the targets'
+/// Δχ², ARCHITECTURE decision 64). So, per node, a weighted plane uₛ ≈ a + b·dₛ is fitted
 /// (weights 1/(τ₀² + nₛ), τ₀² = max(0, Σu²/(m − 1) − n̄), dₛ from the target), and star s
 /// carried to the target's place along it: a + gₛ·eₛ with eₛ = uₛ − a − b·dₛ. The scatter
 /// about the plane gives τ² = max(0, Σe²/(m − 3) − n̄), the variation no plane explains;
@@ -1133,6 +1133,9 @@ fn variation_plane(node: &NodeStars, tau0: f64) -> Option<(f64, Vec<f64>)> {
     let (mut m, mut rhs) = ([[0.0; 3]; 3], [0.0; 3]);
     for ((&u, &n), &(dx, dy)) in node.dev.iter().zip(&node.noise).zip(&node.d) {
         let (w, f) = (1.0 / (tau0 + n), [1.0, dx, dy]);
+        if !w.is_finite() {
+            return None;
+        }
         for ((row, r), &fr) in m.iter_mut().zip(&mut rhs).zip(&f) {
             *r += w * fr * u;
             for (v, &fc) in row.iter_mut().zip(&f) {

@@ -126,6 +126,11 @@ fn variance<'a>() -> PixelVariance<'a> {
 
 /// The ePSF of the stars at `centres` with default settings and no bad pixels.
 fn epsf_of(img: &Array2<f64>, centres: &[(f64, f64)]) -> Epsf {
+    epsf_at(img, centres, (120.0, 120.0), &EpsfParams::default())
+}
+
+/// The ePSF of the stars at `centres`, for the place `at`, with no bad pixels.
+fn epsf_at(img: &Array2<f64>, centres: &[(f64, f64)], at: (f64, f64), p: &EpsfParams) -> Epsf {
     let bad = Array2::from_elem(img.dim(), false);
     build_epsf(
         img.view(),
@@ -133,8 +138,8 @@ fn epsf_of(img: &Array2<f64>, centres: &[(f64, f64)]) -> Epsf {
         bad.view(),
         centres,
         4.6,
-        Some((120.0, 120.0)),
-        &EpsfParams::default(),
+        Some(at),
+        p,
     )
     .unwrap()
 }
@@ -752,23 +757,13 @@ fn epsf_under_a_linear_psf_gradient_is_the_psf_at_the_target() {
         centres.push((x, y));
     }
     add_noise(&mut img, 5, 1);
-    let bad = Array2::from_elem(img.dim(), false);
     let build = |linear_variation: bool, iterations: usize| {
         let p = EpsfParams {
             linear_variation,
             iterations,
             ..EpsfParams::default()
         };
-        build_epsf(
-            img.view(),
-            &variance(),
-            bad.view(),
-            &centres,
-            4.6,
-            Some(at),
-            &p,
-        )
-        .unwrap()
+        epsf_at(&img, &centres, at, &p)
     };
     let truth = Moffat {
         fwhm: fwhm_at(at.0),
@@ -962,18 +957,8 @@ fn star_replicates_carry_a_linear_variation_to_the_targets_place() {
         stars_m2.push(m2_of(fwhm_at(x)));
     }
     add_noise(&mut img, 31, 1);
-    let bad = Array2::from_elem(img.dim(), false);
     let replicates = |at: (f64, f64)| {
-        let e = build_epsf(
-            img.view(),
-            &variance(),
-            bad.view(),
-            &centres,
-            4.6,
-            Some(at),
-            &EpsfParams::default(),
-        )
-        .unwrap();
+        let e = epsf_at(&img, &centres, at, &EpsfParams::default());
         let mut rng = item_rng(32, at.0 as u64);
         let m2: Vec<f64> = (0..200)
             .map(|_| {
