@@ -1143,11 +1143,7 @@ fn variation_plane(node: &NodeStars, tau0: f64) -> Option<(f64, Vec<f64>)> {
             }
         }
     }
-    let inflation = solve3(m, [1.0, 0.0, 0.0])?[0] * m[0][0];
-    if !(inflation.is_finite() && inflation <= MAX_INFLATION) {
-        return None;
-    }
-    let b = solve3(m, rhs)?;
+    let (b, _) = intercept_plane(m, rhs)?;
     let resid = node
         .dev
         .iter()
@@ -1247,18 +1243,25 @@ impl Correction {
             [wm[1][at], wm[3][at], wm[4][at]],
             [wm[2][at], wm[4][at], wm[5][at]],
         ];
-        let fit = solve3(m, [sm[0][at], sm[1][at], sm[2][at]]);
-        let inv00 = solve3(m, [1.0, 0.0, 0.0]).map(|c| c[0] * w0);
-        if let (Some(fit), Some(f)) = (fit, inv00)
-            && f.is_finite()
-            && (1.0 - 1e-9..=MAX_INFLATION).contains(&f)
-        {
+        if let Some((fit, f)) = intercept_plane(m, [sm[0][at], sm[1][at], sm[2][at]]) {
             self.a[at] = fit[0];
             self.bx[at] = fit[1];
             self.by[at] = fit[2];
             self.inflation[at] = f;
         }
     }
+}
+
+/// The weighted plane a + b·d solving the normal equations `m`·[a, bx, by] = `rhs` (`m` =
+/// Σ w·f·fᵀ over f = [1, dx, dy]), and its intercept's variance inflation over the weighted
+/// mean, (M⁻¹)₀₀·M₀₀; `None` for a singular `m` or an inflation beyond [`MAX_INFLATION`]
+/// (offsets that fix no intercept at the place: stars all on one side of it). The one rule
+/// for both the local-linear model and the star replicates.
+fn intercept_plane(m: [[f64; 3]; 3], rhs: [f64; 3]) -> Option<([f64; 3], f64)> {
+    let fit = solve3(m, rhs)?;
+    let inflation = solve3(m, [1.0, 0.0, 0.0])?[0] * m[0][0];
+    (inflation.is_finite() && (1.0 - 1e-9..=MAX_INFLATION).contains(&inflation))
+        .then_some((fit, inflation))
 }
 
 /// The samples of one star as (nearest node, weight F²/V, normalised residual
