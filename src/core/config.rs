@@ -449,6 +449,15 @@ pub struct CalibrationConfig {
     pub first_draws: usize,
     /// After `first_draws`, stop when `p_single` is above this (at least `hit_p_single`).
     pub stop_above_p: f64,
+    /// Draws in all for a candidate (0: none beyond `null_draws`). An image whose
+    /// `p_single` from its `null_draws` is at most `candidate_below_p` goes on to this
+    /// many, with the very values an unstaged run of this many gives it: where a hit is
+    /// decided the scaled-χ² fit rests on more draws, and the distribution-free rank p
+    /// (`p_empirical`) reaches 1/(`candidate_draws` + 1) (decision 65).
+    pub candidate_draws: usize,
+    /// After `null_draws`, go on to `candidate_draws` when `p_single` is at most this (at
+    /// least `hit_p_single`).
+    pub candidate_below_p: f64,
 }
 
 impl CalibrationConfig {
@@ -456,6 +465,26 @@ impl CalibrationConfig {
     /// sites): draws asked for, by the injection method.
     pub fn injects(&self) -> bool {
         self.null_draws > 0 && self.method == NullMethod::Injection
+    }
+
+    /// The calibration's stages, in order: (draws in all by the stage's end, go on when
+    /// its `p_single` is at most this). The last stage's threshold is never read; a stage
+    /// that is off (`first_draws` or `candidate_draws` 0) is left out.
+    pub fn stages(&self) -> Vec<(usize, f64)> {
+        let mut out = Vec::with_capacity(3);
+        if self.first_draws != 0 && self.first_draws < self.null_draws {
+            out.push((self.first_draws, self.stop_above_p));
+        }
+        out.push((self.null_draws, self.candidate_below_p));
+        if self.candidate_draws > self.null_draws {
+            out.push((self.candidate_draws, 0.0));
+        }
+        out
+    }
+
+    /// The most draws any image can get.
+    pub fn max_draws(&self) -> usize {
+        self.null_draws.max(self.candidate_draws)
     }
 }
 
@@ -468,6 +497,8 @@ impl Default for CalibrationConfig {
             replicates: 400,
             first_draws: 8,
             stop_above_p: 0.2,
+            candidate_draws: 96,
+            candidate_below_p: 0.05,
         }
     }
 }
@@ -882,6 +913,20 @@ impl Config {
                 "must lie between binary_fit.hit_p_single and 1, so that every hit rests on all the draws",
             ));
         }
+        if c.candidate_draws != 0 && c.candidate_draws <= c.null_draws {
+            return Err(bad(
+                "binary_fit.calibration.candidate_draws",
+                c.candidate_draws,
+                "must be 0 (no more than null_draws) or more than null_draws",
+            ));
+        }
+        if !(c.candidate_below_p >= self.binary_fit.hit_p_single && c.candidate_below_p <= 1.0) {
+            return Err(bad(
+                "binary_fit.calibration.candidate_below_p",
+                c.candidate_below_p,
+                "must lie between binary_fit.hit_p_single and 1, so that every hit rests on the candidate draws",
+            ));
+        }
         let e = &self.binary_fit.epsf;
         if !(1..=8).contains(&e.oversampling) {
             return Err(bad(
@@ -1071,18 +1116,43 @@ mod tests {
     }
 
     #[test]
+    fn the_calibration_stages_follow_the_settings() {
+        let mut c = CalibrationConfig::default();
+        assert_eq!(c.stages(), vec![(8, 0.2), (24, 0.05), (96, 0.0)]);
+        assert_eq!(c.max_draws(), 96);
+        c.first_draws = 0;
+        assert_eq!(c.stages(), vec![(24, 0.05), (96, 0.0)]);
+        c.candidate_draws = 0;
+        assert_eq!(c.stages(), vec![(24, 0.05)]);
+        assert_eq!(c.max_draws(), 24);
+        c.first_draws = 30;
+        assert_eq!(
+            c.stages(),
+            vec![(24, 0.05)],
+            "first draws beyond the null's"
+        );
+    }
+
+    #[test]
     fn staged_calibration_settings_are_checked() {
         for (text, key) in [
             ("first_draws = 3", "first_draws"),
             ("stop_above_p = 0.005", "stop_above_p"),
             ("stop_above_p = 1.5", "stop_above_p"),
+            ("candidate_draws = 24", "candidate_draws"),
+            ("candidate_below_p = 0.001", "candidate_below_p"),
         ] {
             let e =
                 Config::from_toml_str(&format!("[binary_fit.calibration]\n{text}\n")).unwrap_err();
             let want = format!("binary_fit.calibration.{key}");
             assert!(e.to_string().contains(&want), "{text}: {e}");
         }
-        for text in ["first_draws = 0", "first_draws = 5\nstop_above_p = 0.01"] {
+        for text in [
+            "first_draws = 0",
+            "first_draws = 5\nstop_above_p = 0.01",
+            "candidate_draws = 0",
+            "candidate_draws = 25\ncandidate_below_p = 1",
+        ] {
             let toml = format!("[binary_fit.calibration]\n{text}\n");
             assert!(Config::from_toml_str(&toml).is_ok(), "{text}");
         }

@@ -175,12 +175,14 @@ fn companions_lie_in_every_direction_relative_to_the_motion() {
     assert!((median - 0.707).abs() < 0.03, "median |sin PA| {median:.3}");
 }
 
-/// Decision 62: the staged calibration gives every image that could be a hit exactly the
-/// values of an unstaged run (all the draws, the same replicate stream), and stops only
-/// where the first draws already put `p_single` above `stop_above_p`. The survey holds
-/// both kinds, so the test sees each.
+/// Decisions 62 and 65: the staged calibration gives every image exactly the values of an
+/// unstaged run of the draws it got (the same draws, and from `null_draws` on the same
+/// replicate stream): it stops
+/// after the first draws only where `p_single` is above `stop_above_p`, after `null_draws`
+/// only where it is above `candidate_below_p`, and gives the rest `candidate_draws`. The
+/// survey holds all three kinds, so the test sees each.
 #[test]
-fn staged_calibration_stops_only_plain_singles_and_keeps_the_rest_exact() {
+fn staged_calibration_stops_only_where_p_is_high_and_keeps_every_value_exact() {
     use datafusion::arrow::datatypes::Int32Type;
 
     use crate::pipeline::{floats, read_table, values};
@@ -206,56 +208,84 @@ fn staged_calibration_stops_only_plain_singles_and_keeps_the_rest_exact() {
         read_table(&out.join("binary_fit"))
     };
     let staged_cfg = Config::default();
-    let c = &staged_cfg.binary_fit.calibration;
-    let (first, stop) = (c.first_draws, c.stop_above_p);
-    assert!(first > 0 && first < c.null_draws, "staging is the default");
-    let mut all_cfg = Config::default();
-    all_cfg.binary_fit.calibration.first_draws = 0;
-    let (staged, all) = (measure(&staged_cfg, "staged"), measure(&all_cfg, "all"));
+    let c = staged_cfg.binary_fit.calibration.clone();
+    assert!(
+        c.first_draws > 0 && c.first_draws < c.null_draws && c.candidate_draws > c.null_draws,
+        "three stages are the default"
+    );
+    let unstaged = |n: usize| {
+        let mut cfg = Config::default();
+        let u = &mut cfg.binary_fit.calibration;
+        (u.null_draws, u.first_draws, u.candidate_draws) = (n, 0, 0);
+        cfg
+    };
+    let staged = measure(&staged_cfg, "staged");
+    let runs: Vec<(usize, f64, Vec<_>)> = [
+        (c.first_draws, c.stop_above_p),
+        (c.null_draws, c.candidate_below_p),
+        (c.candidate_draws, -1.0),
+    ]
+    .into_iter()
+    .map(|(n, stop)| (n, stop, measure(&unstaged(n), &format!("all{n}"))))
+    .collect();
     let draws = |b: &[_]| values::<Int32Type>(b, "null_draws");
-    let (n_staged, n_all) = (draws(&staged), draws(&all));
-    let p_staged = floats(&staged, "p_single");
+    let same_bits = |a: Option<f64>, b: Option<f64>| a.map(f64::to_bits) == b.map(f64::to_bits);
     for col in ["delta_chi2", "chi2_single", "separation_px"] {
-        let same = |a: Vec<Option<f64>>, b: Vec<Option<f64>>| {
-            a.iter()
-                .zip(&b)
-                .all(|(x, y)| x.map(f64::to_bits) == y.map(f64::to_bits))
-        };
+        let (a, b) = (floats(&staged, col), floats(&runs[2].2, col));
         assert!(
-            same(floats(&staged, col), floats(&all, col)),
+            a.iter().zip(&b).all(|(x, y)| same_bits(*x, *y)),
             "{col} changed"
         );
     }
-    let (mut stopped, mut went_on) = (0, 0);
-    for k in 0..n_all.len() {
-        let (Some(ns), Some(na)) = (n_staged[k], n_all[k]) else {
-            assert_eq!(n_staged[k], n_all[k], "row {k}: calibrated in one run only");
+    let n_staged = draws(&staged);
+    let mut seen = [0usize; 3];
+    for (k, ns) in n_staged.iter().enumerate() {
+        let Some(ns) = *ns else {
+            assert_eq!(
+                draws(&runs[2].2)[k],
+                None,
+                "row {k}: calibrated in one run only"
+            );
             continue;
         };
-        if ns == na {
-            went_on += 1;
-            for col in [
+        // The stage it stopped at: the smallest whose unstaged run made as many draws.
+        let stage = (0..3)
+            .find(|&s| draws(&runs[s].2)[k] == Some(ns))
+            .unwrap_or_else(|| panic!("row {k}: {ns} draws, as no unstaged run"));
+        seen[stage] += 1;
+        let (_, stop, ref run) = runs[stage];
+        let more = stage < 2 && draws(&runs[stage + 1].2)[k] > Some(ns);
+        // A first stage that could have gone on has a replicate stream of its own: only
+        // its draws' values are an unstaged run's.
+        let cols: &[&str] = if stage == 0 && more {
+            &["p_empirical", "null_mean", "null_scale", "null_dof"]
+        } else {
+            &[
                 "p_single",
                 "p_single_err",
+                "p_empirical",
                 "null_mean",
                 "null_scale",
                 "null_dof",
-            ] {
-                let (a, b) = (floats(&staged, col)[k], floats(&all, col)[k]);
-                assert_eq!(a.map(f64::to_bits), b.map(f64::to_bits), "row {k}: {col}");
-            }
-        } else {
-            stopped += 1;
-            assert_eq!(
-                ns as usize, first,
-                "row {k}: stopped after {ns} of {na} draws"
-            );
-            let p = p_staged[k].unwrap();
+            ]
+        };
+        for &col in cols {
+            let (a, b) = (floats(&staged, col)[k], floats(run, col)[k]);
+            assert!(same_bits(a, b), "row {k}: {col} {a:?} against {b:?}");
+        }
+        if more {
+            let p = floats(&staged, "p_single")[k].unwrap();
             assert!(p > stop, "row {k}: stopped at p_single {p} ≤ {stop}");
         }
+        if stage == 2 {
+            // It went on from `null_draws`, whose fit is the unstaged run's.
+            let (_, stop, ref prev) = runs[1];
+            let p = floats(prev, "p_single")[k];
+            assert!(
+                p.is_none_or(|p| p <= stop),
+                "row {k}: went on from p_single {p:?} > {stop}"
+            );
+        }
     }
-    assert!(
-        stopped > 0 && went_on > 0,
-        "stopped {stopped}, went on {went_on}"
-    );
+    assert!(seen.iter().all(|&n| n > 0), "rows per stage {seen:?}");
 }

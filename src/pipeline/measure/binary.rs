@@ -173,7 +173,7 @@ impl<'a> NullDraws<'a> {
         cfg: &'a Config,
     ) -> NullDraws<'a> {
         let bc = &cfg.binary_fit;
-        let n = bc.calibration.null_draws;
+        let n = bc.calibration.max_draws();
         let mut plan = NullDraws {
             frame,
             epsf,
@@ -237,31 +237,41 @@ impl<'a> NullDraws<'a> {
         }
     }
 
-    /// The null distribution and `p_single`, staged (decision 62): the first
-    /// `first_draws`; then, unless their `p_single` is above `stop_above_p`, the rest of the
-    /// draws, and the fit on all of them with the replicate stream an unstaged run uses —
-    /// so an image that goes on gets exactly the unstaged values.
+    /// The null distribution and `p_single`, staged (decisions 62 and 65): the draws of
+    /// each of [`CalibrationConfig::stages`] in turn, going on only while the fit's
+    /// `p_single` is at most the stage's threshold (or the fit failed), and every fit on
+    /// `null_draws` or more with the replicate stream an unstaged run uses — so an image
+    /// that stops at a stage gets exactly the values of an unstaged run of that many draws.
+    /// Stages the image's sites cannot make more of are merged.
+    ///
+    /// [`CalibrationConfig::stages`]: crate::core::config::CalibrationConfig::stages
     fn calibrate(&self, row: u64) -> (Option<NullFit>, NullMethod) {
         let c = &self.cfg.binary_fit.calibration;
         let observed = self.fit.delta_chi2;
-        let n = self.available(c.null_draws);
-        let first = if c.first_draws == 0 {
-            n
-        } else {
-            c.first_draws.min(n)
-        };
-        let mut rng = item_rng(CALIBRATION_SEED, row);
-        let mut draws = self.draw(0..first, &mut rng);
-        if first < n {
-            let mut early_rng = item_rng(FIRST_DRAWS_PREPIVOT_SEED, row);
-            let early = scaled_chi2_fit(&draws, observed, c.replicates, &mut early_rng);
-            if early.as_ref().is_some_and(|e| e.p_single > c.stop_above_p) {
-                return (early, self.method);
+        let mut stages: Vec<(usize, f64)> = Vec::new();
+        for (n, go_on) in c.stages() {
+            match stages.last() {
+                Some(last) if self.available(n) <= last.0 => {}
+                _ => stages.push((self.available(n), go_on)),
             }
-            draws.extend(self.draw(first..n, &mut rng));
         }
-        let mut prepivot = item_rng(PREPIVOT_SEED, row);
-        let null = scaled_chi2_fit(&draws, observed, c.replicates, &mut prepivot);
+        let early = self.available(c.null_draws);
+        let mut rng = item_rng(CALIBRATION_SEED, row);
+        let mut draws = Vec::new();
+        let mut null = None;
+        for &(n, go_on) in &stages {
+            draws.extend(self.draw(draws.len()..n, &mut rng));
+            let seed = if n < early {
+                FIRST_DRAWS_PREPIVOT_SEED
+            } else {
+                PREPIVOT_SEED
+            };
+            let mut prepivot = item_rng(seed, row);
+            null = scaled_chi2_fit(&draws, observed, c.replicates, &mut prepivot);
+            if null.as_ref().is_some_and(|e| e.p_single > go_on) {
+                break;
+            }
+        }
         (null, self.method)
     }
 }
