@@ -117,7 +117,7 @@ pub fn binary_fit(
     };
     out.excess = psf_corrected_moments(&frame, &model, &fit, stars.fwhm, cfg);
     if bc.calibration.null_draws > 0 {
-        let nulls = NullDraws::plan(
+        let mut nulls = NullDraws::plan(
             &frame, &epsf, &model, &fit, &exclude, stars, &reach, screen, l, cfg,
         );
         let (null, method) = nulls.calibrate(row);
@@ -156,6 +156,18 @@ struct NullDraws<'a> {
     method: NullMethod,
     /// The injection sites, nearest the target first (empty for the parametric null).
     sites: Vec<(f64, f64)>,
+    /// Where more sites come from when a candidate asks for them.
+    more: SiteSearch<'a>,
+}
+
+/// What [`injection_sites`] needs to find more of an image's sites; the search is greedy,
+/// nearest first, so asking for more keeps the sites already found, in order.
+struct SiteSearch<'a> {
+    sources: Vec<(f64, f64, f64)>,
+    screen: &'a SiteScreen,
+    radius: f64,
+    /// The image has no more sites than [`NullDraws::sites`] holds.
+    exhausted: bool,
 }
 
 impl<'a> NullDraws<'a> {
@@ -168,12 +180,12 @@ impl<'a> NullDraws<'a> {
         exclude: &'a [(f64, f64, f64)],
         stars: &FieldStars,
         reach: &[f64],
-        screen: &SiteScreen,
+        screen: &'a SiteScreen,
         l: &Loaded,
         cfg: &'a Config,
     ) -> NullDraws<'a> {
         let bc = &cfg.binary_fit;
-        let n = bc.calibration.max_draws();
+        let n = bc.calibration.null_draws;
         let mut plan = NullDraws {
             frame,
             epsf,
@@ -185,6 +197,12 @@ impl<'a> NullDraws<'a> {
             cfg,
             method: bc.calibration.method,
             sites: Vec::new(),
+            more: SiteSearch {
+                sources: Vec::new(),
+                screen,
+                radius: 0.0,
+                exhausted: true,
+            },
         };
         if plan.method == NullMethod::Injection {
             let radius = bc.fit.box_radius(stars.fwhm, model.trail_px);
@@ -194,9 +212,13 @@ impl<'a> NullDraws<'a> {
                 .zip(reach)
                 .map(|(pk, &r)| (pk.x as f64, pk.y as f64, r))
                 .collect();
-            let target = (fit.single.x, fit.single.y);
-            let max_chi2 = bc.max_reduced_chi2;
-            plan.sites = injection_sites(frame, &sources, screen, target, radius, max_chi2, n);
+            plan.more = SiteSearch {
+                sources,
+                screen,
+                radius,
+                exhausted: false,
+            };
+            plan.find_sites(n);
             if plan.sites.len() < MIN_DRAWS.min(n) {
                 plan.method = NullMethod::Parametric;
             }
@@ -204,11 +226,28 @@ impl<'a> NullDraws<'a> {
         plan
     }
 
-    /// How many draws this plan can make when `n` are asked for.
-    fn available(&self, n: usize) -> usize {
+    /// Up to `n` injection sites in [`NullDraws::sites`] (sites already found are kept).
+    fn find_sites(&mut self, n: usize) {
+        let m = &mut self.more;
+        if self.sites.len() >= n || m.exhausted {
+            return;
+        }
+        let target = (self.fit.single.x, self.fit.single.y);
+        let max_chi2 = self.cfg.binary_fit.max_reduced_chi2;
+        let (frame, r) = (self.frame, m.radius);
+        self.sites = injection_sites(frame, &m.sources, m.screen, target, r, max_chi2, n);
+        m.exhausted = self.sites.len() < n;
+    }
+
+    /// How many draws this plan can make when `n` are asked for, looking for more sites
+    /// when the injection null needs them.
+    fn available(&mut self, n: usize) -> usize {
         match self.method {
             NullMethod::Parametric => n,
-            NullMethod::Injection => n.min(self.sites.len()),
+            NullMethod::Injection => {
+                self.find_sites(n);
+                n.min(self.sites.len())
+            }
         }
     }
 
@@ -242,24 +281,21 @@ impl<'a> NullDraws<'a> {
     /// `p_single` is at most the stage's threshold (or the fit failed), and every fit on
     /// `null_draws` or more with the replicate stream an unstaged run uses — so an image
     /// that stops at a stage gets exactly the values of an unstaged run of that many draws.
-    /// Stages the image's sites cannot make more of are merged.
+    /// A stage the image's sites cannot add a draw to is passed over.
     ///
     /// [`CalibrationConfig::stages`]: crate::core::config::CalibrationConfig::stages
-    fn calibrate(&self, row: u64) -> (Option<NullFit>, NullMethod) {
+    fn calibrate(&mut self, row: u64) -> (Option<NullFit>, NullMethod) {
         let c = &self.cfg.binary_fit.calibration;
         let observed = self.fit.delta_chi2;
-        let mut stages: Vec<(usize, f64)> = Vec::new();
-        for (n, go_on) in c.stages() {
-            match stages.last() {
-                Some(last) if self.available(n) <= last.0 => {}
-                _ => stages.push((self.available(n), go_on)),
-            }
-        }
         let early = self.available(c.null_draws);
         let mut rng = item_rng(CALIBRATION_SEED, row);
         let mut draws = Vec::new();
         let mut null = None;
-        for &(n, go_on) in &stages {
+        for (n, go_on) in c.stages() {
+            let n = self.available(n);
+            if n <= draws.len() {
+                continue;
+            }
             draws.extend(self.draw(draws.len()..n, &mut rng));
             let seed = if n < early {
                 FIRST_DRAWS_PREPIVOT_SEED
