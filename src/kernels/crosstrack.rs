@@ -33,7 +33,7 @@ use ndarray::{Array2, ArrayView2, s};
 use serde::Serialize;
 
 use super::KernelError;
-use super::spline::{Interpolator, prefilter};
+use super::spline::{Interpolator, prefilter_replicated};
 use super::stats::{mean_std_finite, median_finite, quantile_finite};
 use crate::core::config::CrossTrackParams;
 
@@ -132,21 +132,10 @@ pub fn crosstrack_profile(
     }
     let u = p.upscale.max(1);
     let n_in = cut.nrows() * u;
-    // Each pixel replicated u × u: one upsampled row per input row, copied u times (no
-    // per-sample division, which cost more than the spline's prefilter).
-    let mut up_flat = Vec::with_capacity(n_in * n_in);
-    for row in cut.rows() {
-        let start = up_flat.len();
-        for &v in row {
-            up_flat.extend(std::iter::repeat_n(v, u));
-        }
-        for _ in 1..u {
-            up_flat.extend_from_within(start..start + n_in);
-        }
-    }
-    let up = Array2::from_shape_vec((n_in, n_in), up_flat)
-        .unwrap_or_else(|_| Array2::from_shape_fn((n_in, n_in), |(i, j)| cut[[i / u, j / u]]));
-    let coef = prefilter(up.view());
+    // Each pixel replicated u × u, and the spline's coefficients of that: one row pass per
+    // input row, not per upsampled row (bit for bit the coefficients of the replicated
+    // image; `spline::prefilter_replicated`).
+    let coef = prefilter_replicated(cut, u);
     let spline = Interpolator::new(coef.view());
 
     let n = side * u;

@@ -85,18 +85,73 @@ fn causal_init_weights(n: usize) -> Vec<f64> {
 /// Gain of the cubic B-spline prefilter, (1 − z)(1 − 1/z) = 6.
 const GAIN: f64 = 6.0;
 
-/// The line filter on every row of a row-major buffer with rows of `nx` values. Rows go four at a time so
-/// that four independent recursions overlap (one row alone is bound by the recursion's
-/// latency).
+/// [`prefilter`] of `image` block-replicated `u` × `u` (pixel (j, i) filling rows
+/// j·u … j·u + u − 1 and columns i·u … i·u + u − 1), bit for bit, without building and
+/// filtering the replicated rows one by one: a block's u rows are one row before the row
+/// pass, so the pass runs once per distinct row (u times less work) and its result is
+/// copied. The row pass treats the last ny mod 4 rows of the replicated image by
+/// [`prefilter_line`], whose arithmetic differs in the last bits from the four-row kernel's,
+/// so those rows are filtered that way here too.
+pub fn prefilter_replicated(image: ArrayView2<f64>, u: usize) -> Array2<f64> {
+    let (ny0, nx0) = image.dim();
+    let (ny, nx) = (ny0 * u, nx0 * u);
+    let mut distinct = Vec::with_capacity(ny0 * nx);
+    for row in image.rows() {
+        for &v in row {
+            distinct.extend(std::iter::repeat_n(v, u));
+        }
+    }
+    if nx < 2 || ny < 2 {
+        let up = Array2::from_shape_fn((ny, nx), |(j, i)| image[[j / u, i / u]]);
+        return prefilter(up.view());
+    }
+    // The four-row kernel on every distinct row (padded to whole blocks of four).
+    let mut filtered = distinct.clone();
+    filtered.resize(ny0.next_multiple_of(4) * nx, 0.0);
+    prefilter_row_blocks(&mut filtered, nx);
+    let by_line = ny - ny % 4;
+    let mut out = Vec::with_capacity(ny * nx);
+    let mut line: Option<(usize, Vec<f64>)> = None;
+    for j in 0..ny {
+        let k = j / u;
+        if j < by_line {
+            out.extend_from_slice(&filtered[k * nx..(k + 1) * nx]);
+            continue;
+        }
+        if line.as_ref().is_none_or(|(at, _)| *at != k) {
+            let mut v = distinct[k * nx..(k + 1) * nx].to_vec();
+            prefilter_line(&mut v);
+            line = Some((k, v));
+        }
+        if let Some((_, v)) = &line {
+            out.extend_from_slice(v);
+        }
+    }
+    prefilter_columns(&mut out, ny, nx);
+    Array2::from_shape_vec((ny, nx), out).unwrap_or_else(|_| Array2::zeros((ny, nx)))
+}
+
+/// The line filter on every row of a row-major buffer with rows of `nx` values: whole
+/// blocks of four rows by [`prefilter_row_blocks`], the rest by [`prefilter_line`].
 fn prefilter_rows(d: &mut [f64], nx: usize) {
     if nx < 2 {
         return;
     }
+    let blocks = d.len() / (4 * nx) * (4 * nx);
+    prefilter_row_blocks(&mut d[..blocks], nx);
+    for row in d[blocks..].chunks_exact_mut(nx) {
+        prefilter_line(row);
+    }
+}
+
+/// The line filter on the rows of whole blocks of four (a trailing part shorter than a
+/// block is left as it is). Rows go four at a time so that four independent recursions
+/// overlap (one row alone is bound by the recursion's latency). `nx` ≥ 2.
+fn prefilter_row_blocks(d: &mut [f64], nx: usize) {
     let z = POLE;
     let a = causal_init_weights(nx);
     let f = z / (z * z - 1.0);
-    let mut chunks = d.chunks_exact_mut(4 * nx);
-    for block in &mut chunks {
+    for block in d.chunks_exact_mut(4 * nx) {
         let (r0, rest) = block.split_at_mut(nx);
         let (r1, rest) = rest.split_at_mut(nx);
         let (r2, r3) = rest.split_at_mut(nx);
@@ -125,9 +180,6 @@ fn prefilter_rows(d: &mut [f64], nx: usize) {
             r2[k] = z * (r2[k + 1] - r2[k]);
             r3[k] = z * (r3[k + 1] - r3[k]);
         }
-    }
-    for row in chunks.into_remainder().chunks_exact_mut(nx) {
-        prefilter_line(row);
     }
 }
 
@@ -398,6 +450,43 @@ pub fn interpolate_with_gradient(coef: &ArrayView2<f64>, x: f64, y: f64) -> [f64
 mod tests {
     use super::*;
     use ndarray::Array2;
+
+    /// `prefilter_replicated` is `prefilter` of the block-replicated image bit for bit, for
+    /// every number of trailing rows the row pass leaves to `prefilter_line` (ny·u mod 4 =
+    /// 0 … 3), a factor of 1, and a non-square image; a row slice of a wider image too.
+    #[test]
+    fn the_replicated_prefilter_is_the_prefilter_of_the_replicated_image_bit_for_bit() {
+        for (ny, nx, u) in [
+            (27, 27, 5),
+            (9, 11, 1),
+            (7, 5, 3),
+            (6, 9, 2),
+            (5, 5, 5),
+            (3, 4, 7),
+            (1, 6, 1),
+        ] {
+            let img = Array2::from_shape_fn((ny, nx), |(j, i)| {
+                ((j * 37 + i * 11) % 13) as f64 * 0.37 - (j as f64 * 0.1).sin()
+            });
+            let up = Array2::from_shape_fn((ny * u, nx * u), |(j, i)| img[[j / u, i / u]]);
+            let (want, got) = (prefilter(up.view()), prefilter_replicated(img.view(), u));
+            assert_eq!(want.dim(), got.dim());
+            let same = want
+                .iter()
+                .zip(&got)
+                .all(|(a, b)| a.to_bits() == b.to_bits());
+            assert!(same, "{ny}×{nx} ×{u}");
+        }
+        let wide = Array2::from_shape_fn((9, 20), |(j, i)| (j * 20 + i) as f64 % 7.0);
+        let part = wide.slice(ndarray::s![2..8, 3..10]);
+        let up = Array2::from_shape_fn((30, 35), |(j, i)| part[[j / 5, i / 5]]);
+        let (want, got) = (prefilter(up.view()), prefilter_replicated(part, 5));
+        assert!(
+            want.iter()
+                .zip(&got)
+                .all(|(a, b)| a.to_bits() == b.to_bits())
+        );
+    }
 
     /// The interpolator (and so `interpolate`, one point of it) is the B-spline sum
     /// Σᵢⱼ c[j, i]·β(x − i)·β(y − j) with the centred cubic β and mirrored indices, written
