@@ -9,8 +9,9 @@ use clap::Args;
 #[derive(Debug, Args)]
 pub struct VerifyArgs {
     /// Measurement folder (`binast measure --out`, or shards copied together), or an object
-    /// store's prefix (`s3://bucket/prefix`: copied into a temporary folder and checked
-    /// there by the same rules).
+    /// store's prefix (`s3://bucket/prefix`: checked by the same rules in a temporary
+    /// folder, into which only the run records, the `images` parts and the other parts'
+    /// footers are downloaded).
     #[arg(long, value_name = "DIR|URL")]
     data: String,
     /// Check against this manifest's row count instead of the one the run records declare

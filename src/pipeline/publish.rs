@@ -83,13 +83,17 @@ pub fn run_into_store(
     Ok(summary)
 }
 
-/// Pulls every object of the store's prefix into `mirror.local` and verifies it as a
-/// folder ([`verify`](super::verify())).
+/// Verifies the store's prefix as a folder ([`verify`](super::verify())) in
+/// `mirror.local`, a private folder, downloading only what that reads: the run records and
+/// the `images` parts whole (their rows are counted), and of every other object its
+/// Parquet footer alone ([`Mirror::pull_footers`]: a part's completeness is its footer, and
+/// the other tables hold nearly all the bytes — stars, profiles, stamps).
 pub fn verify_store(
     mirror: &Mirror,
     manifest_rows: Option<usize>,
 ) -> Result<Verification, VerifyStoreError> {
-    mirror.pull(&[String::new()])?;
+    mirror.pull(&[format!("{RUNS_DIR}/"), "images/".to_string()])?;
+    mirror.pull_footers(&[String::new()], crate::store::FOOTER_GUESS)?;
     let mut v = verify(Path::new(&mirror.local), manifest_rows)?;
     // Findings name the store's objects, not the local copy.
     let local = mirror.local.to_string_lossy().into_owned();

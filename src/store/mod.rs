@@ -364,6 +364,69 @@ impl Mirror {
         })
     }
 
+    /// For each object below `prefixes` missing locally or of another size, only its
+    /// Parquet footer: a sparse local file of the object's size holding the object's last
+    /// bytes — the footer and the 8-byte tail that gives its length and the `PAR1` magic —
+    /// and nothing of its data pages, which stay on the store. What reads a file's schema
+    /// alone (`table::check_parquet`) reads such a copy as it reads the object; what reads
+    /// its rows must not be given one, so this is for a private folder only (`binast
+    /// verify`'s). An object that is not Parquet keeps whatever tail it has, and fails the
+    /// same check. `guess`: bytes asked for first from each object's end (a second request
+    /// fetches exactly the footer when they do not hold it; [`FOOTER_GUESS`] serves
+    /// binast's parts in one). Returns (files written, bytes fetched).
+    pub fn pull_footers(
+        &self,
+        prefixes: &[String],
+        guess: u64,
+    ) -> Result<(usize, u64), StoreError> {
+        self.rt.block_on(async {
+            let (mut files, mut fetched) = (0, 0u64);
+            for p in prefixes {
+                for (rel, size) in list_files(&self.remote, p).await? {
+                    let path = self.local.join(&rel);
+                    if std::fs::metadata(&path).is_ok_and(|m| m.len() == size) {
+                        continue;
+                    }
+                    let (tail, bytes) = self.object_tail(&rel, size, guess).await?;
+                    fetched += bytes;
+                    write_sparse_tail(&path, size, &tail)?;
+                    files += 1;
+                }
+            }
+            Ok((files, fetched))
+        })
+    }
+
+    /// The last bytes of object `rel` (`size` bytes long) that hold its Parquet footer:
+    /// `guess` bytes first (at least the 8-byte tail), then exactly the footer where they
+    /// were short. The whole object when it is shorter than that. Also the bytes fetched
+    /// by both requests.
+    async fn object_tail(
+        &self,
+        rel: &str,
+        size: u64,
+        guess: u64,
+    ) -> Result<(Vec<u8>, u64), StoreError> {
+        let key = self.remote.key(rel);
+        let get = |from: u64| {
+            let (store, key) = (&self.remote.store, &key);
+            async move { store.get_range(key, from..size).await }
+        };
+        let from = size.saturating_sub(guess.max(8));
+        let guess = get(from).await.map_err(self.remote.fail(rel))?;
+        let n = guess.len();
+        if n < 8 || &guess[n - 4..] != b"PAR1" {
+            return Ok((guess.to_vec(), n as u64));
+        }
+        let footer = u32::from_le_bytes([guess[n - 8], guess[n - 7], guess[n - 6], guess[n - 5]]);
+        let need = u64::from(footer) + 8;
+        if need <= n as u64 || need > size {
+            return Ok((guess.to_vec(), n as u64));
+        }
+        let whole = get(size - need).await.map_err(self.remote.fail(rel))?;
+        Ok((whole.to_vec(), n as u64 + need))
+    }
+
     /// Uploads the visible local files below each of `prefixes` that the store lacks or
     /// holds at another size, in the order `order` gives (stable on names); returns how
     /// many.
@@ -444,6 +507,27 @@ fn local_files(root: &std::path::Path, rel: &str) -> Vec<String> {
 }
 
 /// Writes `bytes` to `path` atomically (`table::write_file_atomic`), creating its folder.
+/// Bytes from an object's end fetched first for its Parquet footer (binast's footers are a
+/// few KiB: schema, units and row-group statistics).
+pub const FOOTER_GUESS: u64 = 64 * 1024;
+
+/// A file of `size` bytes whose last `tail.len()` bytes are `tail` and the rest a hole (no
+/// disk blocks), for [`Mirror::pull_footers`]. Written in place: the folder is private.
+fn write_sparse_tail(path: &std::path::Path, size: u64, tail: &[u8]) -> Result<(), StoreError> {
+    use std::io::{Seek, SeekFrom, Write};
+    let dir = path.parent().unwrap_or(std::path::Path::new("."));
+    let local = |source| StoreError::Local {
+        path: path.to_path_buf(),
+        source,
+    };
+    std::fs::create_dir_all(dir).map_err(local)?;
+    let mut f = std::fs::File::create(path).map_err(local)?;
+    f.set_len(size).map_err(local)?;
+    f.seek(SeekFrom::Start(size - tail.len() as u64))
+        .map_err(local)?;
+    f.write_all(tail).map_err(local)
+}
+
 fn write_local(path: &std::path::Path, bytes: &[u8]) -> Result<(), StoreError> {
     let dir = path.parent().unwrap_or(std::path::Path::new("."));
     std::fs::create_dir_all(dir).map_err(|source| StoreError::Local {

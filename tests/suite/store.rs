@@ -623,3 +623,94 @@ fn a_survey_kept_in_s3_measures_as_the_local_copy() {
         "{err}"
     );
 }
+
+/// `verify` on a store downloads the run records and the `images` parts whole, and of every
+/// other part its Parquet footer alone: it finds what a local verify of the same files
+/// finds, the footer-only copies pass the same part check with a fraction of the bytes,
+/// and an object that is not Parquet is named by its URL as damaged.
+#[test]
+fn verifying_a_store_reads_the_footers_of_parts_not_their_data() {
+    use binast::pipeline::{verify, verify_store};
+    use binast::store::{Mirror, Remote};
+    let (dir, _, want, _) = crate::crash::reference_run("s3-verify", 12, 5);
+    let server = S3Server::start();
+    server.create_bucket("checked");
+    let store = server.store("checked");
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    let put = |rel: &str, bytes: Vec<u8>| {
+        let key = StorePath::from(format!("survey/{rel}"));
+        rt.block_on(store.put(&key, PutPayload::from(bytes)))
+            .unwrap();
+    };
+    for (name, bytes) in &want {
+        put(&name.to_string_lossy(), bytes.clone());
+    }
+    let remote = || Remote {
+        root: url::Url::parse("s3://checked").unwrap(),
+        prefix: StorePath::from("survey"),
+        store: store.clone(),
+    };
+    let local = verify(&dir.join("reference"), None).unwrap();
+    assert!(local.complete(), "{local:?}");
+    let v = verify_store(&Mirror::new(remote(), dir.join("mirror")).unwrap(), None).unwrap();
+    assert!(v.complete(), "{v:?}");
+    assert_eq!(
+        (v.image_rows, &v.status, &v.shards),
+        (local.image_rows, &local.status, &local.shards)
+    );
+
+    // Footers alone (asked for exactly: an 8-byte first guess), for the tables that hold
+    // the bytes: every part passes the check, and only the footers came over.
+    let footers = Mirror::new(remote(), dir.join("footers")).unwrap();
+    let tables: Vec<String> = ["stars/", "crosstrack/", "binary_fit/", "major_axis/"]
+        .map(String::from)
+        .to_vec();
+    let (files, fetched) = footers.pull_footers(&tables, 8).unwrap();
+    let parts: Vec<&(PathBuf, Vec<u8>)> = want
+        .iter()
+        .filter(|(n, _)| {
+            tables
+                .iter()
+                .any(|t| n.starts_with(t.trim_end_matches('/')))
+        })
+        .collect();
+    let total: usize = parts.iter().map(|(_, b)| b.len()).sum();
+    let footer = |b: &[u8]| {
+        let n = b.len();
+        u32::from_le_bytes([b[n - 8], b[n - 7], b[n - 6], b[n - 5]]) as usize + 8
+    };
+    // Each part's footer and its 8-byte tail (the footer's length, then `PAR1`), after the
+    // 8-byte first guess that read that length.
+    let want_fetched: usize = parts.iter().map(|(_, b)| 8 + footer(b)).sum();
+    assert_eq!(files, parts.len());
+    assert!(
+        fetched as usize == want_fetched && want_fetched < total,
+        "{fetched} bytes fetched, the footers are {want_fetched} of {total}"
+    );
+    for (name, bytes) in &parts {
+        let copy = dir.join("footers").join(name);
+        assert_eq!(std::fs::metadata(&copy).unwrap().len(), bytes.len() as u64);
+        let schema = binast::table::read_parquet_schema(&copy).unwrap();
+        let original = binast::table::read_parquet_schema(&dir.join("reference").join(name));
+        assert_eq!(schema, original.unwrap(), "{}", name.display());
+    }
+
+    // An object that is not Parquet: damaged, named by its URL.
+    let (bad, _) = parts[0];
+    put(&bad.to_string_lossy(), b"not a parquet file".to_vec());
+    let v = verify_store(
+        &Mirror::new(remote(), dir.join("mirror-bad")).unwrap(),
+        None,
+    )
+    .unwrap();
+    assert!(!v.complete());
+    let named = format!("s3://checked/survey/{}", bad.display());
+    assert!(
+        v.damaged.iter().any(|(p, _)| p.to_string_lossy() == named),
+        "{:?}",
+        v.damaged
+    );
+}
