@@ -15,11 +15,13 @@ WITH counted AS (
     FROM images
     WHERE status = 'ok'
 )
-SELECT s.star_e_loose AS filter, c.n_images, c.kept_loose AS kept,
-       c.n_images - c.kept_loose AS removed, c.removed_loose AS removed_fraction
-FROM counted c CROSS JOIN settings s
-UNION ALL
-SELECT s.star_e_strict AS filter, c.n_images, c.kept_strict AS kept,
-       c.n_images - c.kept_strict AS removed, c.removed_strict AS removed_fraction
-FROM counted c CROSS JOIN settings s
+-- The two rows come from a two-row VALUES list, not a UNION ALL of two SELECTs: Ballista 55
+-- repeats a branch of a union under ORDER BY (ARCHITECTURE decision 61), and one statement
+-- answers the same on both engines.
+SELECT CASE f.k WHEN 0 THEN s.star_e_loose ELSE s.star_e_strict END AS filter,
+       c.n_images,
+       CASE f.k WHEN 0 THEN c.kept_loose ELSE c.kept_strict END AS kept,
+       c.n_images - CASE f.k WHEN 0 THEN c.kept_loose ELSE c.kept_strict END AS removed,
+       CASE f.k WHEN 0 THEN c.removed_loose ELSE c.removed_strict END AS removed_fraction
+FROM counted c CROSS JOIN settings s CROSS JOIN (VALUES (0), (1)) AS f(k)
 ORDER BY filter DESC;
