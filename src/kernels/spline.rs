@@ -95,18 +95,18 @@ const GAIN: f64 = 6.0;
 pub fn prefilter_replicated(image: ArrayView2<f64>, u: usize) -> Array2<f64> {
     let (ny0, nx0) = image.dim();
     let (ny, nx) = (ny0 * u, nx0 * u);
-    let mut distinct = Vec::with_capacity(ny0 * nx);
-    for row in image.rows() {
-        for &v in row {
-            distinct.extend(std::iter::repeat_n(v, u));
-        }
-    }
     if nx < 2 || ny < 2 {
         let up = Array2::from_shape_fn((ny, nx), |(j, i)| image[[j / u, i / u]]);
         return prefilter(up.view());
     }
+    let replicated_row = |k: usize| {
+        image
+            .row(k)
+            .into_iter()
+            .flat_map(move |&v| std::iter::repeat_n(v, u))
+    };
     // The four-row kernel on every distinct row (padded to whole blocks of four).
-    let mut filtered = distinct.clone();
+    let mut filtered: Vec<f64> = (0..ny0).flat_map(replicated_row).collect();
     filtered.resize(ny0.next_multiple_of(4) * nx, 0.0);
     prefilter_row_blocks(&mut filtered, nx);
     let by_line = ny - ny % 4;
@@ -119,7 +119,7 @@ pub fn prefilter_replicated(image: ArrayView2<f64>, u: usize) -> Array2<f64> {
             continue;
         }
         if line.as_ref().is_none_or(|(at, _)| *at != k) {
-            let mut v = distinct[k * nx..(k + 1) * nx].to_vec();
+            let mut v: Vec<f64> = replicated_row(k).collect();
             prefilter_line(&mut v);
             line = Some((k, v));
         }

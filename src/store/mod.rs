@@ -407,6 +407,11 @@ impl Mirror {
         size: u64,
         guess: u64,
     ) -> Result<(Vec<u8>, u64), StoreError> {
+        if size == 0 {
+            // Nothing to ask for (an empty range is no request S3 answers); an empty file
+            // fails the part check as the object would.
+            return Ok((Vec::new(), 0));
+        }
         let key = self.remote.key(rel);
         let get = |from: u64| {
             let (store, key) = (&self.remote.store, &key);

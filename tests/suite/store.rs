@@ -698,19 +698,20 @@ fn verifying_a_store_reads_the_footers_of_parts_not_their_data() {
         assert_eq!(schema, original.unwrap(), "{}", name.display());
     }
 
-    // An object that is not Parquet: damaged, named by its URL.
+    // An object that is not Parquet, and an empty one: damaged, each named by its URL.
     let (bad, _) = parts[0];
+    let (empty, _) = parts[parts.len() - 1];
     put(&bad.to_string_lossy(), b"not a parquet file".to_vec());
-    let v = verify_store(
-        &Mirror::new(remote(), dir.join("mirror-bad")).unwrap(),
-        None,
-    )
-    .unwrap();
+    put(&empty.to_string_lossy(), Vec::new());
+    let mirror = Mirror::new(remote(), dir.join("mirror-bad")).unwrap();
+    let v = verify_store(&mirror, None).unwrap();
     assert!(!v.complete());
-    let named = format!("s3://checked/survey/{}", bad.display());
-    assert!(
-        v.damaged.iter().any(|(p, _)| p.to_string_lossy() == named),
-        "{:?}",
-        v.damaged
-    );
+    for part in [bad, empty] {
+        let named = format!("s3://checked/survey/{}", part.display());
+        assert!(
+            v.damaged.iter().any(|(p, _)| p.to_string_lossy() == named),
+            "{named}: {:?}",
+            v.damaged
+        );
+    }
 }
