@@ -93,7 +93,14 @@ pub fn verify_store(
     manifest_rows: Option<usize>,
 ) -> Result<Verification, VerifyStoreError> {
     mirror.pull(&[format!("{RUNS_DIR}/"), "images/".to_string()])?;
-    mirror.pull_footers(&[String::new()], crate::store::FOOTER_GUESS)?;
+    // Only the tables `verify` checks: nothing pulled above is listed again, and files it
+    // never reads (truth, a report) are not fetched.
+    let others: Vec<String> = TABLES
+        .iter()
+        .filter(|t| **t != "images")
+        .map(|t| format!("{t}/"))
+        .collect();
+    mirror.pull_footers(&others, crate::store::FOOTER_GUESS)?;
     let mut v = verify(Path::new(&mirror.local), manifest_rows)?;
     // Findings name the store's objects, not the local copy.
     let local = mirror.local.to_string_lossy().into_owned();
