@@ -101,13 +101,12 @@ pub struct Epsf {
     coef: Array2<f64>,
 }
 
-/// One star's residuals pooled per node: S = Σ w·r, W = Σ w and Σ w²r² over its samples,
-/// and the star's offset from the place the model is for, in units of [`OFFSET_UNIT_PX`].
+/// One star's residuals pooled per node: S = Σ w·r and W = Σ w over its samples, and the
+/// star's offset from the place the model is for, in units of [`OFFSET_UNIT_PX`].
 #[derive(Debug, Clone)]
 struct NodeSums {
     sum: Array2<f64>,
     w: Array2<f64>,
-    sum2: Array2<f64>,
     d: (f64, f64),
 }
 
@@ -749,10 +748,17 @@ fn taps(os: usize) -> Vec<f64> {
 
 /// `a` convolved separably with `taps` (zero outside the grid).
 fn convolve(a: &Array2<f64>, taps: &[f64]) -> Array2<f64> {
+    let (ny, nx) = a.dim();
+    Array2::from_shape_vec((ny, nx), convolve_flat(a, taps))
+        .unwrap_or_else(|_| Array2::zeros((ny, nx)))
+}
+
+/// [`convolve`]'s values, row-major.
+fn convolve_flat(a: &Array2<f64>, taps: &[f64]) -> Vec<f64> {
     let half = taps.len() / 2;
     let (ny, nx) = a.dim();
     if ny == 0 || nx == 0 {
-        return Array2::zeros((ny, nx));
+        return Vec::new();
     }
     // Output sample i reads input i + k − half for the taps k that land inside, in k order
     // from zero: tap by tap over the whole line (each tap one contiguous, vectorisable
@@ -788,7 +794,7 @@ fn convolve(a: &Array2<f64>, taps: &[f64]) -> Array2<f64> {
             }
         }
     }
-    Array2::from_shape_vec((ny, nx), out).unwrap_or_else(|_| Array2::zeros((ny, nx)))
+    out
 }
 
 /// Builds the ePSF of the stars at `centres` (windowed centroids, px) on the
@@ -943,12 +949,7 @@ impl StarsFit<'_, '_> {
         &self,
         at: (f64, f64),
         pixel_clip: f64,
-    ) -> impl Iterator<
-        Item = (
-            (f64, f64),
-            impl Iterator<Item = ([usize; 2], f64, f64)> + '_,
-        ),
-    > + '_ {
+    ) -> impl Iterator<Item = ((f64, f64), impl Iterator<Item = (usize, f64, f64)> + '_)> + '_ {
         self.stars
             .iter()
             .zip(self.stamps)
@@ -970,18 +971,19 @@ fn star_residuals(fit: &StarsFit, at: (f64, f64), pixel_clip: f64) -> Vec<NodeSu
     let n = fit.models.first().map_or(0, |m| m.values.nrows());
     fit.kept(at, pixel_clip)
         .map(|(d, samples)| {
-            let mut acc = NodeSums {
-                sum: Array2::zeros((n, n)),
-                w: Array2::zeros((n, n)),
-                sum2: Array2::zeros((n, n)),
-                d,
-            };
+            let (mut sum, mut w) = (vec![0.0; n * n], vec![0.0; n * n]);
             for (node, wt, r) in samples {
-                acc.sum[node] += wt * r;
-                acc.w[node] += wt;
-                acc.sum2[node] += wt * wt * r * r;
+                sum[node] += wt * r;
+                w[node] += wt;
             }
-            acc
+            let grid = |v: Vec<f64>| {
+                Array2::from_shape_vec((n, n), v).unwrap_or_else(|_| Array2::zeros((n, n)))
+            };
+            NodeSums {
+                sum: grid(sum),
+                w: grid(w),
+                d,
+            }
         })
         .collect()
 }
@@ -997,39 +999,34 @@ fn star_deviations(sums: &[NodeSums], base: &Array2<f64>, os: usize) -> Vec<Arra
     }
     let t = taps(os);
     let t2: Vec<f64> = t.iter().map(|v| v * v).collect();
+    let shape = base.dim();
+    let base: Vec<f64> = base.iter().copied().collect();
     let mut devs = Vec::with_capacity(k);
     let mut noise = Vec::with_capacity(k);
     for star in sums {
         // One star alone fixes no slope, so its own correction is its smoothed mean
         // residual S̃/W̃ in either mode (what `correction` gives for it, without fitting a
-        // plane to a single offset).
-        let (num, den) = (convolve(&star.w, &t2), convolve(&star.w, &t));
-        let smoothed = convolve(&star.sum, &t);
-        let own = ndarray::Zip::from(&smoothed)
-            .and(&den)
-            .map_collect(|&s, &d| if d > 0.0 { s / d } else { 0.0 });
-        // The smoothed residual's noise variance: Σ t²·W / (Σ t·W)² with W the inverse
-        // variances; infinite (no information) where the star has no samples.
-        let n = ndarray::Zip::from(&num)
-            .and(&den)
-            .map_collect(|&a, &d| if d > 0.0 { a / (d * d) } else { f64::INFINITY });
-        devs.push(
-            ndarray::Zip::from(&own)
-                .and(base)
-                .and(&n)
-                .map_collect(|&o, &b, &v| if v.is_finite() { o - b } else { 0.0 }),
-        );
+        // plane to a single offset). Its noise variance is Σ t²·W / (Σ t·W)² with W the
+        // inverse variances: infinite (no information) where the star has no samples, and
+        // there its deviation is 0.
+        let (num, den) = (convolve_flat(&star.w, &t2), convolve_flat(&star.w, &t));
+        let smoothed = convolve_flat(&star.sum, &t);
+        let (mut dev, mut n) = (vec![0.0; base.len()], vec![f64::INFINITY; base.len()]);
+        for c in 0..base.len() {
+            let d = den[c];
+            if d > 0.0 {
+                n[c] = num[c] / (d * d);
+                if n[c].is_finite() {
+                    dev[c] = smoothed[c] / d - base[c];
+                }
+            }
+        }
+        devs.push(dev);
         noise.push(n);
     }
-    let shape = base.dim();
-    let flat = |a: &Array2<f64>| a.iter().copied().collect::<Vec<f64>>();
-    let (devs, noise): (Vec<Vec<f64>>, Vec<Vec<f64>>) = (
-        devs.iter().map(flat).collect(),
-        noise.iter().map(flat).collect(),
-    );
-    let mut out = vec![vec![0.0; shape.0 * shape.1]; k];
+    let mut out = vec![vec![0.0; base.len()]; k];
     let mut node = NodeStars::default();
-    for at in 0..shape.0 * shape.1 {
+    for at in 0..base.len() {
         // Per node, over the stars that sampled it (finite noise), in star order.
         node.clear();
         for (s, star) in sums.iter().enumerate() {
@@ -1037,7 +1034,8 @@ fn star_deviations(sums: &[NodeSums], base: &Array2<f64>, os: usize) -> Vec<Arra
                 node.push(s, devs[s][at], noise[s][at], star.d);
             }
         }
-        for (&s, v) in node.star.iter().zip(node_replicates(&node, k)) {
+        node_replicates(&mut node, k);
+        for (&s, &v) in node.star.iter().zip(&node.replicates) {
             out[s][at] = v;
         }
     }
@@ -1054,6 +1052,10 @@ struct NodeStars {
     dev: Vec<f64>,
     noise: Vec<f64>,
     d: Vec<(f64, f64)>,
+    /// [`node_replicates`]' working space: the deviations about the plane (or whole).
+    resid: Vec<f64>,
+    /// [`node_replicates`]' result, one value per star in `star` order.
+    replicates: Vec<f64>,
 }
 
 impl NodeStars {
@@ -1096,37 +1098,40 @@ const MIN_PLANE_STARS: usize = 6;
 /// variance more than [`MAX_INFLATION`] times the mean's: stars all on one side), the node
 /// takes the stars' deviations whole: a = 0, eₛ = uₛ, τ² from m − 1 degrees of freedom and
 /// the factor (1 − 1/k). With fewer than two stars, all zero.
-fn node_replicates(node: &NodeStars, k: usize) -> Vec<f64> {
+fn node_replicates(node: &mut NodeStars, k: usize) {
     let m = node.dev.len();
+    node.replicates.clear();
     if m < 2 {
-        return vec![0.0; m];
+        node.replicates.resize(m, 0.0);
+        return;
     }
     let mf = m as f64;
     let n_mean = node.noise.iter().sum::<f64>() / mf;
     let scatter =
         |e: &[f64], dof: f64| (e.iter().map(|v| v * v).sum::<f64>() / dof - n_mean).max(0.0);
     let tau0 = scatter(&node.dev, mf - 1.0);
-    let (shift, resid, dof, lev) = match variation_plane(node, tau0) {
-        Some((a, e)) => (a, e, mf - 3.0, 3.0 / mf),
-        None => (0.0, node.dev.clone(), mf - 1.0, 1.0 / k as f64),
+    let (shift, dof, lev) = match variation_plane(node, tau0) {
+        Some(a) => (a, mf - 3.0, 3.0 / mf),
+        None => {
+            node.resid.clone_from(&node.dev);
+            (0.0, mf - 1.0, 1.0 / k as f64)
+        }
     };
-    let tau2 = scatter(&resid, dof);
+    let tau2 = scatter(&node.resid, dof);
     let want = tau2 + (tau2 + n_mean) / k as f64;
-    resid
-        .iter()
-        .zip(&node.noise)
-        .map(|(&e, &n)| {
-            // No scatter and no noise (an exact plane): nothing to scale.
-            let g2 = want / ((tau2 + n) * (1.0 - lev));
-            shift + if g2.is_finite() { g2.sqrt() * e } else { 0.0 }
-        })
-        .collect()
+    let values = node.resid.iter().zip(&node.noise).map(|(&e, &n)| {
+        // No scatter and no noise (an exact plane): nothing to scale.
+        let g2 = want / ((tau2 + n) * (1.0 - lev));
+        shift + if g2.is_finite() { g2.sqrt() * e } else { 0.0 }
+    });
+    node.replicates.extend(values);
 }
 
 /// The weighted plane uₛ ≈ a + b·dₛ of [`node_replicates`] (weights 1/(`tau0` + nₛ)): its
-/// intercept and the residuals about it; `None` with fewer than [`MIN_PLANE_STARS`] stars or
-/// an intercept whose variance exceeds the weighted mean's by more than [`MAX_INFLATION`].
-fn variation_plane(node: &NodeStars, tau0: f64) -> Option<(f64, Vec<f64>)> {
+/// intercept, with the residuals about it left in [`NodeStars::resid`]; `None` (and `resid`
+/// untouched) with fewer than [`MIN_PLANE_STARS`] stars or an intercept whose variance
+/// exceeds the weighted mean's by more than [`MAX_INFLATION`].
+fn variation_plane(node: &mut NodeStars, tau0: f64) -> Option<f64> {
     if node.dev.len() < MIN_PLANE_STARS {
         return None;
     }
@@ -1144,13 +1149,14 @@ fn variation_plane(node: &NodeStars, tau0: f64) -> Option<(f64, Vec<f64>)> {
         }
     }
     let (b, _) = intercept_plane(m, rhs)?;
-    let resid = node
+    let about = node
         .dev
         .iter()
         .zip(&node.d)
-        .map(|(&u, &(dx, dy))| u - b[0] - b[1] * dx - b[2] * dy)
-        .collect();
-    Some((b[0], resid))
+        .map(|(&u, &(dx, dy))| u - b[0] - b[1] * dx - b[2] * dy);
+    node.resid.clear();
+    node.resid.extend(about);
+    Some(b[0])
 }
 
 /// The correction of every node from the stars' residual sums, each star counted `counts`
@@ -1264,8 +1270,9 @@ fn intercept_plane(m: [[f64; 3]; 3], rhs: [f64; 3]) -> Option<([f64; 3], f64)> {
         .then_some((fit, inflation))
 }
 
-/// The samples of one star as (nearest node, weight F²/V, normalised residual
-/// pixel/F − ψ), those beyond `pixel_clip` σ or off the grid left out. ψ is the star's last
+/// The samples of one star as (nearest node, as a flat row-major index into the node grid,
+/// weight F²/V, normalised residual pixel/F − ψ), those beyond `pixel_clip` σ or off the
+/// grid left out. ψ is the star's last
 /// `pass` moved to the star's position where that lies within [`PASS_REUSE_PX`], else
 /// evaluated there.
 fn residual_samples<'a>(
@@ -1274,8 +1281,9 @@ fn residual_samples<'a>(
     st: &'a EpsfStar,
     pass: &'a StarPass,
     pixel_clip: f64,
-) -> impl Iterator<Item = ([usize; 2], f64, f64)> + 'a {
-    let n = psf.values.nrows() as f64;
+) -> impl Iterator<Item = (usize, f64, f64)> + 'a {
+    let side = psf.values.nrows();
+    let n = side as f64;
     let os = psf.oversampling as f64;
     let c = psf.centre();
     // The nearest node of each column and each row of the stamp, rounded once per column
@@ -1288,7 +1296,11 @@ fn residual_samples<'a>(
             })
             .collect()
     };
-    let (cols, rows) = (nodes(s.i0, st.x), nodes(s.j0, st.y));
+    let cols = nodes(s.i0, st.x);
+    let rows: Vec<Option<usize>> = nodes(s.j0, st.y)
+        .into_iter()
+        .map(|q| q.map(|q| q * side))
+        .collect();
     let moved = pass.moved((st.x, st.y), s.px.len());
     let taps = moved
         .is_none()
@@ -1304,7 +1316,7 @@ fn residual_samples<'a>(
             let (u, q) = (cols[i - s.i0]?, rows[j - s.j0]?);
             let r = v / st.flux - psi(k, i, j);
             let wt = st.flux * st.flux / var;
-            (r * r * wt <= pixel_clip * pixel_clip).then_some(([q, u], wt, r))
+            (r * r * wt <= pixel_clip * pixel_clip).then_some((q + u, wt, r))
         })
 }
 
@@ -1442,23 +1454,32 @@ fn node_update(
     let psf = &fit.models[0];
     let n = psf.values.nrows();
     let mut m = Moments::new(n, linear);
-    let mut sum2 = Array2::<f64>::zeros((n, n));
-    for (d, samples) in fit.kept(at, pixel_clip) {
-        let f = offset_terms(d);
-        for (node, wt, r) in samples {
-            for (k, g) in m.wm.iter_mut().enumerate() {
-                g[node] += f[k] * wt;
+    let mut sum2 = vec![0.0; n * n];
+    {
+        // Flat slices of the freshly zeroed (so contiguous) grids, for the samples' flat
+        // node indices.
+        let mut wm: Vec<&mut [f64]> = m.wm.iter_mut().filter_map(|g| g.as_slice_mut()).collect();
+        let mut sm: Vec<&mut [f64]> = m.sm.iter_mut().filter_map(|g| g.as_slice_mut()).collect();
+        for (d, samples) in fit.kept(at, pixel_clip) {
+            let f = offset_terms(d);
+            for (node, wt, r) in samples {
+                for (k, g) in wm.iter_mut().enumerate() {
+                    g[node] += f[k] * wt;
+                }
+                for (k, g) in sm.iter_mut().enumerate() {
+                    g[node] += f[k] * (wt * r);
+                }
+                if with_sigma {
+                    sum2[node] += wt * wt * r * r;
+                }
             }
-            for (k, g) in m.sm.iter_mut().enumerate() {
-                g[node] += f[k] * (wt * r);
-            }
-            sum2[node] += wt * wt * r * r;
         }
     }
-    let delta = m.correction(psf.oversampling, linear);
     if !with_sigma {
-        return (delta, None);
+        return (m.correction(psf.oversampling, linear), None);
     }
+    let sum2 = Array2::from_shape_vec((n, n), sum2).unwrap_or_else(|_| Array2::zeros((n, n)));
+    let delta = m.correction(psf.oversampling, linear);
     // The smoothed mean is Σ_K t·S / Σ_K t·W with S = Σ w·r per node; its variance, with
     // Var(S) estimated by the samples' own Σ w²r², is Σ_K t²·Σw²r² / (Σ_K t·W)²; the
     // local-linear intercept's is that times its inflation.
@@ -1509,11 +1530,15 @@ mod tests {
             }
             n
         };
+        let node_replicates = |mut n: NodeStars, k: usize| {
+            super::node_replicates(&mut n, k);
+            n.replicates
+        };
         let d: Vec<(f64, f64)> = (0..8)
             .map(|s| (f64::from(s % 4) - 1.5, f64::from(s / 4) - 0.5))
             .collect();
         let plane: Vec<f64> = d.iter().map(|&(x, y)| 0.2 + 3.0 * x - 1.0 * y).collect();
-        for v in node_replicates(&node(&plane, 1e-12, &d), 8) {
+        for v in node_replicates(node(&plane, 1e-12, &d), 8) {
             assert!((v - 0.2).abs() < 1e-9, "{v}");
         }
         // ±e about the plane, orthogonal to it (alternating within each row and column
@@ -1523,7 +1548,7 @@ mod tests {
         let (noise, k) = (0.1f64, 8.0f64);
         let tau2: f64 = 8.0 / 5.0 - noise;
         let g = ((tau2 + (tau2 + noise) / k) / ((tau2 + noise) * (1.0 - 3.0 / 8.0))).sqrt();
-        for (v, e) in node_replicates(&node(&dev, noise, &d), 8).iter().zip(&e) {
+        for (v, e) in node_replicates(node(&dev, noise, &d), 8).iter().zip(&e) {
             assert!(
                 (v - (0.2 + g * e)).abs() < 1e-9,
                 "{v} against {}",
@@ -1535,7 +1560,7 @@ mod tests {
         let v0 = dev[..5].iter().map(|u| u * u).sum::<f64>() / 4.0;
         let tau2 = v0 - noise;
         let g = ((tau2 + (tau2 + noise) / k) / ((tau2 + noise) * (1.0 - 1.0 / k))).sqrt();
-        for (v, u) in node_replicates(&few, 8).iter().zip(&dev) {
+        for (v, u) in node_replicates(few, 8).iter().zip(&dev) {
             assert!((v - g * u).abs() < 1e-9);
         }
         // All on one side of the place (offsets 10 ± 0.5): the intercept is too uncertain.
@@ -1543,13 +1568,10 @@ mod tests {
         let v0 = dev.iter().map(|u| u * u).sum::<f64>() / 7.0;
         let tau2 = v0 - noise;
         let g = ((tau2 + (tau2 + noise) / k) / ((tau2 + noise) * (1.0 - 1.0 / k))).sqrt();
-        for (v, u) in node_replicates(&node(&dev, noise, &far), 8)
-            .iter()
-            .zip(&dev)
-        {
+        for (v, u) in node_replicates(node(&dev, noise, &far), 8).iter().zip(&dev) {
             assert!((v - g * u).abs() < 1e-9);
         }
-        assert!(node_replicates(&node(&[0.5], noise, &d[..1]), 8) == vec![0.0]);
+        assert!(node_replicates(node(&[0.5], noise, &d[..1]), 8) == vec![0.0]);
     }
 
     #[test]
