@@ -6,8 +6,9 @@
 //! `binast::query::udf`), which the scheduler needs to plan a question and the executors to
 //! run it, and its tables and views, which the client registers exactly as the in-process
 //! session does (`binast::query::Session::open_on`) before the plans leave it. Tables are
-//! read where the executors run, so the data folder must be at the same path on every
-//! executor (one machine, or a shared file system).
+//! read where the executors run: a data folder must be at the same path on every executor
+//! (one machine, or a shared file system), and a bucket (`s3://…`) is opened by every
+//! process of the cluster from its own environment ([`EnvStores`]).
 //!
 //! The binary `binast-ballista` runs a scheduler, an executor, or the catalog's questions
 //! as a client; the test `tests/cluster.rs` starts one scheduler and two executors on
@@ -25,8 +26,12 @@ use ballista_scheduler::scheduler_process::start_server;
 use binast::query::Session;
 use binast::store::Location;
 use datafusion::execution::SessionStateBuilder;
+use datafusion::execution::object_store::{DefaultObjectStoreRegistry, ObjectStoreRegistry};
 use datafusion::execution::registry::FunctionRegistry;
+use datafusion::execution::runtime_env::{RuntimeEnv, RuntimeEnvBuilder};
+use datafusion::object_store::ObjectStore;
 use datafusion::prelude::{SessionConfig, SessionContext};
+use url::Url;
 
 /// Why a cluster process or a remote session could not start.
 #[derive(Debug, thiserror::Error)]
@@ -48,12 +53,56 @@ pub enum ClusterError {
     Address(String),
 }
 
+/// The object stores of a cluster process: local files, and any `s3://`, `gs://` or `az://`
+/// bucket a plan names, opened on first use from the process's environment exactly as
+/// `binast` opens one (`binast::store::Remote::open`: the standard `AWS_*`, `GOOGLE_*` and
+/// `AZURE_*` variables). The client registers its store in its own session only; the
+/// scheduler lists a table's files and the executors read them, so each needs the store
+/// too, and none can be told in advance which buckets the questions will name.
+#[derive(Debug, Default)]
+pub struct EnvStores {
+    known: DefaultObjectStoreRegistry,
+}
+
+impl ObjectStoreRegistry for EnvStores {
+    fn register_store(
+        &self,
+        url: &Url,
+        store: Arc<dyn ObjectStore>,
+    ) -> Option<Arc<dyn ObjectStore>> {
+        self.known.register_store(url, store)
+    }
+
+    fn get_store(&self, url: &Url) -> datafusion::common::Result<Arc<dyn ObjectStore>> {
+        if let Ok(store) = self.known.get_store(url) {
+            return Ok(store);
+        }
+        let bucket = &url[..url::Position::BeforePath];
+        let remote = binast::store::Remote::open(bucket)
+            .map_err(|e| datafusion::error::DataFusionError::External(Box::new(e)))?;
+        self.known
+            .register_store(&remote.root, remote.store.clone());
+        Ok(remote.store)
+    }
+}
+
+/// A runtime whose object stores are [`EnvStores`] (otherwise DataFusion's defaults).
+pub fn runtime_with_stores() -> datafusion::common::Result<Arc<RuntimeEnv>> {
+    RuntimeEnvBuilder::new()
+        .with_object_store_registry(Arc::new(EnvStores::default()))
+        .build_arc()
+}
+
 /// The session state the scheduler plans each job with: Ballista's default (its optimizer
-/// rules and DataFusion's functions) plus binast's functions.
+/// rules and DataFusion's functions) plus binast's functions, on a runtime that opens the
+/// buckets the plans name ([`EnvStores`]).
 pub fn scheduler_session(
     config: SessionConfig,
 ) -> datafusion::common::Result<datafusion::execution::SessionState> {
-    let mut state = ballista_core::utils::default_session_builder(config)?;
+    let state = ballista_core::utils::default_session_builder(config)?;
+    let mut state = SessionStateBuilder::new_from_existing(state)
+        .with_runtime_env(runtime_with_stores()?)
+        .build();
     for f in binast::query::udf::functions() {
         state.register_udaf(Arc::new(f))?;
     }
@@ -131,6 +180,7 @@ pub async fn run_executor(spec: &ExecutorSpec) -> Result<(), ClusterError> {
         vcores: spec.concurrent_tasks.max(1),
         print_thread_info: false,
         override_function_registry: Some(Arc::new(executor_functions())),
+        override_runtime_producer: Some(Arc::new(|_: &SessionConfig| runtime_with_stores())),
         ..Default::default()
     };
     start_executor_process(Arc::new(config)).await?;

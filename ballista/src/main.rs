@@ -26,12 +26,13 @@ enum Cmd {
     },
     /// Run an executor (it runs tasks with binast's functions).
     Executor(ExecutorSpec),
-    /// Ask SQL on the cluster over a data folder the executors see at the same path.
+    /// Ask SQL on the cluster over a data folder the executors see at the same path, or a
+    /// bucket every process of the cluster opens from its environment.
     Sql {
         /// The scheduler, df://host:port.
         #[arg(long, default_value = "df://127.0.0.1:50050")]
         scheduler: String,
-        /// The data folder (as for `binast sql --data`).
+        /// The data folder or `s3://bucket/prefix` (as for `binast sql --data`).
         #[arg(long)]
         data: String,
         /// A question of the built-in catalog.

@@ -17,6 +17,10 @@ use datafusion::arrow::array::{Array, AsArray, RecordBatch};
 use datafusion::arrow::datatypes::{DataType, Float32Type, Float64Type};
 use datafusion::arrow::util::display::array_value_to_string;
 
+#[path = "../../tests/suite/s3_server.rs"]
+#[allow(dead_code)]
+mod s3_server;
+
 /// A child process killed when dropped, so a failing test leaves no cluster behind.
 struct Proc(Child);
 
@@ -35,9 +39,10 @@ fn free_port() -> u16 {
         .port()
 }
 
-fn spawn(args: &[&str]) -> Proc {
+fn spawn(args: &[&str], env: &[(&'static str, String)]) -> Proc {
     let child = Command::new(env!("CARGO_BIN_EXE_binast-ballista"))
         .args(args)
+        .envs(env.iter().map(|(k, v)| (k, v)))
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
@@ -139,26 +144,30 @@ struct Cluster {
 }
 
 impl Cluster {
-    fn start(dir: &Path) -> Cluster {
+    /// The cluster, its processes given `env` (an object store's configuration).
+    fn start(dir: &Path, env: &[(&'static str, String)]) -> Cluster {
         let sp = free_port();
-        let mut scheduler = spawn(&["scheduler", "--bind", &format!("127.0.0.1:{sp}")]);
+        let mut scheduler = spawn(&["scheduler", "--bind", &format!("127.0.0.1:{sp}")], env);
         wait_for(sp, &mut scheduler);
         let mut executors = Vec::new();
         for k in 0..2 {
             let (fp, gp) = (free_port(), free_port());
             let work = dir.join(format!("executor-{k}"));
             std::fs::create_dir_all(&work).unwrap();
-            let mut e = spawn(&[
-                "executor",
-                "--scheduler",
-                &format!("127.0.0.1:{sp}"),
-                "--flight-port",
-                &fp.to_string(),
-                "--grpc-port",
-                &gp.to_string(),
-                "--work-dir",
-                work.to_str().unwrap(),
-            ]);
+            let mut e = spawn(
+                &[
+                    "executor",
+                    "--scheduler",
+                    &format!("127.0.0.1:{sp}"),
+                    "--flight-port",
+                    &fp.to_string(),
+                    "--grpc-port",
+                    &gp.to_string(),
+                    "--work-dir",
+                    work.to_str().unwrap(),
+                ],
+                env,
+            );
             wait_for(gp, &mut e);
             executors.push(e);
         }
@@ -193,7 +202,7 @@ fn unions_of_constants_keep_their_rows_on_a_cluster() {
     use datafusion::execution::SessionStateBuilder;
     use datafusion::prelude::{SessionConfig, SessionContext};
     let dir = scratch("union");
-    let cluster = Cluster::start(&dir);
+    let cluster = Cluster::start(&dir, &[]);
     let mut wrong = Vec::new();
     runtime().block_on(async {
         for one_per_task in [false, true] {
@@ -267,11 +276,66 @@ fn unions_of_constants_keep_their_rows_on_a_cluster() {
     assert!(wrong.is_empty(), "Ballista's unions: {wrong:?}");
 }
 
+/// Ballista alone: a window partitioned by a column over no rows answers, with no rows.
+/// Measured on Ballista 55.0.0 (one scheduler, two executors, one partition per task):
+/// `SELECT k, row_number() OVER (PARTITION BY k ORDER BY k) FROM (VALUES (1), (2)) t(k)
+/// WHERE k > 5` never answers, while the same window over rows, an unpartitioned window or
+/// a `GROUP BY` over no rows answer at once. It is why `binary_fit_gallery` (a per-target
+/// `row_number()`) never answers over tables without a hit that kept its stamps, such as
+/// `simulate tables`' (decision 61). Fails until Ballista is fixed, as the union test does.
+#[test]
+fn a_partitioned_window_over_no_rows_answers_on_a_cluster() {
+    let dir = scratch("window");
+    // A session opens over a data folder, though these queries read none of its tables.
+    let data = demo_tables(&dir.join("demo"));
+    let cluster = Cluster::start(&dir, &[]);
+    let mut wrong = Vec::new();
+    runtime().block_on(async {
+        let session = remote_session(&cluster.url, data.to_str().unwrap())
+            .await
+            .unwrap();
+        for (sql, want) in [
+            (
+                "SELECT k, row_number() OVER (PARTITION BY k ORDER BY k) AS n \
+                 FROM (VALUES (1), (2)) t(k) WHERE k > 1",
+                1,
+            ),
+            (
+                "SELECT k, row_number() OVER (ORDER BY k) AS n \
+                 FROM (VALUES (1), (2)) t(k) WHERE k > 5",
+                0,
+            ),
+            (
+                "SELECT k, count(*) AS n FROM (VALUES (1), (2)) t(k) WHERE k > 5 GROUP BY k",
+                0,
+            ),
+            (
+                "SELECT k, row_number() OVER (PARTITION BY k ORDER BY k) AS n \
+                 FROM (VALUES (1), (2)) t(k) WHERE k > 5",
+                0,
+            ),
+        ] {
+            let run = session.run(sql);
+            match tokio::time::timeout(Duration::from_secs(30), run).await {
+                Err(_) => wrong.push(format!("{sql}: no answer in 30 s")),
+                Ok(Err(e)) => wrong.push(format!("{sql}: {e}")),
+                Ok(Ok(batches)) => {
+                    let n: usize = batches.iter().map(|b| b.num_rows()).sum();
+                    if n != want {
+                        wrong.push(format!("{sql}: {n} rows"));
+                    }
+                }
+            }
+        }
+    });
+    assert!(wrong.is_empty(), "Ballista's windows: {wrong:?}");
+}
+
 #[test]
 fn every_catalog_question_gives_the_in_process_rows_on_a_cluster() {
     let dir = scratch("cluster");
     let data = demo_tables(&dir);
-    let cluster = Cluster::start(&dir);
+    let cluster = Cluster::start(&dir, &[]);
     runtime().block_on(async {
         let d = data.to_str().unwrap();
         let local = Session::open(&data, false).await.unwrap();
@@ -335,4 +399,86 @@ fn every_catalog_question_gives_the_in_process_rows_on_a_cluster() {
             assert!(n.is_some_and(|k| k > 0), "{must}: {n:?}");
         }
     });
+}
+
+/// The rows of `binast-ballista sql` output (CSV with a header), sorted, as cells: ties of
+/// an `ORDER BY` may come back in either order.
+fn csv_rows(text: &str) -> Vec<Vec<String>> {
+    let mut lines: Vec<Vec<String>> = text
+        .lines()
+        .map(|l| l.split(',').map(String::from).collect())
+        .collect();
+    lines.sort();
+    lines
+}
+
+/// Two CSV cells: the same text, or numbers within 10⁻⁹ relative.
+fn same_cell(a: &str, b: &str) -> bool {
+    a == b
+        || matches!((a.parse::<f64>(), b.parse::<f64>()),
+            (Ok(x), Ok(y)) if (x - y).abs() <= 1e-9 * x.abs().max(y.abs()))
+}
+
+/// The tables in an S3 bucket (moto's server on 127.0.0.1, as binast's store tests use):
+/// the client, the scheduler and every executor open the bucket from the standard AWS
+/// variables (`EnvStores`), and every catalog question gives the rows it gives over the
+/// same tables in a folder (which the test above holds against the in-process session).
+#[test]
+fn every_catalog_question_reads_a_bucket_on_a_cluster() {
+    let dir = scratch("bucket");
+    let data = demo_tables(&dir);
+    let s3 = s3_server::S3Server::start();
+    s3.create_bucket("survey");
+    assert!(s3_server::upload(&s3.store("survey"), &data, "run1/data") > 0);
+    let env = s3.env();
+    let cluster = Cluster::start(&dir, &env);
+    let ask = |data: &str, name: &str| -> Result<String, String> {
+        let out = Command::new(env!("CARGO_BIN_EXE_binast-ballista"))
+            .args([
+                "sql",
+                "--scheduler",
+                &cluster.url,
+                "--data",
+                data,
+                "--name",
+                name,
+            ])
+            .envs(env.iter().map(|(k, v)| (k, v)))
+            .output()
+            .unwrap();
+        let text = |b: &[u8]| String::from_utf8_lossy(b).into_owned();
+        if out.status.success() {
+            Ok(text(&out.stdout))
+        } else {
+            Err(text(&out.stderr))
+        }
+    };
+    let folder = data.to_str().unwrap();
+    let (mut same, mut neither) = (Vec::new(), Vec::new());
+    for q in &QueryCatalog::builtin().queries {
+        match (ask(folder, &q.name), ask("s3://survey/run1/data", &q.name)) {
+            (Ok(a), Ok(b)) => {
+                let (ra, rb) = (csv_rows(&a), csv_rows(&b));
+                let equal = ra.len() == rb.len()
+                    && ra.iter().zip(&rb).all(|(x, y)| {
+                        x.len() == y.len() && x.iter().zip(y).all(|(p, q)| same_cell(p, q))
+                    });
+                assert!(equal, "{}: folder\n{a}\nbucket\n{b}", q.name);
+                same.push((q.name.clone(), ra.len()));
+            }
+            (Err(_), Err(_)) => neither.push(q.name.clone()),
+            (a, b) => panic!("{}: from the folder {a:?}, from the bucket {b:?}", q.name),
+        }
+    }
+    eprintln!("same rows: {same:?}; neither side answers: {neither:?}");
+    // CSV has no list columns (the gallery's stamps), so that question fails on both sides;
+    // every other one must have run, with rows.
+    for must in [
+        "binary_fit_candidates",
+        "crosstrack_thresholds",
+        "cross_technique",
+    ] {
+        let n = same.iter().find(|(n, _)| n == must).map(|(_, k)| *k);
+        assert!(n.is_some_and(|k| k > 1), "{must}: {n:?}");
+    }
 }

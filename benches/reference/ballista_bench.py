@@ -6,7 +6,10 @@ excluded for both), side by side with the ratio and the whole catalog's total.
     cargo build --release && cargo build --release --manifest-path ballista/Cargo.toml
     binast simulate tables --out /tmp/big            # 510 000 images, ~5 M stars
     python3 benches/reference/ballista_bench.py /tmp/big [--repeat 3] [--binast BIN]
-        [--ballista BIN]
+        [--ballista BIN] [--timeout SECONDS] [--only NAME,NAME]
+
+A question that has not answered within `--timeout` seconds (600 by default, all its
+repeats together) is stopped and reported as such, and the bench goes on with the next.
 
 Each executor runs two tasks at once, so the cluster has four task slots on this machine's
 two cores: the ratio is the cost of distribution (planning stages, shuffles written to the
@@ -40,8 +43,13 @@ def wait_for(port, proc):
             time.sleep(0.1)
 
 
-def best_ms(cmd):
-    r = subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+def best_ms(cmd, timeout):
+    """The best of the command's repeats, ms; None if it failed, "timeout" if it ran out."""
+    try:
+        r = subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                           timeout=timeout)
+    except subprocess.TimeoutExpired:
+        return "timeout"
     if r.returncode != 0:
         return None
     m = re.search(r"best of \d+: ([\d.]+) ms", r.stderr)
@@ -82,11 +90,19 @@ def main():
         names = [n.split()[0] for n in names if n.strip()]
         print(f"{'question':28} {'in-process':>10} {'Ballista':>10} {'ratio':>7}   (ms, best of {repeat})")
         tot_l = tot_b = 0.0
+        only = arg("--only", None)
+        if only:
+            names = [n for n in names if n in only.split(",")]
+        timeout = float(arg("--timeout", "600"))
         for q in names:
             local = best_ms([binast, "sql", "--data", data, "--name", q, "--format", "csv",
-                             "--repeat", str(repeat)])
+                             "--repeat", str(repeat)], timeout)
             dist = best_ms([ballista, "sql", "--scheduler", f"df://127.0.0.1:{sp}", "--data",
-                            data, "--name", q, "--repeat", str(repeat)])
+                            data, "--name", q, "--repeat", str(repeat)], timeout)
+            if "timeout" in (local, dist):
+                side = "in process" if local == "timeout" else "on Ballista"
+                print(f"  {q:28} (no answer {side} within {timeout:.0f} s)")
+                continue
             if local is None or dist is None:
                 print(f"  {q:28} (fails on {'both' if local is None and dist is None else 'one side'}: a table these folders lack)")
                 continue

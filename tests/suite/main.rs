@@ -21,6 +21,7 @@ mod real_archive;
 mod real_data;
 mod real_fits;
 mod recovery;
+mod s3_server;
 mod sextractor;
 mod slt;
 mod store;
