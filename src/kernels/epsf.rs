@@ -1270,11 +1270,10 @@ fn intercept_plane(m: [[f64; 3]; 3], rhs: [f64; 3]) -> Option<([f64; 3], f64)> {
         .then_some((fit, inflation))
 }
 
-/// The samples of one star as (nearest node, as a flat row-major index into the node grid,
+/// The samples of one star as (nearest node as a flat row-major index into the node grid,
 /// weight F²/V, normalised residual pixel/F − ψ), those beyond `pixel_clip` σ or off the
-/// grid left out. ψ is the star's last
-/// `pass` moved to the star's position where that lies within [`PASS_REUSE_PX`], else
-/// evaluated there.
+/// grid left out. ψ is the star's last `pass` moved to the star's position where that lies
+/// within [`PASS_REUSE_PX`], else evaluated there.
 fn residual_samples<'a>(
     psf: &'a Epsf,
     s: &'a Samples,
@@ -1296,6 +1295,7 @@ fn residual_samples<'a>(
             })
             .collect()
     };
+    // Rows as the flat index of their first node.
     let cols = nodes(s.i0, st.x);
     let rows: Vec<Option<usize>> = nodes(s.j0, st.y)
         .into_iter()
@@ -1313,10 +1313,10 @@ fn residual_samples<'a>(
     s.px.iter()
         .enumerate()
         .filter_map(move |(k, &(i, j, v, var))| {
-            let (u, q) = (cols[i - s.i0]?, rows[j - s.j0]?);
+            let (u, row) = (cols[i - s.i0]?, rows[j - s.j0]?);
             let r = v / st.flux - psi(k, i, j);
             let wt = st.flux * st.flux / var;
-            (r * r * wt <= pixel_clip * pixel_clip).then_some((q + u, wt, r))
+            (r * r * wt <= pixel_clip * pixel_clip).then_some((row + u, wt, r))
         })
 }
 
