@@ -9,7 +9,9 @@ excluded for both), side by side with the ratio and the whole catalog's total.
         [--ballista BIN] [--timeout SECONDS] [--only NAME,NAME]
 
 A question that has not answered within `--timeout` seconds (600 by default, all its
-repeats together) is stopped and reported as such, and the bench goes on with the next.
+repeats together) is stopped and reported as such, and the bench goes on with the next. Its
+job may go on running in the cluster and slow the questions after it, so measure those
+again without it (`--only`) for figures to quote.
 
 Each executor runs two tasks at once, so the cluster has four task slots on this machine's
 two cores: the ratio is the cost of distribution (planning stages, shuffles written to the
