@@ -10,12 +10,15 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
+use ballista::prelude::{SessionConfigExt, SessionContextExt};
 use binast::demo::{DemoSize, DemoSpec};
 use binast::query::{QueryCatalog, Session};
 use binast_ballista::remote_session;
 use datafusion::arrow::array::{Array, AsArray, RecordBatch};
 use datafusion::arrow::datatypes::{DataType, Float32Type, Float64Type};
 use datafusion::arrow::util::display::array_value_to_string;
+use datafusion::execution::SessionStateBuilder;
+use datafusion::prelude::{SessionConfig, SessionContext};
 
 #[path = "../../tests/suite/s3_server.rs"]
 #[allow(dead_code)]
@@ -186,6 +189,30 @@ fn runtime() -> tokio::runtime::Runtime {
         .unwrap()
 }
 
+/// A context on the cluster at `url` with Ballista's defaults and nothing of binast's (no
+/// table, no function), with one partition per task or Ballista's default packing.
+async fn ballista_alone(url: &str, one_per_task: bool) -> SessionContext {
+    let mut config = SessionConfig::new_with_ballista();
+    if one_per_task {
+        config = config.set_usize("ballista.scheduler.max_partitions_per_task", 1);
+    }
+    let state = SessionStateBuilder::new()
+        .with_config(config)
+        .with_default_features()
+        .build();
+    SessionContext::remote_with_state(url, state).await.unwrap()
+}
+
+/// The answer to `sql`, or what went wrong: its error, or no answer within 30 s (the
+/// reductions' queries answer at once when Ballista answers them at all).
+async fn answer(ctx: &SessionContext, sql: &str) -> Result<Vec<RecordBatch>, String> {
+    let run = async { ctx.sql(sql).await?.collect().await };
+    match tokio::time::timeout(Duration::from_secs(30), run).await {
+        Err(_) => Err("no answer in 30 s".into()),
+        Ok(r) => r.map_err(|e| e.to_string()),
+    }
+}
+
 /// Ballista alone, no binast table or function in the query: a union of n constant rows
 /// keeps its n rows, for n = 2 … 7, and a union under an `ORDER BY` gives its rows in
 /// order, with Ballista's default packing of partitions into tasks and with one partition
@@ -198,9 +225,6 @@ fn runtime() -> tokio::runtime::Runtime {
 /// [3, 2, 2, 2, 1, 1, 1] with one partition per task.
 #[test]
 fn unions_of_constants_keep_their_rows_on_a_cluster() {
-    use ballista::prelude::{SessionConfigExt, SessionContextExt};
-    use datafusion::execution::SessionStateBuilder;
-    use datafusion::prelude::{SessionConfig, SessionContext};
     let dir = scratch("union");
     let cluster = Cluster::start(&dir, &[]);
     let mut wrong = Vec::new();
@@ -211,27 +235,15 @@ fn unions_of_constants_keep_their_rows_on_a_cluster() {
             } else {
                 "default packing"
             };
-            let mut config = SessionConfig::new_with_ballista();
-            if one_per_task {
-                config = config.set_usize("ballista.scheduler.max_partitions_per_task", 1);
-            }
-            let state = SessionStateBuilder::new()
-                .with_config(config)
-                .with_default_features()
-                .build();
-            let ctx = SessionContext::remote_with_state(&cluster.url, state)
-                .await
-                .unwrap();
+            let ctx = ballista_alone(&cluster.url, one_per_task).await;
             for n in 2..=7 {
                 let sql = (1..=n)
                     .map(|k| format!("SELECT {k} AS v"))
                     .collect::<Vec<_>>()
                     .join(" UNION ALL ");
-                let run = async { ctx.sql(&sql).await?.collect().await };
-                match tokio::time::timeout(Duration::from_secs(30), run).await {
-                    Err(_) => wrong.push(format!("{n} branches, {packing}: no answer in 30 s")),
-                    Ok(Err(e)) => wrong.push(format!("{n} branches, {packing}: {e}")),
-                    Ok(Ok(batches)) => {
+                match answer(&ctx, &sql).await {
+                    Err(e) => wrong.push(format!("{n} branches, {packing}: {e}")),
+                    Ok(batches) => {
                         let (_, got) = rows(&batches);
                         let want: Vec<Vec<Cell>> =
                             (1..=n).map(|k| vec![Cell::Text(k.to_string())]).collect();
@@ -252,11 +264,9 @@ fn unions_of_constants_keep_their_rows_on_a_cluster() {
                     vec!["3", "2", "1"],
                 ),
             ] {
-                let run = async { ctx.sql(sql).await?.collect().await };
-                match tokio::time::timeout(Duration::from_secs(30), run).await {
-                    Err(_) => wrong.push(format!("{sql}, {packing}: no answer in 30 s")),
-                    Ok(Err(e)) => wrong.push(format!("{sql}, {packing}: {e}")),
-                    Ok(Ok(batches)) => {
+                match answer(&ctx, sql).await {
+                    Err(e) => wrong.push(format!("{sql}, {packing}: {e}")),
+                    Ok(batches) => {
                         let got: Vec<String> = batches
                             .iter()
                             .flat_map(|b| {
@@ -286,14 +296,11 @@ fn unions_of_constants_keep_their_rows_on_a_cluster() {
 #[test]
 fn a_partitioned_window_over_no_rows_answers_on_a_cluster() {
     let dir = scratch("window");
-    // A session opens over a data folder, though these queries read none of its tables.
-    let data = demo_tables(&dir.join("demo"));
     let cluster = Cluster::start(&dir, &[]);
     let mut wrong = Vec::new();
     runtime().block_on(async {
-        let session = remote_session(&cluster.url, data.to_str().unwrap())
-            .await
-            .unwrap();
+        // One partition per task, as binast-ballista's sessions run.
+        let ctx = ballista_alone(&cluster.url, true).await;
         for (sql, want) in [
             (
                 "SELECT k, row_number() OVER (PARTITION BY k ORDER BY k) AS n \
@@ -315,11 +322,9 @@ fn a_partitioned_window_over_no_rows_answers_on_a_cluster() {
                 0,
             ),
         ] {
-            let run = session.run(sql);
-            match tokio::time::timeout(Duration::from_secs(30), run).await {
-                Err(_) => wrong.push(format!("{sql}: no answer in 30 s")),
-                Ok(Err(e)) => wrong.push(format!("{sql}: {e}")),
-                Ok(Ok(batches)) => {
+            match answer(&ctx, sql).await {
+                Err(e) => wrong.push(format!("{sql}: {e}")),
+                Ok(batches) => {
                     let n: usize = batches.iter().map(|b| b.num_rows()).sum();
                     if n != want {
                         wrong.push(format!("{sql}: {n} rows"));
