@@ -296,7 +296,8 @@ pub struct EpsfParams {
     pub iterations: usize,
     /// Star rejection: reduced χ² above median + `star_clip` × 1.4826 MAD.
     pub star_clip: f64,
-    /// Sample rejection, σ.
+    /// Sample rejection: a star's pixel further than this many σ from the stars' median
+    /// residual at its node.
     pub pixel_clip: f64,
     /// Fewest stars a model may rest on.
     pub min_stars: usize,
@@ -313,7 +314,7 @@ impl Default for EpsfParams {
         EpsfParams {
             oversampling: 2,
             radius_fwhm: 2.5,
-            iterations: 8,
+            iterations: 4,
             star_clip: 5.0,
             pixel_clip: 5.0,
             min_stars: 5,

@@ -16,7 +16,9 @@
 //! step moves it less than 3·10⁻³ px, which leaves it ~3·10⁻⁵ px from its optimum); (2) remove the stars' mean position shift, so the
 //! model stays centred where the windowed centroids put the stars (the gauge of the model);
 //! (3) reject stars whose reduced χ² is an outlier (median + `star_clip` × 1.4826 MAD — blends,
-//! galaxies, cosmic rays) and single samples beyond `pixel_clip` σ; (4) add to each node the
+//! galaxies, cosmic rays) and single samples beyond `pixel_clip` σ of the stars' median
+//! residual at their node (about the median, not zero, so that the samples that carry a
+//! correction every star shares are kept: [`ClippedSamples`]); (4) add to each node the
 //! weighted mean of the normalised residuals (pixel/F − ψ) that fall nearest it, smoothed by a
 //! normalised [1 2 1]-type convolution over neighbouring nodes (the fixed point still has zero
 //! mean residual per node: the kernel's transfer function is positive below Nyquist);
@@ -34,8 +36,8 @@
 //! b to ∇ψ (PSFEx's degree-1 model, evaluated at the target). The intercept's variance is
 //! larger than the mean's by (M⁻¹)₀₀·W, capped at [`MAX_INFLATION`] (beyond it — stars all
 //! on one side — the node takes the mean). The gradient starts at zero and converges more
-//! slowly than ψ (in the test of a linear FWHM gradient, 45 % of the plain model's bias is
-//! left after 8 iterations, 24 % after 30). Off by default: on the synthetic survey it did
+//! slowly than ψ (in the test of a linear FWHM gradient, 65 % of the plain model's bias is
+//! left after 8 iterations, 21 % after 30). Off by default: on the synthetic survey it did
 //! not lower technique (iii)'s false-alarm rate (see `ARCHITECTURE.md`, decision 43).
 //!
 //! **Replicates** for technique (iii)'s null draws: [`Epsf::bootstrap`] gives the model's own
@@ -315,9 +317,10 @@ impl Epsf {
     /// the star's noise taken out and the variation's shape (smooth, correlated between nodes)
     /// kept; where the stars agree within their noise it reduces to the mean's sampling
     /// error, as [`Epsf::bootstrap`]. Nodes with too few stars or stars all on one side take
-    /// uₛ whole (a = 0, no plane). Pixels the build clipped (> `pixel_clip` σ) are not in r̄ₛ,
-    /// so for stars at very high S/N part of a strong variation is lost. `None` for fewer
-    /// than two kept stars or a model not built from stars.
+    /// uₛ whole (a = 0, no plane). Pixels the build clipped (> `pixel_clip` σ from the
+    /// stars' median) are not in r̄ₛ, so for stars at very high S/N part of a strong
+    /// variation is lost. `None` for fewer than two kept stars or a model not built from
+    /// stars.
     pub fn star_replicate<R: rand::Rng>(&self, rng: &mut R) -> Option<Epsf> {
         let k = self.star_deviations.len();
         if k < 2 {
@@ -944,25 +947,103 @@ struct StarsFit<'a, 'm> {
 
 impl StarsFit<'_, '_> {
     /// Per kept star, in order: its offset from `at` (in [`OFFSET_UNIT_PX`]) and its
-    /// [`residual_samples`] against its model.
-    fn kept(
-        &self,
-        at: (f64, f64),
-        pixel_clip: f64,
-    ) -> impl Iterator<Item = ((f64, f64), impl Iterator<Item = (usize, f64, f64)> + '_)> + '_ {
-        self.stars
+    /// [`residual_samples`] against its model, those beyond `pixel_clip` σ of the stars'
+    /// median residual at their node left out ([`ClippedSamples`]).
+    fn kept(&self, at: (f64, f64), pixel_clip: f64) -> ClippedSamples {
+        let stars: Vec<StarSamples> = self
+            .stars
             .iter()
             .zip(self.stamps)
             .zip(self.models)
             .zip(self.passes)
-            .filter_map(move |(((st, s), model), pass)| {
+            .filter_map(|(((st, s), model), pass)| {
                 let s = s.as_ref().filter(|_| st.kept)?;
                 let d = (
                     (st.x - at.0) / OFFSET_UNIT_PX,
                     (st.y - at.1) / OFFSET_UNIT_PX,
                 );
-                Some((d, residual_samples(model, s, st, pass, pixel_clip)))
+                Some((d, residual_samples(model, s, st, pass).collect()))
             })
+            .collect();
+        let nodes = self.models.first().map_or(0, |m| m.values.len());
+        ClippedSamples {
+            centre: node_medians(&stars, nodes),
+            stars,
+            clip2: pixel_clip * pixel_clip,
+        }
+    }
+}
+
+/// One star's offset from the model's place and its samples (node, weight, residual).
+type StarSamples = ((f64, f64), Vec<(usize, f64, f64)>);
+
+/// The kept stars' samples with the sample clip: a sample counts where its residual lies
+/// within `pixel_clip` σ of the stars' median residual at its node. About the median, not
+/// about zero: while the model is still wrong every star's core is off by the same amount,
+/// many σ for bright stars, and a clip about zero dropped exactly the samples that carry
+/// the correction (the build then took ~16 iterations to converge at FWHM 3.4 px, against
+/// 4 without the clip); a cosmic ray or a neighbour is off from the other stars.
+struct ClippedSamples {
+    stars: Vec<StarSamples>,
+    /// Per node (flat), the median residual over the stars that sample it.
+    centre: Vec<f64>,
+    clip2: f64,
+}
+
+impl ClippedSamples {
+    /// Per kept star, in order: its offset and its samples within the clip.
+    fn iter(
+        &self,
+    ) -> impl Iterator<Item = ((f64, f64), impl Iterator<Item = (usize, f64, f64)> + '_)> + '_ {
+        self.stars.iter().map(move |(d, samples)| {
+            let kept = samples.iter().copied().filter(move |&(node, wt, r)| {
+                let e = r - self.centre[node];
+                e * e * wt <= self.clip2
+            });
+            (*d, kept)
+        })
+    }
+}
+
+/// Per node of a grid of `nodes`, the median of the stars' residuals there (0 where no
+/// star samples it). Each star puts at most one sample on a node, so a node's median is
+/// over stars. The samples are grouped by node with a counting sort (two passes, no
+/// allocation per node).
+fn node_medians(stars: &[StarSamples], nodes: usize) -> Vec<f64> {
+    let mut start = vec![0usize; nodes + 1];
+    for (_, samples) in stars {
+        for &(node, _, _) in samples {
+            start[node + 1] += 1;
+        }
+    }
+    for k in 0..nodes {
+        start[k + 1] += start[k];
+    }
+    let mut fill = start.clone();
+    let mut r = vec![0.0; start[nodes]];
+    for (_, samples) in stars {
+        for &(node, _, v) in samples {
+            r[fill[node]] = v;
+            fill[node] += 1;
+        }
+    }
+    (0..nodes)
+        .map(|k| median_of(&mut r[start[k]..start[k + 1]]))
+        .collect()
+}
+
+/// The median of `v` (reordered; the mean of the middle two for an even count), 0 when
+/// empty. Values are finite (residuals of kept stars).
+fn median_of(v: &mut [f64]) -> f64 {
+    let n = v.len();
+    if n == 0 {
+        return 0.0;
+    }
+    let (lower, &mut hi, _) = v.select_nth_unstable_by(n / 2, f64::total_cmp);
+    if n % 2 == 1 {
+        hi
+    } else {
+        0.5 * (lower.iter().copied().fold(f64::NEG_INFINITY, f64::max) + hi)
     }
 }
 
@@ -970,6 +1051,7 @@ impl StarsFit<'_, '_> {
 fn star_residuals(fit: &StarsFit, at: (f64, f64), pixel_clip: f64) -> Vec<NodeSums> {
     let n = fit.models.first().map_or(0, |m| m.values.nrows());
     fit.kept(at, pixel_clip)
+        .iter()
         .map(|(d, samples)| {
             let (mut sum, mut w) = (vec![0.0; n * n], vec![0.0; n * n]);
             for (node, wt, r) in samples {
@@ -1271,15 +1353,14 @@ fn intercept_plane(m: [[f64; 3]; 3], rhs: [f64; 3]) -> Option<([f64; 3], f64)> {
 }
 
 /// The samples of one star as (nearest node as a flat row-major index into the node grid,
-/// weight F²/V, normalised residual pixel/F − ψ), those beyond `pixel_clip` σ or off the
-/// grid left out. ψ is the star's last `pass` moved to the star's position where that lies
-/// within [`PASS_REUSE_PX`], else evaluated there.
+/// weight F²/V, normalised residual pixel/F − ψ), those off the grid left out (the clip is
+/// [`ClippedSamples`]'). ψ is the star's last `pass` moved to the star's position where
+/// that lies within [`PASS_REUSE_PX`], else evaluated there.
 fn residual_samples<'a>(
     psf: &'a Epsf,
     s: &'a Samples,
     st: &'a EpsfStar,
     pass: &'a StarPass,
-    pixel_clip: f64,
 ) -> impl Iterator<Item = (usize, f64, f64)> + 'a {
     let side = psf.values.nrows();
     let n = side as f64;
@@ -1316,7 +1397,7 @@ fn residual_samples<'a>(
             let (u, row) = (cols[i - s.i0]?, rows[j - s.j0]?);
             let r = v / st.flux - psi(k, i, j);
             let wt = st.flux * st.flux / var;
-            (r * r * wt <= pixel_clip * pixel_clip).then_some((row + u, wt, r))
+            Some((row + u, wt, r))
         })
 }
 
@@ -1460,7 +1541,7 @@ fn node_update(
         // node indices.
         let mut wm: Vec<&mut [f64]> = m.wm.iter_mut().filter_map(|g| g.as_slice_mut()).collect();
         let mut sm: Vec<&mut [f64]> = m.sm.iter_mut().filter_map(|g| g.as_slice_mut()).collect();
-        for (d, samples) in fit.kept(at, pixel_clip) {
+        for (d, samples) in fit.kept(at, pixel_clip).iter() {
             let f = offset_terms(d);
             for (node, wt, r) in samples {
                 for (k, g) in wm.iter_mut().enumerate() {

@@ -774,8 +774,9 @@ fn epsf_under_a_linear_psf_gradient_is_the_psf_at_the_target() {
     let got_plain = second_moment(|dx, dy| plain.value(dx, dy), 10);
     let got = second_moment(|dx, dy| local.value(dx, dy), 10);
     let (bias_plain, bias) = (got_plain - want, got - want);
-    // The gradient converges more slowly than the mean (it starts at zero): 45 % of the
-    // bias is left after the default 8 iterations, 24 % after 30.
+    // The gradient converges more slowly than the mean (it starts at zero): 65 % of the
+    // bias is left after 8 iterations, 21 % after 30 (with the sample clip about zero,
+    // which slowed the mean instead, 45 % and 24 %).
     let e = build(true, 30);
     let bias_long = second_moment(|dx, dy| e.value(dx, dy), 10) - want;
     assert!(
@@ -783,7 +784,7 @@ fn epsf_under_a_linear_psf_gradient_is_the_psf_at_the_target() {
         "the test needs a biased plain model: {bias_plain}"
     );
     assert!(
-        bias.abs() < 0.5 * bias_plain && bias_long.abs() < 0.3 * bias_plain,
+        bias.abs() < 0.75 * bias_plain && bias_long.abs() < 0.3 * bias_plain,
         "local-linear {got} ({bias_long:+.3} after 30 iterations), plain {got_plain}, truth {want}"
     );
 }
@@ -1061,4 +1062,76 @@ fn racing_the_starts_ends_where_converging_them_all_does() {
         cases += 1;
     }
     assert_eq!(cases, 18);
+}
+
+/// The build converges in its default iterations at sharp seeing, where the PSF's core is
+/// many σ above the sky for the bright stars: at FWHM 3.4 px ψ is within 1 % of the peak
+/// of the Moffat that made the stars, and singles fitted with it give the Δχ² of the true
+/// PSF. (With the sample clip about zero the build kept dropping the cores that carried
+/// the correction: 5.8 % after 4 iterations, 2.2 % after 8, and a mean Δχ² of 186 and 10.8
+/// against the true PSF's 4.4.)
+#[test]
+fn epsf_converges_at_sharp_seeing_in_its_default_iterations() {
+    let (fwhm, (l, phi)) = (3.4, (1.2, 0.3));
+    let truth = Moffat { fwhm, ..psf() };
+    let (img, centres) = star_field(&truth, 11);
+    let bad = Array2::from_elem(img.dim(), false);
+    let p = EpsfParams::default();
+    let e = build_epsf(
+        img.view(),
+        &variance(),
+        bad.view(),
+        &centres,
+        fwhm,
+        Some((120.0, 120.0)),
+        &p,
+    )
+    .unwrap();
+    let r = e.radius_px as i64;
+    let at = |dx: f64, dy: f64| truth.pixel(40, 40, 40.0 - dx, 40.0 - dy, 0.0, 0.0);
+    let within: f64 = (-r..=r)
+        .flat_map(|j| (-r..=r).map(move |i| (i as f64, j as f64)))
+        .map(|(i, j)| at(i, j))
+        .sum();
+    let peak = at(0.0, 0.0) / within;
+    let mut worst: f64 = 0.0;
+    for j in -8..=8 {
+        for i in -8..=8 {
+            let (dx, dy) = (i as f64 * 0.375, j as f64 * 0.375);
+            worst = worst.max((e.value(dx, dy) - at(dx, dy) / within).abs() / peak);
+        }
+    }
+    assert!(worst < 0.01, "largest ψ error {worst:.4} of the peak");
+    // The true PSF as a model: its pixel-integrated values at the nodes, no uncertainty.
+    let n = e.values.nrows();
+    let c = ((n - 1) / 2) as f64;
+    let os = e.oversampling as f64;
+    let nodes = Array2::from_shape_fn((n, n), |(j, i)| {
+        at((i as f64 - c) / os, (j as f64 - c) / os)
+    });
+    let exact = Epsf::from_nodes(nodes, Array2::zeros((n, n)), e.oversampling);
+    let mean_dchi2 = |psf: &Epsf| {
+        let model = TrailedPsf::new(psf, l, phi);
+        let bad = Array2::from_elem((61, 61), false);
+        let d: f64 = (0..15u64)
+            .map(|k| {
+                let primary = (30.0 + 0.13 * k as f64 % 1.0, 30.0 + 0.29 * k as f64 % 1.0);
+                let mut img = Array2::zeros((61, 61));
+                add_source(&mut img, &truth, primary, 1.5e5, (l, phi), 18);
+                add_noise(&mut img, 99, 1000 + k);
+                let frame = Frame {
+                    image: img.view(),
+                    variance: variance(),
+                    bad: bad.view(),
+                };
+                fit_delta_chi2(&frame, &model, primary, &[], fwhm, &FitParams::default()).unwrap()
+            })
+            .sum();
+        d / 15.0
+    };
+    let (got, want) = (mean_dchi2(&e), mean_dchi2(&exact));
+    assert!(
+        (got - want).abs() < 1.5,
+        "mean Δχ² of singles {got:.2} with the ePSF, {want:.2} with the true PSF"
+    );
 }
