@@ -34,7 +34,7 @@ use serde::Serialize;
 
 use super::KernelError;
 use super::spline::{Interpolator, prefilter_replicated};
-use super::stats::{mean_std_finite, median_finite, quantile_finite};
+use super::stats::{mean_std_finite, median_finite, median_in_place, quantile_finite};
 use crate::core::config::CrossTrackParams;
 
 /// A cross-track profile.
@@ -69,18 +69,6 @@ impl Profile {
 /// the mirrored boundary of the prefilter, whose influence falls as 0.268^d over d upscaled
 /// samples, reaches the aperture at < 3·10⁻⁶ of the edge values (d ≥ 10 at ×5).
 const CUTOUT_MARGIN_PX: isize = 2;
-
-/// Median of a row without NaNs (reorders it).
-fn median_in_place(v: &mut [f64]) -> f64 {
-    let n = v.len();
-    let mid = n / 2;
-    let (lower, &mut hi, _) = v.select_nth_unstable_by(mid, f64::total_cmp);
-    if n % 2 == 1 {
-        hi
-    } else {
-        0.5 * (lower.iter().copied().fold(f64::NEG_INFINITY, f64::max) + hi)
-    }
-}
 
 /// Aperture side in pixels: ⌈factor × FWHM⌉, made odd, at least 3.
 pub fn aperture_side(fwhm_px: f64, factor: f64) -> usize {

@@ -1027,24 +1027,13 @@ fn node_medians(stars: &[StarSamples], nodes: usize) -> Vec<f64> {
             fill[node] += 1;
         }
     }
+    // The residuals of kept stars are finite; a node no star samples has no sample to clip.
     (0..nodes)
-        .map(|k| median_of(&mut r[start[k]..start[k + 1]]))
+        .map(|k| match &mut r[start[k]..start[k + 1]] {
+            [] => 0.0,
+            v => super::stats::median_in_place(v),
+        })
         .collect()
-}
-
-/// The median of `v` (reordered; the mean of the middle two for an even count), 0 when
-/// empty. Values are finite (residuals of kept stars).
-fn median_of(v: &mut [f64]) -> f64 {
-    let n = v.len();
-    if n == 0 {
-        return 0.0;
-    }
-    let (lower, &mut hi, _) = v.select_nth_unstable_by(n / 2, f64::total_cmp);
-    if n % 2 == 1 {
-        hi
-    } else {
-        0.5 * (lower.iter().copied().fold(f64::NEG_INFINITY, f64::max) + hi)
-    }
 }
 
 /// Each kept star's residual sums per node against its model and its offset from `at`.

@@ -4,18 +4,23 @@
 /// For an even count, the mean of the two middle values.
 pub fn median_finite(v: &mut Vec<f64>) -> f64 {
     v.retain(|x| x.is_finite());
+    median_in_place(v)
+}
+
+/// Median of `v`, which holds no NaN (reorders `v`); NaN when empty. For an even count,
+/// the mean of the two middle values.
+pub fn median_in_place(v: &mut [f64]) -> f64 {
     let n = v.len();
     if n == 0 {
         return f64::NAN;
     }
     let mid = n / 2;
-    let (_, &mut hi, _) = v.select_nth_unstable_by(mid, f64::total_cmp);
+    let (lower, &mut hi, _) = v.select_nth_unstable_by(mid, f64::total_cmp);
     if n % 2 == 1 {
         hi
     } else {
         // The largest of the lower half is the other middle value.
-        let lo = v[..mid].iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        0.5 * (lo + hi)
+        0.5 * (lower.iter().copied().fold(f64::NEG_INFINITY, f64::max) + hi)
     }
 }
 
