@@ -71,6 +71,9 @@ mod tests {
         assert_eq!(median_finite(&mut vec![4.0, 1.0, 3.0, 2.0]), 2.5);
         assert_eq!(median_finite(&mut vec![f64::NAN, 1.0, 5.0]), 3.0);
         assert!(median_finite(&mut vec![f64::NAN]).is_nan());
+        assert_eq!(median_in_place(&mut [5.0, -1.0, 2.0, 7.0, 0.5]), 2.0);
+        assert_eq!(median_in_place(&mut [2.0, -1.0]), 0.5);
+        assert!(median_in_place(&mut []).is_nan());
     }
 
     #[test]
