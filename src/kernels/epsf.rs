@@ -1342,8 +1342,8 @@ fn intercept_plane(m: [[f64; 3]; 3], rhs: [f64; 3]) -> Option<([f64; 3], f64)> {
 }
 
 /// The samples of one star as (nearest node as a flat row-major index into the node grid,
-/// weight F²/V, normalised residual pixel/F − ψ), those off the grid left out (the clip is
-/// [`ClippedSamples`]'). ψ is the star's last `pass` moved to the star's position where
+/// weight F²/V, normalised residual pixel/F − ψ), those off the grid left out ([`ClippedSamples`]
+/// applies the sample clip). ψ is the star's last `pass` moved to the star's position where
 /// that lies within [`PASS_REUSE_PX`], else evaluated there.
 fn residual_samples<'a>(
     psf: &'a Epsf,

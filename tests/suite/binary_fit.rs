@@ -144,6 +144,19 @@ fn epsf_at(img: &Array2<f64>, centres: &[(f64, f64)], at: (f64, f64), p: &EpsfPa
     .unwrap()
 }
 
+/// ψ as `truth` makes it over the extent of `e`: the pixel-integrated PSF at offset
+/// (dx, dy), renormalised to unit sum over the model's (2r + 1)² pixels; and its peak.
+fn truth_over_extent(truth: &Moffat, e: &Epsf) -> (impl Fn(f64, f64) -> f64, f64) {
+    let truth = *truth;
+    let at = move |dx: f64, dy: f64| truth.pixel(40, 40, 40.0 - dx, 40.0 - dy, 0.0, 0.0);
+    let r = e.radius_px as i64;
+    let within: f64 = (-r..=r)
+        .flat_map(|j| (-r..=r).map(move |i| (i as f64, j as f64)))
+        .map(|(i, j)| at(i, j))
+        .sum();
+    (move |dx, dy| at(dx, dy) / within, at(0.0, 0.0) / within)
+}
+
 #[test]
 fn epsf_reproduces_the_moffat_that_made_the_stars() {
     let truth = psf();
@@ -153,13 +166,7 @@ fn epsf_reproduces_the_moffat_that_made_the_stars() {
     // ψ against the true pixel-integrated PSF, renormalised over the model's extent, at
     // offsets on and between pixel centres.
     let r = e.radius_px as i64;
-    let mut within = 0.0;
-    for j in -r..=r {
-        for i in -r..=r {
-            within += truth.pixel((40 + i) as usize, (40 + j) as usize, 40.0, 40.0, 0.0, 0.0);
-        }
-    }
-    let peak = truth.pixel(40, 40, 40.0, 40.0, 0.0, 0.0) / within;
+    let (want, peak) = truth_over_extent(&truth, &e);
     let mut worst: f64 = 0.0;
     for &(dx, dy) in &[
         (0.0, 0.0),
@@ -170,8 +177,7 @@ fn epsf_reproduces_the_moffat_that_made_the_stars() {
         (3.0, -3.0),
         (5.5, 0.0),
     ] {
-        let want = truth.pixel(40, 40, 40.0 - dx, 40.0 - dy, 0.0, 0.0) / within;
-        worst = worst.max((e.value(dx, dy) - want).abs() / peak);
+        worst = worst.max((e.value(dx, dy) - want(dx, dy)).abs() / peak);
     }
     assert!(
         worst < 0.01,
@@ -1087,18 +1093,12 @@ fn epsf_converges_at_sharp_seeing_in_its_default_iterations() {
         &p,
     )
     .unwrap();
-    let r = e.radius_px as i64;
-    let at = |dx: f64, dy: f64| truth.pixel(40, 40, 40.0 - dx, 40.0 - dy, 0.0, 0.0);
-    let within: f64 = (-r..=r)
-        .flat_map(|j| (-r..=r).map(move |i| (i as f64, j as f64)))
-        .map(|(i, j)| at(i, j))
-        .sum();
-    let peak = at(0.0, 0.0) / within;
+    let (want, peak) = truth_over_extent(&truth, &e);
     let mut worst: f64 = 0.0;
     for j in -8..=8 {
         for i in -8..=8 {
             let (dx, dy) = (i as f64 * 0.375, j as f64 * 0.375);
-            worst = worst.max((e.value(dx, dy) - at(dx, dy) / within).abs() / peak);
+            worst = worst.max((e.value(dx, dy) - want(dx, dy)).abs() / peak);
         }
     }
     assert!(worst < 0.01, "largest ψ error {worst:.4} of the peak");
@@ -1107,7 +1107,7 @@ fn epsf_converges_at_sharp_seeing_in_its_default_iterations() {
     let c = ((n - 1) / 2) as f64;
     let os = e.oversampling as f64;
     let nodes = Array2::from_shape_fn((n, n), |(j, i)| {
-        at((i as f64 - c) / os, (j as f64 - c) / os)
+        want((i as f64 - c) / os, (j as f64 - c) / os)
     });
     let exact = Epsf::from_nodes(nodes, Array2::zeros((n, n)), e.oversampling);
     let mean_dchi2 = |psf: &Epsf| {
