@@ -43,8 +43,9 @@
 //! **Replicates** for technique (iii)'s null draws: [`Epsf::bootstrap`] gives the model's own
 //! sampling error (the mean's); [`Epsf::star_replicate`] the PSF as one more star of the
 //! field would show it, carried along the PSF's fitted smooth variation to the target's
-//! place (the stars' spread about that variation, each star's noise replaced by the mean's
-//! sampling error), which is what the target's PSF is to the model.
+//! place (the stars' spread about that variation, each star's noise replaced by the model's
+//! error at the place, with DerSimonian–Laird's estimate of the spread: [`node_replicates`]),
+//! which is what the target's PSF is to the model.
 //!
 //! Fails (typed [`KernelError`]) with fewer than `min_stars` usable stars or bad parameters.
 
@@ -307,20 +308,19 @@ impl Epsf {
     /// The PSF as one more star of the field would show it, carried to the model's place:
     /// ψ + a + gₛ·eₛ for one kept star s drawn uniformly, where per node uₛ = r̄ₛ − r̄ is the
     /// star's smoothed residual (as the build smooths them) less the stars' mean, a + b·dₛ a
-    /// weighted plane fitted to the uₛ over the stars' offsets dₛ from the place (the PSF's
-    /// smooth variation), and eₛ = uₛ − a − b·dₛ what no plane explains ([`node_replicates`]).
-    /// About the plane the stars scatter with variance (τ² + nₛ)(1 − 3/m) for m stars at the
-    /// node, τ² the variation left and nₛ the star's noise (from its weights); the place
-    /// differs from the k-star mean by a plus a variation of variance τ² + (τ² + n̄)/k, hence
-    /// gₛ² = (τ² + (τ² + n̄)/k) / ((τ² + nₛ)(1 − 3/m)), with τ² = max(0, V − n̄) from the
-    /// scatter V about the plane. The replicate so has the target's prediction error, with
-    /// the star's noise taken out and the variation's shape (smooth, correlated between nodes)
-    /// kept; where the stars agree within their noise it reduces to the mean's sampling
-    /// error, as [`Epsf::bootstrap`]. Nodes with too few stars or stars all on one side take
-    /// uₛ whole (a = 0, no plane). Pixels the build clipped (> `pixel_clip` σ from the
-    /// stars' median) are not in r̄ₛ, so for stars at very high S/N part of a strong
-    /// variation is lost. `None` for fewer than two kept stars or a model not built from
-    /// stars.
+    /// plane fitted to the uₛ over the stars' offsets dₛ from the place with the model's own
+    /// weights 1/nₛ (nₛ the star's noise variance there, from its weights: the PSF's smooth
+    /// variation), and eₛ = uₛ − a − b·dₛ what no plane explains ([`node_replicates`]). The
+    /// variation left, τ², is the DerSimonian–Laird estimate from the weighted scatter about
+    /// the plane; the place differs from the model by a plus a variation of variance
+    /// τ² + Var(a), and gₛ² is that over eₛ's own variance (its noise, τ² and its leverage),
+    /// so the replicate has the target's prediction error, with the star's noise taken out
+    /// and the variation's shape (smooth, correlated between nodes) kept; where the stars
+    /// agree within their noise it reduces to the model's sampling error, as
+    /// [`Epsf::bootstrap`]. Nodes with too few stars or stars all on one side fit the mean
+    /// (b = 0). Pixels the build clipped (> `pixel_clip` σ from the stars' median) are not in
+    /// r̄ₛ, so for stars at very high S/N part of a strong variation is lost. `None` for fewer
+    /// than two kept stars or a model not built from stars.
     pub fn star_replicate<R: rand::Rng>(&self, rng: &mut R) -> Option<Epsf> {
         let k = self.star_deviations.len();
         if k < 2 {
@@ -1105,7 +1105,7 @@ fn star_deviations(sums: &[NodeSums], base: &Array2<f64>, os: usize) -> Vec<Arra
                 node.push(s, devs[s][at], noise[s][at], star.d);
             }
         }
-        node_replicates(&mut node, k);
+        node_replicates(&mut node);
         for (&s, &v) in node.star.iter().zip(&node.replicates) {
             out[s][at] = v;
         }
@@ -1149,85 +1149,170 @@ impl NodeStars {
 /// parameters, and enough left over to measure the scatter about it).
 const MIN_PLANE_STARS: usize = 6;
 
-/// One node's star replicate values, for the m stars that sampled it, of k in the model.
+/// One node's star replicate values, for the m stars that sampled it.
 ///
 /// The PSF varies across the field: a star's deviation uₛ from the mean is the variation
-/// between its place and the stars' mean place, plus the variation no smooth field explains,
-/// plus its noise. What the target's PSF is to the model is the variation at the *target's*
-/// place: where the stars surround the target, the smooth part nearly cancels in the mean,
-/// and a star's deviation taken whole overstates the model's error there (under a linear
-/// gradient of ±4 % in FWHM it made the injected null about twice as heavy as the targets'
-/// Δχ², ARCHITECTURE decision 64). So, per node, a weighted plane uₛ ≈ a + b·dₛ is fitted
-/// (weights 1/(τ₀² + nₛ), τ₀² = max(0, Σu²/(m − 1) − n̄), dₛ from the target), and star s
-/// carried to the target's place along it: a + gₛ·eₛ with eₛ = uₛ − a − b·dₛ. The scatter
-/// about the plane gives τ² = max(0, Σe²/(m − 3) − n̄), the variation no plane explains;
-/// gₛ² = (τ² + (τ² + n̄)/k) / ((τ² + nₛ)(1 − 3/m)) replaces the star's noise by the mean's
-/// sampling error, as before. The intercept a, the plane's estimate of the mean's error at
-/// the target, is common to every replicate.
+/// between its place and the stars' mean place, plus the variation no smooth field explains
+/// (variance τ², the same for every star), plus its noise (variance nₛ, from its weights).
+/// What the target's PSF is to the model is the variation at the *target's* place: where the
+/// stars surround the target the smooth part nearly cancels in the mean, and a star's
+/// deviation taken whole overstates the model's error there (under a linear gradient of ±4 %
+/// in FWHM it made the injected null about twice as heavy as the targets' Δχ², ARCHITECTURE
+/// decision 64). So, per node, the deviations are fitted by weighted least squares with the
+/// weights the model itself gives the stars, wₛ = 1/nₛ: a plane uₛ ≈ a + b·dₛ in the stars'
+/// offsets dₛ from the target (p = 3 parameters), or where no plane is fixed the weighted
+/// mean a (p = 1). With M = Σ w·f·fᵀ, M₂ = Σ w²·f·fᵀ (f = [1, dx, dy], or [1]) and the
+/// residuals eₛ = uₛ − fₛ·β:
 ///
-/// With fewer than [`MIN_PLANE_STARS`] stars, or offsets that fix no plane (the intercept's
-/// variance more than [`MAX_INFLATION`] times the mean's: stars all on one side), the node
-/// takes the stars' deviations whole: a = 0, eₛ = uₛ, τ² from m − 1 degrees of freedom and
-/// the factor (1 − 1/k). With fewer than two stars, all zero.
-fn node_replicates(node: &mut NodeStars, k: usize) {
+/// - τ² = max(0, (Q − (m − p)) / c), Q = Σ wₛeₛ², c = Σw − tr(M⁻¹M₂) — the
+///   DerSimonian–Laird between-study variance (DerSimonian & Laird 1986, Controlled Clin.
+///   Trials 7, 177, in its regression form), unbiased before the truncation at 0 for any
+///   spread of the stars' noise, which a plain mean of the squared deviations less the mean
+///   noise is not when the noise spans orders of magnitude (a few bright stars, many faint);
+/// - the intercept's error, Var(a) = (M⁻¹)₀₀ + τ²(M⁻¹M₂M⁻¹)₀₀, so that the target's PSF
+///   differs from the model by a plus a variation of variance want = τ² + Var(a);
+/// - each residual's own variance, Var(eₛ) = τ² + nₛ − qₛ(1 + 2τ²wₛ) + τ²q′ₛ with
+///   qₛ = fₛᵀM⁻¹fₛ and q′ₛ = fₛᵀM⁻¹M₂M⁻¹fₛ (exact for these weights: a bright star near the
+///   target, with a large leverage, scatters less about the fit than a faint one far out).
+///
+/// Star s is carried to the target's place as a + gₛ·eₛ with gₛ² = want / Var(eₛ): each
+/// replicate has the target's prediction error, with the star's own noise replaced by the
+/// model's and the variation's shape kept. A plane is fitted from [`MIN_PLANE_STARS`] stars
+/// up and where its intercept costs at most [`MAX_INFLATION`] × the mean's variance (stars
+/// all on one side fix no intercept); otherwise the mean. With fewer than two stars, or a
+/// node whose noise is not positive and finite, all zero.
+fn node_replicates(node: &mut NodeStars) {
     let m = node.dev.len();
     node.replicates.clear();
-    if m < 2 {
+    let weighted = node.noise.iter().all(|&n| n > 0.0 && n.is_finite());
+    let Some(fit) = (m >= 2 && weighted)
+        .then(|| NodeFit::plane(node).or_else(|| NodeFit::mean(node)))
+        .flatten()
+    else {
         node.replicates.resize(m, 0.0);
         return;
-    }
-    let mf = m as f64;
-    let n_mean = node.noise.iter().sum::<f64>() / mf;
-    let scatter =
-        |e: &[f64], dof: f64| (e.iter().map(|v| v * v).sum::<f64>() / dof - n_mean).max(0.0);
-    let tau0 = scatter(&node.dev, mf - 1.0);
-    let (shift, dof, lev) = match variation_plane(node, tau0) {
-        Some(a) => (a, mf - 3.0, 3.0 / mf),
-        None => {
-            node.resid.clone_from(&node.dev);
-            (0.0, mf - 1.0, 1.0 / k as f64)
-        }
     };
-    let tau2 = scatter(&node.resid, dof);
-    let want = tau2 + (tau2 + n_mean) / k as f64;
-    let values = node.resid.iter().zip(&node.noise).map(|(&e, &n)| {
-        // No scatter and no noise (an exact plane): nothing to scale.
-        let g2 = want / ((tau2 + n) * (1.0 - lev));
-        shift + if g2.is_finite() { g2.sqrt() * e } else { 0.0 }
-    });
-    node.replicates.extend(values);
-}
-
-/// The weighted plane uₛ ≈ a + b·dₛ of [`node_replicates`] (weights 1/(`tau0` + nₛ)): its
-/// intercept, with the residuals about it left in [`NodeStars::resid`]; `None` (and `resid`
-/// untouched) with fewer than [`MIN_PLANE_STARS`] stars or an intercept whose variance
-/// exceeds the weighted mean's by more than [`MAX_INFLATION`].
-fn variation_plane(node: &mut NodeStars, tau0: f64) -> Option<f64> {
-    if node.dev.len() < MIN_PLANE_STARS {
-        return None;
-    }
-    let (mut m, mut rhs) = ([[0.0; 3]; 3], [0.0; 3]);
-    for ((&u, &n), &(dx, dy)) in node.dev.iter().zip(&node.noise).zip(&node.d) {
-        let (w, f) = (1.0 / (tau0 + n), [1.0, dx, dy]);
-        if !w.is_finite() {
-            return None;
-        }
-        for ((row, r), &fr) in m.iter_mut().zip(&mut rhs).zip(&f) {
-            *r += w * fr * u;
-            for (v, &fc) in row.iter_mut().zip(&f) {
-                *v += w * fr * fc;
-            }
-        }
-    }
-    let (b, _) = intercept_plane(m, rhs)?;
-    let about = node
+    let features = |&(dx, dy): &(f64, f64)| match fit.params {
+        3 => [1.0, dx, dy],
+        _ => [1.0, 0.0, 0.0],
+    };
+    node.resid.clear();
+    let resid = node
         .dev
         .iter()
         .zip(&node.d)
-        .map(|(&u, &(dx, dy))| u - b[0] - b[1] * dx - b[2] * dy);
-    node.resid.clear();
-    node.resid.extend(about);
-    Some(b[0])
+        .map(|(&u, d)| u - dot(&fit.coef, &features(d)));
+    node.resid.extend(resid);
+    let q: f64 = node
+        .resid
+        .iter()
+        .zip(&node.noise)
+        .map(|(e, n)| e * e / n)
+        .sum();
+    let c = node.noise.iter().map(|n| 1.0 / n).sum::<f64>() - fit.trace;
+    let dof = (m - fit.params) as f64;
+    let tau2 = if c > 0.0 {
+        ((q - dof) / c).max(0.0)
+    } else {
+        0.0
+    };
+    let want = tau2 + fit.minv[0][0] + tau2 * fit.sandwich[0][0];
+    let a = fit.coef[0];
+    for ((&e, &n), d) in node.resid.iter().zip(&node.noise).zip(&node.d) {
+        let f = features(d);
+        let (qs, qs2) = (quadratic(&fit.minv, &f), quadratic(&fit.sandwich, &f));
+        let var_e = tau2 + n - qs * (1.0 + 2.0 * tau2 / n) + tau2 * qs2;
+        // An exact fit (no scatter, no noise left): nothing to scale.
+        let g2 = want / var_e;
+        let scaled = if g2.is_finite() && var_e > 0.0 {
+            g2.sqrt() * e
+        } else {
+            0.0
+        };
+        node.replicates.push(a + scaled);
+    }
+}
+
+/// A node's weighted least-squares fit of the stars' deviations ([`node_replicates`]):
+/// coefficients β = [a, bx, by] (b = 0 for the mean), M⁻¹ and M⁻¹M₂M⁻¹ (zero outside the
+/// fitted parameters), tr(M⁻¹M₂), and the number of parameters p.
+struct NodeFit {
+    coef: [f64; 3],
+    minv: [[f64; 3]; 3],
+    sandwich: [[f64; 3]; 3],
+    trace: f64,
+    params: usize,
+}
+
+impl NodeFit {
+    /// The weighted mean (weights 1/nₛ).
+    fn mean(node: &NodeStars) -> Option<NodeFit> {
+        let (mut s1, mut s2, mut su) = (0.0, 0.0, 0.0);
+        for (&u, &n) in node.dev.iter().zip(&node.noise) {
+            let w = 1.0 / n;
+            (s1, s2, su) = (s1 + w, s2 + w * w, su + w * u);
+        }
+        let mut fit = NodeFit {
+            coef: [su / s1, 0.0, 0.0],
+            minv: [[0.0; 3]; 3],
+            sandwich: [[0.0; 3]; 3],
+            trace: s2 / s1,
+            params: 1,
+        };
+        fit.minv[0][0] = 1.0 / s1;
+        fit.sandwich[0][0] = s2 / (s1 * s1);
+        fit.coef[0].is_finite().then_some(fit)
+    }
+
+    /// The weighted plane in the offsets (weights 1/nₛ); `None` with fewer than
+    /// [`MIN_PLANE_STARS`] stars or offsets that fix no intercept ([`intercept_plane`]).
+    fn plane(node: &NodeStars) -> Option<NodeFit> {
+        if node.dev.len() < MIN_PLANE_STARS {
+            return None;
+        }
+        let (mut m, mut m2, mut rhs) = ([[0.0; 3]; 3], [[0.0; 3]; 3], [0.0; 3]);
+        for ((&u, &n), &(dx, dy)) in node.dev.iter().zip(&node.noise).zip(&node.d) {
+            let (w, f) = (1.0 / n, [1.0, dx, dy]);
+            for r in 0..3 {
+                rhs[r] += w * f[r] * u;
+                for c in 0..3 {
+                    m[r][c] += w * f[r] * f[c];
+                    m2[r][c] += w * w * f[r] * f[c];
+                }
+            }
+        }
+        let (coef, _) = intercept_plane(m, rhs)?;
+        let unit = |k: usize| std::array::from_fn::<f64, 3, _>(|r| f64::from(u8::from(r == k)));
+        let cols = [
+            solve3(m, unit(0))?,
+            solve3(m, unit(1))?,
+            solve3(m, unit(2))?,
+        ];
+        let minv: [[f64; 3]; 3] = std::array::from_fn(|r| std::array::from_fn(|c| cols[c][r]));
+        let product = |a: &[[f64; 3]; 3], b: &[[f64; 3]; 3]| -> [[f64; 3]; 3] {
+            std::array::from_fn(|r| {
+                std::array::from_fn(|c| (0..3).map(|k| a[r][k] * b[k][c]).sum())
+            })
+        };
+        let a2 = product(&minv, &m2);
+        let trace = (0..3).map(|k| a2[k][k]).sum();
+        Some(NodeFit {
+            coef,
+            minv,
+            sandwich: product(&a2, &minv),
+            trace,
+            params: 3,
+        })
+    }
+}
+
+fn dot(a: &[f64; 3], b: &[f64; 3]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// fᵀ·A·f.
+fn quadratic(a: &[[f64; 3]; 3], f: &[f64; 3]) -> f64 {
+    (0..3).map(|r| f[r] * dot(&a[r], f)).sum()
 }
 
 /// The correction of every node from the stars' residual sums, each star counted `counts`
@@ -1586,62 +1671,170 @@ mod tests {
         assert!(solve3([[0.0; 3]; 3], b).is_none());
     }
 
-    /// A node's replicates from the stars that sampled it: under an exact plane of
-    /// deviations every replicate is the plane's intercept at the place (the variation
-    /// carried there, nothing left to scatter); a scatter about the plane is kept, scaled by
-    /// gₛ = √((τ² + (τ² + n̄)/k) / ((τ² + nₛ)(1 − 3/m))); with too few stars, or all on one
-    /// side of the place, the deviations are taken whole with the factor (1 − 1/k).
+    /// A node's replicates from the stars that sampled it (equal noise n, so the
+    /// DerSimonian–Laird terms reduce to closed forms): under an exact plane of deviations
+    /// every replicate is the plane's intercept at the place (the variation carried there,
+    /// nothing left to scatter); a scatter about the plane is kept, scaled by
+    /// gₛ = √((τ² + (τ² + n)·(G⁻¹)₀₀) / ((τ² + n)(1 − hₛ))), hₛ the star's leverage
+    /// fₛᵀG⁻¹fₛ (G = Σ f·fᵀ) and τ² = Σe²/(m − 3) − n; with too few stars, or all on one side
+    /// of the place, the mean's version (p = 1, hₛ = 1/m).
     #[test]
     fn node_replicates_carry_the_plane_to_the_place_and_keep_the_scatter_about_it() {
-        let node = |dev: &[f64], noise: f64, d: &[(f64, f64)]| {
-            let mut n = NodeStars::default();
-            for (s, (&u, &d)) in dev.iter().zip(d).enumerate() {
-                n.push(s, u, noise, d);
-            }
-            n
-        };
-        let node_replicates = |mut n: NodeStars, k: usize| {
-            super::node_replicates(&mut n, k);
-            n.replicates
-        };
         let d: Vec<(f64, f64)> = (0..8)
             .map(|s| (f64::from(s % 4) - 1.5, f64::from(s / 4) - 0.5))
             .collect();
         let plane: Vec<f64> = d.iter().map(|&(x, y)| 0.2 + 3.0 * x - 1.0 * y).collect();
-        for v in node_replicates(node(&plane, 1e-12, &d), 8) {
+        for v in replicates_of(&plane, &[1e-12; 8], &d) {
             assert!((v - 0.2).abs() < 1e-9, "{v}");
         }
         // ±e about the plane, orthogonal to it (alternating within each row and column
-        // pattern): τ² = 8e²/5 − n.
+        // pattern). The offsets are centred, so (G⁻¹)₀₀ = 1/8, and hₛ = 1/8 + x²/Σx² + y²/Σy²
+        // with Σx² = 10, Σy² = 2.
         let e = [1.0, -1.0, 1.0, -1.0, -1.0, 1.0, -1.0, 1.0];
         let dev: Vec<f64> = plane.iter().zip(&e).map(|(p, e)| p + e).collect();
-        let (noise, k) = (0.1f64, 8.0f64);
+        let noise = 0.1f64;
         let tau2: f64 = 8.0 / 5.0 - noise;
-        let g = ((tau2 + (tau2 + noise) / k) / ((tau2 + noise) * (1.0 - 3.0 / 8.0))).sqrt();
-        for (v, e) in node_replicates(node(&dev, noise, &d), 8).iter().zip(&e) {
+        let got = replicates_of(&dev, &[noise; 8], &d);
+        for ((v, e), &(x, y)) in got.iter().zip(&e).zip(&d) {
+            let h = 1.0 / 8.0 + x * x / 10.0 + y * y / 2.0;
+            let g = ((tau2 + (tau2 + noise) / 8.0) / ((tau2 + noise) * (1.0 - h))).sqrt();
             assert!(
                 (v - (0.2 + g * e)).abs() < 1e-9,
                 "{v} against {}",
                 0.2 + g * e
             );
         }
-        // Five stars: no plane; the deviations whole.
-        let few = node(&dev[..5], noise, &d[..5]);
-        let v0 = dev[..5].iter().map(|u| u * u).sum::<f64>() / 4.0;
-        let tau2 = v0 - noise;
-        let g = ((tau2 + (tau2 + noise) / k) / ((tau2 + noise) * (1.0 - 1.0 / k))).sqrt();
-        for (v, u) in node_replicates(few, 8).iter().zip(&dev) {
-            assert!((v - g * u).abs() < 1e-9);
-        }
+        // The mean's version: about the stars' mean ū, τ² from m − 1 degrees of freedom.
+        let mean_version = |dev: &[f64], expect: &[f64]| {
+            let m = dev.len() as f64;
+            let mean = dev.iter().sum::<f64>() / m;
+            let tau2 = dev.iter().map(|u| (u - mean).powi(2)).sum::<f64>() / (m - 1.0) - noise;
+            let g = ((tau2 + (tau2 + noise) / m) / ((tau2 + noise) * (1.0 - 1.0 / m))).sqrt();
+            for (v, u) in expect.iter().zip(dev) {
+                let want = mean + g * (u - mean);
+                assert!((v - want).abs() < 1e-9, "{v} against {want}");
+            }
+        };
+        // Five stars: no plane.
+        mean_version(&dev[..5], &replicates_of(&dev[..5], &[noise; 5], &d[..5]));
         // All on one side of the place (offsets 10 ± 0.5): the intercept is too uncertain.
         let far: Vec<(f64, f64)> = d.iter().map(|&(x, y)| (10.0 + x / 3.0, y / 3.0)).collect();
-        let v0 = dev.iter().map(|u| u * u).sum::<f64>() / 7.0;
-        let tau2 = v0 - noise;
-        let g = ((tau2 + (tau2 + noise) / k) / ((tau2 + noise) * (1.0 - 1.0 / k))).sqrt();
-        for (v, u) in node_replicates(node(&dev, noise, &far), 8).iter().zip(&dev) {
-            assert!((v - g * u).abs() < 1e-9);
+        mean_version(&dev, &replicates_of(&dev, &[noise; 8], &far));
+        assert!(replicates_of(&[0.5], &[noise], &d[..1]) == vec![0.0]);
+        assert!(replicates_of(&dev[..3], &[noise, 0.0, noise], &d[..3]) == vec![0.0; 3]);
+    }
+
+    fn replicates_of(dev: &[f64], noise: &[f64], d: &[(f64, f64)]) -> Vec<f64> {
+        let mut node = NodeStars::default();
+        for (s, ((&u, &n), &d)) in dev.iter().zip(noise).zip(d).enumerate() {
+            node.push(s, u, n, d);
         }
-        assert!(node_replicates(node(&[0.5], noise, &d[..1]), 8) == vec![0.0]);
+        node_replicates(&mut node);
+        node.replicates
+    }
+
+    /// For stars of unequal noise, the replicates against a slow reference built on the hat
+    /// matrix H = F·M⁻¹·Fᵀ·W: the residuals (I − H)·u, τ² from Q and tr(M⁻¹M₂) = Σ wₛHₛₛ,
+    /// the intercept's variance from row 0 of M⁻¹FᵀW and each residual's variance as the
+    /// diagonal of (I − H)·V·(I − H)ᵀ with V = diag(τ² + nₛ) (the closed form
+    /// τ² + nₛ − qₛ(1 + 2τ²wₛ) + τ²q′ₛ in [`node_replicates`] must agree with it).
+    #[test]
+    fn a_residuals_variance_about_the_plane_is_the_hat_matrix_one() {
+        let d: Vec<(f64, f64)> = (0..9)
+            .map(|s| {
+                (
+                    f64::from(s % 3) - 1.0 + 0.1 * f64::from(s),
+                    f64::from(s / 3) - 1.2,
+                )
+            })
+            .collect();
+        let noise: Vec<f64> = (0..9).map(|s| 0.02 * 3f64.powi(s % 4)).collect();
+        let dev: Vec<f64> = (0..9).map(|s| (f64::from(s) * 1.7).sin()).collect();
+        let f: Vec<[f64; 3]> = d.iter().map(|&(x, y)| [1.0, x, y]).collect();
+        let w: Vec<f64> = noise.iter().map(|n| 1.0 / n).collect();
+        let mut m = [[0.0; 3]; 3];
+        for (fs, ws) in f.iter().zip(&w) {
+            for r in 0..3 {
+                for c in 0..3 {
+                    m[r][c] += ws * fs[r] * fs[c];
+                }
+            }
+        }
+        let hat = |s: usize, t: usize| dot(&f[s], &solve3(m, f[t]).unwrap()) * w[t];
+        // The weighted fit and DerSimonian–Laird τ², from the hat matrix.
+        let e: Vec<f64> = (0..9)
+            .map(|s| dev[s] - (0..9).map(|t| hat(s, t) * dev[t]).sum::<f64>())
+            .collect();
+        let q: f64 = e.iter().zip(&w).map(|(e, w)| w * e * e).sum();
+        let trace_m2: f64 = (0..9).map(|s| w[s] * hat(s, s)).sum::<f64>();
+        let tau2 = ((q - 6.0) / (w.iter().sum::<f64>() - trace_m2)).max(0.0);
+        assert!(tau2 > 0.0, "the test needs scatter beyond the noise");
+        let v = |t: usize| tau2 + noise[t];
+        let var_e = |s: usize| -> f64 {
+            (0..9)
+                .map(|t| (f64::from(u8::from(s == t)) - hat(s, t)).powi(2) * v(t))
+                .sum()
+        };
+        // The intercept's variance, Σ_t (row 0 of M⁻¹FᵀW)_t² · V_t.
+        let var_a: f64 = (0..9)
+            .map(|t| (solve3(m, f[t]).unwrap()[0] * w[t]).powi(2) * v(t))
+            .sum();
+        let a = (0..9)
+            .map(|t| solve3(m, f[t]).unwrap()[0] * w[t] * dev[t])
+            .sum::<f64>();
+        let got = replicates_of(&dev, &noise, &d);
+        for s in 0..9 {
+            let want = a + ((tau2 + var_a) / var_e(s)).sqrt() * e[s];
+            assert!(
+                (got[s] - want).abs() < 1e-9 * (1.0 + want.abs()),
+                "star {s}: {} against {want}",
+                got[s]
+            );
+        }
+    }
+
+    /// The replicates' spread is the target's prediction error: stars whose noise spans
+    /// three orders of magnitude scatter by τ² about a plane, the target lies on it with its
+    /// own τ², and the mean square of the replicates about their intercept matches that of
+    /// the target about it, τ² + Var(a), over many nodes (within 5 %: 4 000 nodes of 12).
+    #[test]
+    fn the_replicates_spread_is_the_targets_prediction_error_for_unequal_noise() {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, StandardNormal};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let (tau2, nodes) = (0.05f64, 4000);
+        let d: Vec<(f64, f64)> = (0..12)
+            .map(|s| {
+                let a = f64::from(s) * 2.4;
+                (
+                    a.cos() * (0.3 + 0.06 * f64::from(s)),
+                    a.sin() * (0.3 + 0.06 * f64::from(s)),
+                )
+            })
+            .collect();
+        let noise: Vec<f64> = (0..12)
+            .map(|s| 0.002 * 10f64.powf(f64::from(s % 4)))
+            .collect();
+        let (mut spread, mut target) = (0.0, 0.0);
+        for _ in 0..nodes {
+            let mut z = || -> f64 { StandardNormal.sample(&mut rng) };
+            let dev: Vec<f64> = (0..12)
+                .map(|s| 0.1 + 0.4 * d[s].0 - 0.2 * d[s].1 + (tau2 + noise[s]).sqrt() * z())
+                .collect();
+            let reps = replicates_of(&dev, &noise, &d);
+            let mut node = NodeStars::default();
+            for (s, ((&u, &n), &d)) in dev.iter().zip(&noise).zip(&d).enumerate() {
+                node.push(s, u, n, d);
+            }
+            let fit = NodeFit::plane(&node).unwrap();
+            spread += reps.iter().map(|r| (r - fit.coef[0]).powi(2)).sum::<f64>() / 12.0;
+            target += (0.1 + tau2.sqrt() * z() - fit.coef[0]).powi(2);
+        }
+        let ratio = spread / target;
+        assert!(
+            (ratio - 1.0).abs() < 0.05,
+            "replicates' mean square {spread} against the target's {target}"
+        );
     }
 
     #[test]
