@@ -1265,7 +1265,7 @@ impl NodeFit {
     }
 
     /// The weighted plane in the offsets (weights 1/nₛ); `None` with fewer than
-    /// [`MIN_PLANE_STARS`] stars or offsets that fix no intercept ([`intercept_plane`]).
+    /// [`MIN_PLANE_STARS`] stars or offsets that fix no intercept ([`fixes_an_intercept`]).
     fn plane(node: &NodeStars) -> Option<NodeFit> {
         if node.dev.len() < MIN_PLANE_STARS {
             return None;
@@ -1281,14 +1281,11 @@ impl NodeFit {
                 }
             }
         }
-        let (coef, _) = intercept_plane(m, rhs)?;
-        let unit = |k: usize| std::array::from_fn::<f64, 3, _>(|r| f64::from(u8::from(r == k)));
-        let cols = [
-            solve3(m, unit(0))?,
-            solve3(m, unit(1))?,
-            solve3(m, unit(2))?,
-        ];
-        let minv: [[f64; 3]; 3] = std::array::from_fn(|r| std::array::from_fn(|c| cols[c][r]));
+        let minv = inverse3(m)?;
+        if !fixes_an_intercept(minv[0][0] * m[0][0]) {
+            return None;
+        }
+        let coef = std::array::from_fn(|r| dot(&minv[r], &rhs));
         let product = |a: &[[f64; 3]; 3], b: &[[f64; 3]; 3]| -> [[f64; 3]; 3] {
             std::array::from_fn(|r| {
                 std::array::from_fn(|c| (0..3).map(|k| a[r][k] * b[k][c]).sum())
@@ -1422,8 +1419,31 @@ impl Correction {
 fn intercept_plane(m: [[f64; 3]; 3], rhs: [f64; 3]) -> Option<([f64; 3], f64)> {
     let fit = solve3(m, rhs)?;
     let inflation = solve3(m, [1.0, 0.0, 0.0])?[0] * m[0][0];
-    (inflation.is_finite() && (1.0 - 1e-9..=MAX_INFLATION).contains(&inflation))
-        .then_some((fit, inflation))
+    fixes_an_intercept(inflation).then_some((fit, inflation))
+}
+
+/// Whether a plane's intercept, whose variance is `inflation` × the weighted mean's, is
+/// fixed well enough to be used: at most [`MAX_INFLATION`] (the one rule for the
+/// local-linear model and the star replicates).
+fn fixes_an_intercept(inflation: f64) -> bool {
+    inflation.is_finite() && (1.0 - 1e-9..=MAX_INFLATION).contains(&inflation)
+}
+
+/// The inverse of a 3×3 matrix by its adjugate; `None` when singular (the test of
+/// [`solve3`]).
+fn inverse3(a: [[f64; 3]; 3]) -> Option<[[f64; 3]; 3]> {
+    let cof = |r: usize, c: usize| {
+        let (r1, r2, c1, c2) = ((r + 1) % 3, (r + 2) % 3, (c + 1) % 3, (c + 2) % 3);
+        a[r1][c1] * a[r2][c2] - a[r1][c2] * a[r2][c1]
+    };
+    let det = a[0][0] * cof(0, 0) + a[0][1] * cof(0, 1) + a[0][2] * cof(0, 2);
+    if !(det.abs() > 1e-300) || !det.is_finite() {
+        return None;
+    }
+    // (A⁻¹)ᵣ꜀ = cofactor(c, r) / det.
+    Some(std::array::from_fn(|r| {
+        std::array::from_fn(|c| cof(c, r) / det)
+    }))
 }
 
 /// The samples of one star as (nearest node as a flat row-major index into the node grid,
@@ -1669,6 +1689,20 @@ mod tests {
             assert!((got[k] - x[k]).abs() < 1e-12);
         }
         assert!(solve3([[0.0; 3]; 3], b).is_none());
+    }
+
+    /// A·A⁻¹ = I for a non-symmetric matrix; a singular one has no inverse.
+    #[test]
+    fn inverse3_inverts() {
+        let a = [[4.0, 1.0, 0.5], [-1.0, 3.0, 0.2], [0.7, 0.2, 2.0]];
+        let inv = inverse3(a).unwrap();
+        for r in 0..3 {
+            for c in 0..3 {
+                let v: f64 = (0..3).map(|k| a[r][k] * inv[k][c]).sum();
+                assert!((v - f64::from(u8::from(r == c))).abs() < 1e-12, "({r}, {c}): {v}");
+            }
+        }
+        assert!(inverse3([[1.0, 2.0, 3.0], [2.0, 4.0, 6.0], [0.0, 1.0, 1.0]]).is_none());
     }
 
     /// A node's replicates from the stars that sampled it (equal noise n, so the

@@ -797,9 +797,10 @@ fn epsf_under_a_linear_psf_gradient_is_the_psf_at_the_target() {
 
 /// The calibration — the fitted single injected into the stamp's own sky at empty places,
 /// each from a replicate of the ePSF — under a PSF that is the same everywhere: with
-/// bootstrap replicates `p_single` of singles is uniform (KS at 5 %); with star replicates
-/// (the default, which also carry the stars' noise) it is not anti-conservative; either way a
-/// binary at 2.5 px, Δm 0.75 gets p < 10⁻³.
+/// bootstrap replicates and with star replicates (the default; since their noise terms are
+/// weighted as the model is, ARCHITECTURE decision 67) `p_single` of singles is uniform (KS
+/// at 5 %) and not anti-conservative below 0.1; either way a binary at 2.5 px, Δm 0.75 gets
+/// p < 10⁻³.
 #[test]
 fn injected_null_gives_uniform_p_single_for_singles() {
     for replicate in [PsfReplicate::Bootstrap, PsfReplicate::Star] {
@@ -856,14 +857,13 @@ fn injected_null_for(replicate: PsfReplicate) {
             p_of(p, None, k)
         })
         .collect();
-    match replicate {
-        PsfReplicate::Bootstrap => assert_uniform(ps),
-        PsfReplicate::Star => {
-            let low = ps.iter().filter(|&&p| p < 0.1).count();
-            // Binomial(40, 0.1): P(≥ 9) = 4 %.
-            assert!(low <= 8, "{low} of {n} singles below p 0.1: {ps:?}");
-        }
-    }
+    let low = ps.iter().filter(|&&p| p < 0.1).count();
+    // Binomial(40, 0.1): P(≥ 9) = 4 %.
+    assert!(
+        low <= 8,
+        "{replicate:?}: {low} of {n} singles below p 0.1: {ps:?}"
+    );
+    assert_uniform(ps);
     let c = (100.0 + 2.5 * 1.1f64.cos(), 100.0 + 2.5 * 1.1f64.sin());
     let pb = p_of((100.0, 100.0), Some((c, 1.5e5 * 0.5)), 999);
     assert!(pb < 1e-3, "{replicate:?}: binary p_single {pb}");
