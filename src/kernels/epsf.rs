@@ -1696,10 +1696,17 @@ mod tests {
     fn inverse3_inverts() {
         let a = [[4.0, 1.0, 0.5], [-1.0, 3.0, 0.2], [0.7, 0.2, 2.0]];
         let inv = inverse3(a).unwrap();
-        for r in 0..3 {
+        for (r, row) in a.iter().enumerate() {
             for c in 0..3 {
-                let v: f64 = (0..3).map(|k| a[r][k] * inv[k][c]).sum();
-                assert!((v - f64::from(u8::from(r == c))).abs() < 1e-12, "({r}, {c}): {v}");
+                let v: f64 = row
+                    .iter()
+                    .zip(&inv)
+                    .map(|(x, inv_row)| x * inv_row[c])
+                    .sum();
+                assert!(
+                    (v - f64::from(u8::from(r == c))).abs() < 1e-12,
+                    "({r}, {c}): {v}"
+                );
             }
         }
         assert!(inverse3([[1.0, 2.0, 3.0], [2.0, 4.0, 6.0], [0.0, 1.0, 1.0]]).is_none());
