@@ -134,8 +134,17 @@ fn clipped_stats_of_keys(v: &mut Vec<i64>, clip: f64) -> Option<(f64, f64)> {
     let (mut mean, mut std) = (med, sigma);
     for pass in 0..8 {
         let lim = clip * sigma.max(f64::MIN_POSITIVE);
-        let within = |k: i64| (key_value(k) - med).abs() <= lim;
-        let n = v.iter().filter(|&&k| within(k)).count();
+        // One pass counts and sums the values within the limit (the sums are used only
+        // when the count says the set changed).
+        let (mut n, mut s, mut s2) = (0usize, 0.0, 0.0);
+        for &k in v.iter() {
+            let d = key_value(k) - med;
+            if d.abs() <= lim {
+                n += 1;
+                s += d;
+                s2 += d * d;
+            }
+        }
         if n < 3 {
             break;
         }
@@ -143,14 +152,6 @@ fn clipped_stats_of_keys(v: &mut Vec<i64>, clip: f64) -> Option<(f64, f64)> {
         // pass, whose sums (the same values in the same order) gave `mean` and `std`.
         if pass > 0 && n == kept {
             break;
-        }
-        let (mut s, mut s2) = (0.0, 0.0);
-        for &k in v.iter() {
-            let d = key_value(k) - med;
-            if d.abs() <= lim {
-                s += d;
-                s2 += d * d;
-            }
         }
         let m = s / n as f64;
         mean = med + m;
