@@ -797,10 +797,10 @@ fn epsf_under_a_linear_psf_gradient_is_the_psf_at_the_target() {
 
 /// The calibration — the fitted single injected into the stamp's own sky at empty places,
 /// each from a replicate of the ePSF — under a PSF that is the same everywhere: with
-/// bootstrap replicates and with star replicates (the default; since their noise terms are
-/// weighted as the model is, ARCHITECTURE decision 67) `p_single` of singles is uniform (KS
-/// at 5 %) and not anti-conservative below 0.1; either way a binary at 2.5 px, Δm 0.75 gets
-/// p < 10⁻³.
+/// bootstrap replicates and with star replicates (the default) `p_single` of singles is
+/// uniform (KS at 5 %) and not anti-conservative below 0.1; either way a binary at 2.5 px,
+/// Δm 0.75 gets p < 10⁻³. (Forty singles cannot tell the star replicates' plain-mean noise
+/// terms from decision 67's weighted ones — both pass; the survey can, ARCHITECTURE.)
 #[test]
 fn injected_null_gives_uniform_p_single_for_singles() {
     for replicate in [PsfReplicate::Bootstrap, PsfReplicate::Star] {
