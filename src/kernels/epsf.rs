@@ -1123,7 +1123,7 @@ struct NodeStars {
     dev: Vec<f64>,
     noise: Vec<f64>,
     d: Vec<(f64, f64)>,
-    /// [`node_replicates`]' working space: the deviations about the plane (or whole).
+    /// [`node_replicates`]' working space: the deviations about the node's fit (plane or mean).
     resid: Vec<f64>,
     /// [`node_replicates`]' result, one value per star in `star` order.
     replicates: Vec<f64>,
@@ -1303,6 +1303,7 @@ impl NodeFit {
     }
 }
 
+/// a·b.
 fn dot(a: &[f64; 3], b: &[f64; 3]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
@@ -1765,11 +1766,16 @@ mod tests {
         assert!(replicates_of(&dev[..3], &[noise, 0.0, noise], &d[..3]) == vec![0.0; 3]);
     }
 
-    fn replicates_of(dev: &[f64], noise: &[f64], d: &[(f64, f64)]) -> Vec<f64> {
+    fn node_of(dev: &[f64], noise: &[f64], d: &[(f64, f64)]) -> NodeStars {
         let mut node = NodeStars::default();
         for (s, ((&u, &n), &d)) in dev.iter().zip(noise).zip(d).enumerate() {
             node.push(s, u, n, d);
         }
+        node
+    }
+
+    fn replicates_of(dev: &[f64], noise: &[f64], d: &[(f64, f64)]) -> Vec<f64> {
+        let mut node = node_of(dev, noise, d);
         node_replicates(&mut node);
         node.replicates
     }
@@ -1863,11 +1869,7 @@ mod tests {
                 .map(|s| 0.1 + 0.4 * d[s].0 - 0.2 * d[s].1 + (tau2 + noise[s]).sqrt() * z())
                 .collect();
             let reps = replicates_of(&dev, &noise, &d);
-            let mut node = NodeStars::default();
-            for (s, ((&u, &n), &d)) in dev.iter().zip(&noise).zip(&d).enumerate() {
-                node.push(s, u, n, d);
-            }
-            let fit = NodeFit::plane(&node).unwrap();
+            let fit = NodeFit::plane(&node_of(&dev, &noise, &d)).unwrap();
             spread += reps.iter().map(|r| (r - fit.coef[0]).powi(2)).sum::<f64>() / 12.0;
             target += (0.1 + tau2.sqrt() * z() - fit.coef[0]).powi(2);
         }
