@@ -15,6 +15,7 @@
 use ndarray::{Array2, ArrayView2, s};
 
 use super::KernelError;
+use super::stats::median_in_place;
 
 /// A background model.
 #[derive(Debug, Clone, PartialEq)]
@@ -29,21 +30,6 @@ pub struct Background {
     pub global_level: f64,
     /// Median of the cell σ: the image's background noise per pixel.
     pub global_rms: f64,
-}
-
-/// Median of a slice (reorders it); NaN for an empty slice.
-fn median_mut(v: &mut [f64]) -> f64 {
-    let n = v.len();
-    if n == 0 {
-        return f64::NAN;
-    }
-    let (lo, mid, _) = v.select_nth_unstable_by(n / 2, f64::total_cmp);
-    let hi = *mid;
-    if n % 2 == 1 {
-        hi
-    } else {
-        0.5 * (lo.iter().copied().fold(f64::NEG_INFINITY, f64::max) + hi)
-    }
 }
 
 /// The integer that orders as `x` does under [`f64::total_cmp`] (the same bit map). The
@@ -63,7 +49,7 @@ fn key_value(k: i64) -> f64 {
     f64::from_bits((k ^ ((((k >> 63) as u64) >> 1) as i64)) as u64)
 }
 
-/// [`median_mut`] of the values whose keys are `k`, reordering `k` as [`median_mut`] would
+/// [`median_in_place`] of the values whose keys are `k`, reordering `k` as [`median_in_place`] would
 /// reorder the values (the same selection, the same comparisons).
 fn median_of_keys(k: &mut [i64]) -> f64 {
     let n = k.len();
@@ -194,7 +180,7 @@ fn median_filter(m: &Array2<f64>, k: usize) -> Array2<f64> {
                     }
                 }
             }
-            out[[i as usize, j as usize]] = median_mut(&mut buf);
+            out[[i as usize, j as usize]] = median_in_place(&mut buf);
         }
     }
     out
@@ -223,7 +209,7 @@ fn fill_from_neighbours(m: &mut Array2<f64>) {
                     }
                 }
                 if !buf.is_empty() {
-                    m[[i, j]] = median_mut(&mut buf);
+                    m[[i, j]] = median_in_place(&mut buf);
                 }
             }
         }
@@ -301,8 +287,8 @@ pub fn estimate_background(
     fill_from_neighbours(&mut rms);
     let level = median_filter(&level, filter);
     let rms = median_filter(&rms, filter);
-    let global_level = median_mut(&mut finite(&level));
-    let global_rms = median_mut(&mut finite(&rms));
+    let global_level = median_in_place(&mut finite(&level));
+    let global_rms = median_in_place(&mut finite(&rms));
     Ok(Background {
         mesh_level: level,
         mesh_rms: rms,
@@ -419,7 +405,7 @@ mod tests {
     use rand_distr::{Distribution, Normal};
 
     /// The one-sided selection of the kept values' median is the median of the kept values
-    /// (retain, then [`median_mut`]) bit for bit: odd and even counts, ties at the median,
+    /// (retain, then [`median_in_place`]) bit for bit: odd and even counts, ties at the median,
     /// clipping that keeps everything, one side only, or nothing. The selection on order
     /// keys finds the same median and leaves the keys in the values' order.
     #[test]
@@ -435,7 +421,7 @@ mod tests {
                 })
                 .collect();
             let mut keys: Vec<i64> = v.iter().map(|&x| order_key(x)).collect();
-            let med = median_mut(&mut v);
+            let med = median_in_place(&mut v);
             assert_eq!(
                 median_of_keys(&mut keys).to_bits(),
                 med.to_bits(),
@@ -452,7 +438,7 @@ mod tests {
                 .copied()
                 .filter(|x| (x - med).abs() <= lim)
                 .collect();
-            let want = (!want.is_empty()).then(|| median_mut(&mut want));
+            let want = (!want.is_empty()).then(|| median_in_place(&mut want));
             let got = kept_median(&mut keys, med, lim);
             assert_eq!(
                 got.map(f64::to_bits),
@@ -468,9 +454,9 @@ mod tests {
         if v.len() < 3 {
             return None;
         }
-        let med = median_mut(v);
+        let med = median_in_place(v);
         let mut dev: Vec<f64> = v.iter().map(|x| (x - med).abs()).collect();
-        let mut sigma = 1.4826 * median_mut(&mut dev);
+        let mut sigma = 1.4826 * median_in_place(&mut dev);
         let mut kept = v.len();
         let (mut mean, mut std) = (med, sigma);
         for _ in 0..8 {
@@ -499,7 +485,11 @@ mod tests {
         }
         let lim = clip * sigma.max(f64::MIN_POSITIVE);
         v.retain(|x| (x - med).abs() <= lim);
-        let kmed = if v.is_empty() { med } else { median_mut(v) };
+        let kmed = if v.is_empty() {
+            med
+        } else {
+            median_in_place(v)
+        };
         let level = if std > 0.0 && (mean - kmed).abs() < 0.3 * std {
             2.5 * kmed - 1.5 * mean
         } else {

@@ -1185,10 +1185,7 @@ fn node_replicates(node: &mut NodeStars) {
     let m = node.dev.len();
     node.replicates.clear();
     let weighted = node.noise.iter().all(|&n| n > 0.0 && n.is_finite());
-    let Some(fit) = (m >= 2 && weighted)
-        .then(|| NodeFit::plane(node).or_else(|| NodeFit::mean(node)))
-        .flatten()
-    else {
+    let Some(fit) = (m >= 2 && weighted).then(|| NodeFit::of(node)).flatten() else {
         node.replicates.resize(m, 0.0);
         return;
     };
@@ -1209,7 +1206,7 @@ fn node_replicates(node: &mut NodeStars) {
         .zip(&node.noise)
         .map(|(e, n)| e * e / n)
         .sum();
-    let c = node.noise.iter().map(|n| 1.0 / n).sum::<f64>() - fit.trace;
+    let c = fit.sum_w - fit.trace;
     let dof = (m - fit.params) as f64;
     let tau2 = if c > 0.0 {
         ((q - dof) / c).max(0.0)
@@ -1235,41 +1232,22 @@ fn node_replicates(node: &mut NodeStars) {
 
 /// A node's weighted least-squares fit of the stars' deviations ([`node_replicates`]):
 /// coefficients β = [a, bx, by] (b = 0 for the mean), M⁻¹ and M⁻¹M₂M⁻¹ (zero outside the
-/// fitted parameters), tr(M⁻¹M₂), and the number of parameters p.
+/// fitted parameters), tr(M⁻¹M₂), Σw, and the number of parameters p.
 struct NodeFit {
     coef: [f64; 3],
     minv: [[f64; 3]; 3],
     sandwich: [[f64; 3]; 3],
     trace: f64,
+    sum_w: f64,
     params: usize,
 }
 
 impl NodeFit {
-    /// The weighted mean (weights 1/nₛ).
-    fn mean(node: &NodeStars) -> Option<NodeFit> {
-        let (mut s1, mut s2, mut su) = (0.0, 0.0, 0.0);
-        for (&u, &n) in node.dev.iter().zip(&node.noise) {
-            let w = 1.0 / n;
-            (s1, s2, su) = (s1 + w, s2 + w * w, su + w * u);
-        }
-        let mut fit = NodeFit {
-            coef: [su / s1, 0.0, 0.0],
-            minv: [[0.0; 3]; 3],
-            sandwich: [[0.0; 3]; 3],
-            trace: s2 / s1,
-            params: 1,
-        };
-        fit.minv[0][0] = 1.0 / s1;
-        fit.sandwich[0][0] = s2 / (s1 * s1);
-        fit.coef[0].is_finite().then_some(fit)
-    }
-
-    /// The weighted plane in the offsets (weights 1/nₛ); `None` with fewer than
-    /// [`MIN_PLANE_STARS`] stars or offsets that fix no intercept ([`fixes_an_intercept`]).
-    fn plane(node: &NodeStars) -> Option<NodeFit> {
-        if node.dev.len() < MIN_PLANE_STARS {
-            return None;
-        }
+    /// The weighted plane in the offsets (weights 1/nₛ) from [`MIN_PLANE_STARS`] stars up
+    /// where the offsets fix an intercept ([`fixes_an_intercept`]), else the weighted mean;
+    /// both from one pass of sums (the mean's are the plane's first components). `None`
+    /// where even the mean is not finite.
+    fn of(node: &NodeStars) -> Option<NodeFit> {
         let (mut m, mut m2, mut rhs) = ([[0.0; 3]; 3], [[0.0; 3]; 3], [0.0; 3]);
         for ((&u, &n), &(dx, dy)) in node.dev.iter().zip(&node.noise).zip(&node.d) {
             let (w, f) = (1.0 / n, [1.0, dx, dy]);
@@ -1281,25 +1259,42 @@ impl NodeFit {
                 }
             }
         }
-        let minv = inverse3(m)?;
-        if !fixes_an_intercept(minv[0][0] * m[0][0]) {
-            return None;
-        }
-        let coef = std::array::from_fn(|r| dot(&minv[r], &rhs));
+        let plane = (node.dev.len() >= MIN_PLANE_STARS)
+            .then(|| inverse3(m))
+            .flatten()
+            .filter(|minv| fixes_an_intercept(minv[0][0] * m[0][0]));
+        let Some(minv) = plane else {
+            return NodeFit::mean(m[0][0], m2[0][0], rhs[0]);
+        };
         let product = |a: &[[f64; 3]; 3], b: &[[f64; 3]; 3]| -> [[f64; 3]; 3] {
             std::array::from_fn(|r| {
                 std::array::from_fn(|c| (0..3).map(|k| a[r][k] * b[k][c]).sum())
             })
         };
         let a2 = product(&minv, &m2);
-        let trace = (0..3).map(|k| a2[k][k]).sum();
         Some(NodeFit {
-            coef,
+            coef: std::array::from_fn(|r| dot(&minv[r], &rhs)),
             minv,
             sandwich: product(&a2, &minv),
-            trace,
+            trace: (0..3).map(|k| a2[k][k]).sum(),
+            sum_w: m[0][0],
             params: 3,
         })
+    }
+
+    /// The weighted mean from Σw, Σw² and Σw·u.
+    fn mean(s1: f64, s2: f64, su: f64) -> Option<NodeFit> {
+        let mut fit = NodeFit {
+            coef: [su / s1, 0.0, 0.0],
+            minv: [[0.0; 3]; 3],
+            sandwich: [[0.0; 3]; 3],
+            trace: s2 / s1,
+            sum_w: s1,
+            params: 1,
+        };
+        fit.minv[0][0] = 1.0 / s1;
+        fit.sandwich[0][0] = s2 / (s1 * s1);
+        fit.coef[0].is_finite().then_some(fit)
     }
 }
 
@@ -1869,7 +1864,7 @@ mod tests {
                 .map(|s| 0.1 + 0.4 * d[s].0 - 0.2 * d[s].1 + (tau2 + noise[s]).sqrt() * z())
                 .collect();
             let reps = replicates_of(&dev, &noise, &d);
-            let fit = NodeFit::plane(&node_of(&dev, &noise, &d)).unwrap();
+            let fit = NodeFit::of(&node_of(&dev, &noise, &d)).unwrap();
             spread += reps.iter().map(|r| (r - fit.coef[0]).powi(2)).sum::<f64>() / 12.0;
             target += (0.1 + tau2.sqrt() * z() - fit.coef[0]).powi(2);
         }
