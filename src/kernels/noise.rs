@@ -7,7 +7,7 @@
 use ndarray::ArrayViewMut2;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, Poisson, StandardNormal};
+use rand_distr::{Distribution, Exp1, StandardNormal};
 use serde::{Deserialize, Serialize};
 
 /// The random stream of item `index` in a run seeded with `seed`: ChaCha8 keyed by the seed,
@@ -161,8 +161,7 @@ pub fn add_noise<R: Rng>(
                 0.0
             }
         } else if lambda > 0.0 {
-            // `Poisson::new` only fails for λ ≤ 0 or non-finite λ, excluded here.
-            Poisson::new(lambda).map(|d| d.sample(rng)).unwrap_or(0.0)
+            poisson_deviate(lambda, rng)
         } else {
             0.0
         };
@@ -170,10 +169,153 @@ pub fn add_noise<R: Rng>(
     }
 }
 
+/// A Poisson deviate of mean `lambda` (0 < λ < ∞), as a float: exactly the value, and
+/// exactly the draws from `rng`, of `rand_distr::Poisson::new(lambda)?.sample(rng)`
+/// (rand_distr 0.5; tested bit for bit): Knuth's multiplication method below λ = 12, above it
+/// Ahrens & Dieter's algorithm PD (1982, ACM TOMS 8, 163: a normal deviate accepted
+/// outright in most draws, else a squeeze, else a table-free exponential rejection).
+///
+/// Why not rand_distr's own: its distribution is built per λ and computes the constants of
+/// every branch up front (three divisions, two square roots), and takes `floor` as a library
+/// call on baseline x86-64. A simulated image has a different λ in every pixel, so that set-up
+/// was most of a draw; here the fast path computes only √λ, and the rare branches' constants
+/// ([`PdTail`]) are computed when reached. ≈ 1.5× faster per draw on this machine.
+pub fn poisson_deviate<R: Rng + ?Sized>(lambda: f64, rng: &mut R) -> f64 {
+    if lambda < 12.0 {
+        let exp_lambda = (-lambda).exp();
+        let mut result = 1.0;
+        let mut p: f64 = rng.random();
+        while p > exp_lambda {
+            p *= rng.random::<f64>();
+            result += 1.0;
+        }
+        return result - 1.0;
+    }
+    let s = lambda.sqrt();
+    // Step N: a normal deviate of the same mean and variance.
+    let z: f64 = StandardNormal.sample(rng);
+    let g = lambda + s * z;
+    let mut tail = None;
+    if g >= 0.0 {
+        let k1 = floor_non_negative(g);
+        // Step I: at or above the mode's neighbourhood the normal deviate is accepted.
+        if k1 >= floor_non_negative(lambda - 1.1484) {
+            return k1;
+        }
+        // Step S: the squeeze.
+        let u: f64 = rng.random();
+        if 6.0 * lambda.powi(2) * u >= (lambda - k1).powi(3) {
+            return k1;
+        }
+        let t = PdTail::new(lambda, s);
+        let (px, py, fx, fy) = t.f(k1);
+        if fy * (1.0 - u) <= py * (px - fx).exp() {
+            return k1;
+        }
+        tail = Some(t);
+    }
+    // Step E: rejection from a double exponential.
+    let t = tail.unwrap_or_else(|| PdTail::new(lambda, s));
+    loop {
+        let e: f64 = Exp1.sample(rng);
+        let u: f64 = rng.random::<f64>() * 2.0 - 1.0;
+        let sign = if u.is_sign_negative() { -1.0 } else { 1.0 };
+        let tt = 1.8 + e * sign;
+        if tt > -0.6744 {
+            let k2 = floor_non_negative(lambda + s * tt);
+            let (px, py, fx, fy) = t.f(k2);
+            if t.c * u.abs() <= py * (px + e).exp() - fy * (fx + e).exp() {
+                return k2;
+            }
+        }
+    }
+}
+
+/// ⌊x⌋ for x ≥ 0, by truncation (exact: above 2⁵² every f64 is an integer).
+#[inline]
+fn floor_non_negative(x: f64) -> f64 {
+    if x < 4_503_599_627_370_496.0 {
+        x as u64 as f64
+    } else {
+        x
+    }
+}
+
+/// The constants of algorithm PD's steps F, E and H for one λ (Ahrens & Dieter 1982,
+/// table 1 and §3), in rand_distr 0.5's arithmetic.
+struct PdTail {
+    lambda: f64,
+    s: f64,
+    /// Step H's bound on the hat's excess, 0.1069/λ.
+    c: f64,
+    /// The correction polynomial c₀ + c₁x² + c₂x⁴ + c₃x⁶ of the normal density (step F).
+    poly: [f64; 4],
+    /// 1/√(2πλ).
+    omega: f64,
+}
+
+impl PdTail {
+    fn new(lambda: f64, s: f64) -> PdTail {
+        let b1 = (1.0 / 24.0) / lambda;
+        let b2 = 0.3 * b1 * b1;
+        let c3 = (1.0 / 7.0) * b1 * b2;
+        let c2 = b2 - 15.0 * c3;
+        let c1 = b1 - 6.0 * b2 + 45.0 * c3;
+        let c0 = 1.0 - b1 + 3.0 * b2 - 15.0 * c3;
+        PdTail {
+            lambda,
+            s,
+            c: 0.1069 / lambda,
+            poly: [c0, c1, c2, c3],
+            omega: 1.0 / (2.0 * std::f64::consts::PI).sqrt() / lambda.sqrt(),
+        }
+    }
+
+    /// Step F at k: (pₓ, p_y), the Poisson probability of k as p_y·e^{pₓ}, and (fₓ, f_y), the
+    /// corrected normal density there likewise.
+    fn f(&self, k: f64) -> (f64, f64, f64, f64) {
+        const FACT: [f64; 10] = [
+            1.0, 1.0, 2.0, 6.0, 24.0, 120.0, 720.0, 5040.0, 40320.0, 362880.0,
+        ];
+        // Ahrens & Dieter's table 1: ln(1 + v) − v as v²·Σ aᵢvⁱ for |v| ≤ ¼.
+        const A: [f64; 10] = [
+            -0.5000000002,
+            0.3333333343,
+            -0.2499998565,
+            0.1999997049,
+            -0.1666848753,
+            0.1428833286,
+            -0.1241963125,
+            0.1101687109,
+            -0.1142650302,
+            0.1055093006,
+        ];
+        let lambda = self.lambda;
+        let (px, py) = if k < 10.0 {
+            (-lambda, lambda.powf(k) / FACT[k as usize])
+        } else {
+            let delta = (12.0 * k).recip();
+            let delta = delta - 4.8 * delta.powi(3);
+            let v = (lambda - k) / k;
+            let px = if v.abs() <= 0.25 {
+                k * v.powi(2) * A.iter().rev().fold(0.0, |acc, &a| acc * v + a) - delta
+            } else {
+                k * (1.0 + v).ln() - (lambda - k) - delta
+            };
+            (px, 1.0 / (2.0 * std::f64::consts::PI).sqrt() / k.sqrt())
+        };
+        let x = (k - lambda + 0.5) / self.s;
+        let fx = -0.5 * x * x;
+        let [c0, c1, c2, c3] = self.poly;
+        let fy = self.omega * (((c3 * x * x + c2) * x * x + c1) * x * x + c0);
+        (px, py, fx, fy)
+    }
+}
 #[cfg(test)]
 mod tests {
     use super::*;
     use ndarray::Array2;
+    use rand_distr::Poisson;
 
     #[test]
     fn mean_and_variance_follow_poisson_in_electrons() {
@@ -246,6 +388,28 @@ mod tests {
             Some(PoissonMethod::Exact)
         );
         assert_eq!(PoissonMethod::from_label("normal>=x"), None);
+    }
+
+    #[test]
+    fn poisson_deviate_is_rand_distrs_draw_bit_for_bit() {
+        // Every regime: Knuth's (λ < 12), the edge, means where PD's squeeze and steps F, E
+        // and H run often (12–50), the PS1 sky, and means so large that k ≥ 2⁵².
+        let means = [
+            1e-3, 0.3, 3.0, 11.999, 12.0, 12.5, 14.0, 19.7, 33.0, 47.3, 100.0, 2600.0, 3.3e4, 1e9,
+            1e17,
+        ];
+        for (i, &lambda) in means.iter().enumerate() {
+            let mut a = item_rng(31, i as u64);
+            let mut b = a.clone();
+            let d = Poisson::new(lambda).unwrap();
+            for _ in 0..20_000 {
+                let want: f64 = d.sample(&mut a);
+                let got = poisson_deviate(lambda, &mut b);
+                assert_eq!(got.to_bits(), want.to_bits(), "λ {lambda}");
+            }
+            // The same draws were taken from the stream, no more, no fewer.
+            assert_eq!(a.random::<u64>(), b.random::<u64>(), "λ {lambda}");
+        }
     }
 
     #[test]
