@@ -175,14 +175,22 @@ impl Region {
         let (w, h) = (x1 - x0 + 1, y1 - y0 + 1);
         let mut data = Vec::with_capacity(w * h);
         let mut bad: Option<Vec<bool>> = None;
+        // Row by row over the box (a row of a standard-layout view is a slice): the copy
+        // vectorises, and the rare bad pixels are marked after it.
         for i in y0..=y1 {
-            for j in x0..=x1 {
-                let v = image[[i, j]];
-                let is_bad = !v.is_finite() || mask.is_some_and(|m| m[[i, j]]);
-                if is_bad {
-                    bad.get_or_insert_with(|| vec![false; w * h])[data.len()] = true;
+            let start = data.len();
+            let row = image.row(i);
+            match row.as_slice() {
+                Some(r) => data.extend_from_slice(&r[x0..=x1]),
+                None => data.extend((x0..=x1).map(|j| row[j])),
+            }
+            let row_mask = mask.map(|m| m.row(i));
+            for (k, j) in (x0..=x1).enumerate() {
+                let v = &mut data[start + k];
+                if !v.is_finite() || row_mask.as_ref().is_some_and(|m| m[j]) {
+                    bad.get_or_insert_with(|| vec![false; w * h])[start + k] = true;
+                    *v = 0.0;
                 }
-                data.push(if is_bad { 0.0 } else { v });
             }
         }
         // Symmetric replacement: a bad pixel p takes the value at 2c − p, bilinearly

@@ -7,7 +7,7 @@ use binast::kernels::moments::{MomentFlags, Moments, weighted_moments};
 use binast::kernels::noise::NoiseModel;
 use binast::kernels::psf::TrailedSource;
 use binast::sim::{StampSpec, noisy_stamp};
-use ndarray::{Array2, ArrayView2, s};
+use ndarray::{Array2, ArrayView2, ShapeBuilder, s};
 use proptest::prelude::*;
 
 use crate::util::{close, rendered, wide_params};
@@ -224,4 +224,30 @@ fn flags_instead_of_panics() {
     assert!(weighted_moments(img.view(), None, f64::NAN, 1.0, 3.0, &p).is_err());
     let small = Array2::from_elem((3, 3), false);
     assert!(weighted_moments(img.view(), Some(small.view()), 1.0, 1.0, 3.0, &p).is_err());
+}
+
+#[test]
+fn any_memory_layout_gives_the_same_moments_bit_for_bit() {
+    // A view whose rows are not contiguous (column-major storage) takes the per-element
+    // copy, a standard-layout one the row slices: the same numbers, NaN and mask included.
+    let p = MomentParams::default();
+    let mut img = rendered(31, &source(15.3, 14.6, 1.7, 2.5, 0.6));
+    img[[13, 17]] = f64::NAN;
+    let mut mask = Array2::from_elem((31, 31), false);
+    mask[[16, 14]] = true;
+    let mut img_f = Array2::zeros(img.raw_dim().f());
+    img_f.assign(&img);
+    let mut mask_f = Array2::from_elem(mask.raw_dim().f(), false);
+    mask_f.assign(&mask);
+    let (img_c, mask_c) = (img_f.view(), mask_f.view());
+    assert!(
+        img_c.row(0).as_slice().is_none(),
+        "the view must be column-major"
+    );
+    let a = weighted_moments(img.view(), Some(mask.view()), 15.0, 15.0, 3.8, &p).unwrap();
+    let b = weighted_moments(img_c, Some(mask_c), 15.0, 15.0, 3.8, &p).unwrap();
+    assert!(a.flags.contains(MomentFlags::MASKED_IN_WINDOW));
+    assert_eq!(format!("{a:?}"), format!("{b:?}"));
+    assert_eq!(a.x.to_bits(), b.x.to_bits());
+    assert_eq!(a.shape.e.to_bits(), b.shape.e.to_bits());
 }
