@@ -14,6 +14,7 @@ use std::collections::HashMap;
 use ndarray::{Array2, ArrayView2};
 
 use super::fwhm::row_column_widths;
+use super::pixel_maps::count_marked;
 
 pub use crate::core::config::DefectParams;
 
@@ -30,9 +31,16 @@ pub fn saturated(image: ArrayView2<f64>, level: f64, p: &DefectParams) -> (Array
     let low = p.bleed_fraction.clamp(0.0, 1.0) * level;
     let mut stack: Vec<(usize, usize)> = Vec::new();
     for (i, row) in image.rows().into_iter().enumerate() {
-        for (j, &v) in row.iter().enumerate() {
-            if v >= level {
-                stack.push((i, j));
+        let row = super::row_slice(row);
+        for (c, chunk) in row.chunks(8).enumerate() {
+            // Saturation is rare: a branch-free test of eight pixels (it vectorises) first.
+            if !chunk.iter().fold(false, |a, &v| a | (v >= level)) {
+                continue;
+            }
+            for (k, &v) in chunk.iter().enumerate() {
+                if v >= level {
+                    stack.push((i, 8 * c + k));
+                }
             }
         }
     }
@@ -51,7 +59,7 @@ pub fn saturated(image: ArrayView2<f64>, level: f64, p: &DefectParams) -> (Array
         }
     }
     grow(&mut map, &marked, p.saturation_grow_px);
-    let n = map.iter().filter(|&&b| b).count();
+    let n = count_marked(map.view());
     (map, n)
 }
 
@@ -128,7 +136,7 @@ pub fn constant_fill(
             }
         }
     }
-    let n = map.iter().filter(|&&b| b).count();
+    let n = count_marked(map.view());
     if n == n_good {
         // One value everywhere is a flat image, which the background stage names as such.
         return (Array2::from_elem((ny, nx), false), 0, Vec::new());
@@ -209,7 +217,7 @@ fn cosmic_rays_above(
             }
         }
     }
-    let n = map.iter().filter(|&&b| b).count();
+    let n = count_marked(map.view());
     (map, n)
 }
 

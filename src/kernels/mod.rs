@@ -17,6 +17,7 @@ pub mod hexbin;
 pub mod injection;
 pub mod moments;
 pub mod noise;
+pub mod pixel_maps;
 pub mod psf;
 pub mod psf_moments;
 pub mod quadrature;

@@ -10,6 +10,7 @@ use crate::fits::mask::{apply_mask, apply_variance, apply_weight, mask_kind};
 use crate::fits::wcs::WcsError;
 use crate::fits::{FitsError, FitsImage, HduSelector, ImageMeta, Wcs};
 use crate::kernels::defects::{constant_fill, cosmic_rays, saturated};
+use crate::kernels::pixel_maps::{count_marked, merge_marked};
 use crate::pipeline::manifest::ManifestRow;
 use crate::table::Status;
 use crate::table::status::{Companion, CompanionProblem};
@@ -267,7 +268,7 @@ pub fn bad_pixels(m: &ManifestRow, ctx: &Context, l: &Loaded) -> Result<BadPixel
 
 /// Number of `true` pixels of a map.
 fn count(map: &Array2<bool>) -> usize {
-    map.iter().filter(|&&b| b).count()
+    count_marked(map.view())
 }
 
 /// Marks saturated pixels and their bleed (the header's level, else the survey's full well
@@ -291,17 +292,5 @@ fn add_saturation(
 
 /// Marks `extra`'s pixels bad in `map`; returns how many were not bad already.
 fn merge_into(map: &mut Array2<bool>, extra: &Array2<bool>) -> usize {
-    let mut n = 0;
-    let mut merge = |b: &mut bool, e: bool| {
-        n += usize::from(e & !*b);
-        *b |= e;
-    };
-    // Both maps are made in standard layout: branch-free over slices, which vectorises.
-    match (map.as_slice_mut(), extra.as_slice()) {
-        (Some(m), Some(x)) if m.len() == x.len() => {
-            m.iter_mut().zip(x).for_each(|(b, &e)| merge(b, e));
-        }
-        _ => map.zip_mut_with(extra, |b, &e| merge(b, e)),
-    }
-    n
+    merge_marked(map.view_mut(), extra.view())
 }
