@@ -12,7 +12,7 @@
 //!
 //! Units are those of the image (DN); σ is per pixel.
 
-use ndarray::{Array2, ArrayView2, s};
+use ndarray::{Array2, ArrayView2};
 
 use super::KernelError;
 use super::stats::median_in_place;
@@ -73,13 +73,9 @@ fn median_of_keys(k: &mut [i64]) -> f64 {
 /// only the kept keys in `v`.
 fn kept_median(v: &mut Vec<i64>, med: f64, lim: f64) -> Option<f64> {
     let half = v.len() / 2;
-    let mut lower = 0;
-    let mut k = 0;
-    v.retain(|&x| {
+    let lower = compact(v, |k, x| {
         let keep = (key_value(x) - med).abs() <= lim;
-        lower += usize::from(keep && k < half);
-        k += 1;
-        keep
+        (keep, keep & (k < half))
     });
     let m = v.len();
     if m == 0 {
@@ -98,6 +94,23 @@ fn kept_median(v: &mut Vec<i64>, med: f64, lim: f64) -> Option<f64> {
         (key_value(*at), largest(lo_side, below))
     };
     Some(if m % 2 == 1 { hi } else { 0.5 * (below + hi) })
+}
+
+/// Keeps, in order, the elements of `v` for which `test(index, value)` says so (as
+/// `Vec::retain`), and returns how many of them the test's second answer counts. Branch
+/// free: every element is written to the next free slot and the slot advances only when
+/// kept, since in a mesh cell which values a clip keeps is not predictable.
+fn compact(v: &mut Vec<i64>, mut test: impl FnMut(usize, i64) -> (bool, bool)) -> usize {
+    let (mut w, mut counted) = (0, 0);
+    for r in 0..v.len() {
+        let x = v[r];
+        let (keep, count) = test(r, x);
+        v[w] = x;
+        w += usize::from(keep);
+        counted += usize::from(count);
+    }
+    v.truncate(w);
+    counted
 }
 
 /// σ-clipped (level, σ) of `v` (see the module docs); `None` for fewer than 3 values.
@@ -256,15 +269,17 @@ pub fn estimate_background(
         let (y0, y1) = (ci * box_px, ((ci + 1) * box_px).min(ny));
         cells.iter_mut().for_each(Vec::clear);
         for y in y0..y1 {
-            let (row, flags) = (image.row(y), bad.row(y));
+            let (row, flags) = (super::row_slice(image.row(y)), super::row_slice(bad.row(y)));
             for (cj, buf) in cells.iter_mut().enumerate() {
                 let (x0, x1) = (cj * box_px, ((cj + 1) * box_px).min(nx));
-                let (row, flags) = (row.slice(s![x0..x1]), flags.slice(s![x0..x1]));
-                for (&v, &b) in row.iter().zip(flags) {
-                    if v.is_finite() && !b {
-                        buf.push(order_key(v));
-                    }
+                // Branch free, as `compact`: every key is written, the usable ones kept.
+                let mut w = buf.len();
+                buf.resize(w + (x1 - x0), 0);
+                for (&v, &b) in row[x0..x1].iter().zip(&flags[x0..x1]) {
+                    buf[w] = order_key(v);
+                    w += usize::from(v.is_finite() & !b);
                 }
+                buf.truncate(w);
             }
         }
         for (cj, buf) in cells.iter_mut().enumerate() {
