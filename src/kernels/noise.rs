@@ -160,18 +160,19 @@ pub fn add_noise<R: Rng>(
             } else {
                 0.0
             }
-        } else if lambda > 0.0 {
-            poisson_deviate(lambda, rng)
         } else {
-            0.0
+            // Outside the sampler's domain (λ ≤ 0, or beyond 1.8·10¹⁹ e⁻): no electrons.
+            poisson_deviate(lambda, rng).unwrap_or(0.0)
         };
         *v = electrons / g - offset;
     }
 }
 
-/// A Poisson deviate of mean `lambda` (0 < λ < ∞), as a float: exactly the value, and
-/// exactly the draws from `rng`, of `rand_distr::Poisson::new(lambda)?.sample(rng)`
-/// (rand_distr 0.5; tested bit for bit): Knuth's multiplication method below λ = 12, above it
+/// A Poisson deviate of mean `lambda`, as a float: exactly the value, and exactly the draws
+/// from `rng`, of `rand_distr::Poisson::new(lambda)?.sample(rng)` (rand_distr 0.5; tested
+/// bit for bit), and `None` with no draw where that constructor fails: λ not finite, not
+/// above 0, or above [`MAX_POISSON_MEAN`] (beyond it the rejection steps below could loop
+/// for ever). Knuth's multiplication method below λ = 12, above it
 /// Ahrens & Dieter's algorithm PD (1982, ACM TOMS 8, 163: a normal deviate accepted
 /// outright in most draws, else a squeeze, else a table-free exponential rejection).
 ///
@@ -180,17 +181,35 @@ pub fn add_noise<R: Rng>(
 /// call on baseline x86-64. A simulated image has a different λ in every pixel, so that set-up
 /// was most of a draw; here the fast path computes only √λ, and the rare branches' constants
 /// ([`PdTail`]) are computed when reached. ≈ 1.5× faster per draw on this machine.
-pub fn poisson_deviate<R: Rng + ?Sized>(lambda: f64, rng: &mut R) -> f64 {
-    if lambda < 12.0 {
-        let exp_lambda = (-lambda).exp();
-        let mut result = 1.0;
-        let mut p: f64 = rng.random();
-        while p > exp_lambda {
-            p *= rng.random::<f64>();
-            result += 1.0;
-        }
-        return result - 1.0;
+pub fn poisson_deviate<R: Rng + ?Sized>(lambda: f64, rng: &mut R) -> Option<f64> {
+    if !(lambda > 0.0 && lambda <= MAX_POISSON_MEAN) {
+        return None;
     }
+    Some(if lambda < 12.0 {
+        knuth(lambda, rng)
+    } else {
+        ahrens_dieter(lambda, rng)
+    })
+}
+
+/// The largest mean [`poisson_deviate`] draws from: rand_distr's `Poisson::MAX_LAMBDA`
+/// (a deviate above it would pass 2⁶⁴).
+pub const MAX_POISSON_MEAN: f64 = 1.844e19;
+
+/// Knuth's method for 0 < λ < 12: multiply uniforms until the product falls below e^−λ.
+fn knuth<R: Rng + ?Sized>(lambda: f64, rng: &mut R) -> f64 {
+    let exp_lambda = (-lambda).exp();
+    let mut result = 1.0;
+    let mut p: f64 = rng.random();
+    while p > exp_lambda {
+        p *= rng.random::<f64>();
+        result += 1.0;
+    }
+    result - 1.0
+}
+
+/// Ahrens & Dieter's algorithm PD for 12 ≤ λ ≤ [`MAX_POISSON_MEAN`].
+fn ahrens_dieter<R: Rng + ?Sized>(lambda: f64, rng: &mut R) -> f64 {
     let s = lambda.sqrt();
     // Step N: a normal deviate of the same mean and variance.
     let z: f64 = StandardNormal.sample(rng);
@@ -404,12 +423,23 @@ mod tests {
             let d = Poisson::new(lambda).unwrap();
             for _ in 0..20_000 {
                 let want: f64 = d.sample(&mut a);
-                let got = poisson_deviate(lambda, &mut b);
+                let got = poisson_deviate(lambda, &mut b).unwrap();
                 assert_eq!(got.to_bits(), want.to_bits(), "λ {lambda}");
             }
             // The same draws were taken from the stream, no more, no fewer.
             assert_eq!(a.random::<u64>(), b.random::<u64>(), "λ {lambda}");
         }
+        // Where rand_distr refuses the mean, no deviate and no draw (a mean past the
+        // largest once sent the rejection loop round for ever).
+        for lambda in [0.0, -1.0, f64::NAN, f64::INFINITY, 2e19, 1e300] {
+            assert!(Poisson::new(lambda).is_err(), "λ {lambda}");
+            let mut a = item_rng(32, 0);
+            assert_eq!(poisson_deviate(lambda, &mut a), None, "λ {lambda}");
+            assert_eq!(a.random::<u64>(), item_rng(32, 0).random::<u64>());
+        }
+        let mut a = item_rng(33, 0);
+        assert!(poisson_deviate(MAX_POISSON_MEAN, &mut a).is_some());
+        assert_eq!(MAX_POISSON_MEAN, Poisson::<f64>::MAX_LAMBDA);
     }
 
     #[test]
