@@ -84,7 +84,7 @@ impl BadPixels {
             sky.rms,
             cfg.detection.min_star_fwhm_px,
         );
-        let n = merge_into(&mut self.map, &cr);
+        let n = merge_marked(self.map.view_mut(), cr.view());
         self.n_cosmic = n;
         self.n_bad += n;
     }
@@ -229,7 +229,7 @@ pub fn bad_pixels(m: &ManifestRow, ctx: &Context, l: &Loaded) -> Result<BadPixel
     let cfg = ctx.config;
     let shape = l.img.data.dim();
     let mut map = l.img.data.mapv(|v| !v.is_finite());
-    let n_nonfinite = count(&map);
+    let n_nonfinite = count_marked(map.view());
     let mut label = "none".to_string();
     if let Some(p) = &m.mask_path {
         let mk = companion(Companion::Mask, p, ctx, shape)?;
@@ -246,11 +246,11 @@ pub fn bad_pixels(m: &ManifestRow, ctx: &Context, l: &Loaded) -> Result<BadPixel
     if let Some(p) = &m.weight_path {
         apply_weight(&mut map, &companion(Companion::Weight, p, ctx, shape)?.data);
     }
-    let n_masked = count(&map) - n_nonfinite;
+    let n_masked = count_marked(map.view()) - n_nonfinite;
     let (n_saturated, saturate_dn) = add_saturation(&mut map, l, cfg);
     let (fill, n_fill, fill_values) = constant_fill(l.img.data.view(), map.view(), &cfg.defects);
-    merge_into(&mut map, &fill);
-    let n_bad = count(&map);
+    merge_marked(map.view_mut(), fill.view());
+    let n_bad = count_marked(map.view());
     Ok(BadPixels {
         map,
         mask_kind: label,
@@ -264,11 +264,6 @@ pub fn bad_pixels(m: &ManifestRow, ctx: &Context, l: &Loaded) -> Result<BadPixel
         saturate_dn,
         n_cosmic: 0,
     })
-}
-
-/// Number of `true` pixels of a map.
-fn count(map: &Array2<bool>) -> usize {
-    count_marked(map.view())
 }
 
 /// Marks saturated pixels and their bleed (the header's level, else the survey's full well
@@ -287,10 +282,5 @@ fn add_saturation(
         return (0, None);
     };
     let (sat, _) = saturated(l.img.data.view(), level, &cfg.defects);
-    (merge_into(map, &sat), Some(level))
-}
-
-/// Marks `extra`'s pixels bad in `map`; returns how many were not bad already.
-fn merge_into(map: &mut Array2<bool>, extra: &Array2<bool>) -> usize {
-    merge_marked(map.view_mut(), extra.view())
+    (merge_marked(map.view_mut(), sat.view()), Some(level))
 }
