@@ -344,6 +344,58 @@ pub fn weighted_moments(
     window_fwhm: f64,
     p: &MomentParams,
 ) -> Result<Moments, KernelError> {
+    check_arguments(&image, mask.as_ref(), (x0, y0), window_fwhm)?;
+    let sigma = fwhm_to_sigma(window_fwhm);
+    let w = Window {
+        sigma,
+        reach: p.extent_sigma * sigma,
+        cap: p.max_shift_fwhm * window_fwhm,
+        start: (x0, y0),
+        stamp: image.dim(),
+        p,
+    };
+    let margin = w.reach + w.cap + 1.0;
+    let region_about = |c: (f64, f64)| {
+        Region::new(
+            &image,
+            mask.as_ref(),
+            (x0 - margin, x0 + margin),
+            (y0 - margin, y0 + margin),
+            c,
+        )
+    };
+    let Some(mut region) = region_about((x0, y0)) else {
+        let mut off = Moments::unmeasured(x0, y0);
+        off.flags = MomentFlags::WINDOW_OFF_STAMP | MomentFlags::NON_POSITIVE_FLUX;
+        return Ok(off);
+    };
+    let mut it = w.iterate(&region, (x0, y0));
+    // Masked pixels were filled by symmetry about the start; if the centroid moved, fill them
+    // again about the centroid and iterate once more from there.
+    if region.bad.is_some()
+        && (it.x - x0).hypot(it.y - y0) > 0.01
+        && it.x.is_finite()
+        && it.y.is_finite()
+    {
+        if let Some(r) = region_about((it.x, it.y)) {
+            region = r;
+            let again = w.iterate(&region, (it.x, it.y));
+            it = Iteration {
+                iterations: it.iterations + again.iterations,
+                ..again
+            };
+        }
+    }
+    Ok(w.finish(&region, it))
+}
+
+/// [`weighted_moments`]' argument errors (measurement failures are flags, not errors).
+fn check_arguments(
+    image: &ArrayView2<f64>,
+    mask: Option<&ArrayView2<bool>>,
+    (x0, y0): (f64, f64),
+    window_fwhm: f64,
+) -> Result<(), KernelError> {
     if !(window_fwhm > 0.0 && window_fwhm.is_finite()) {
         return Err(KernelError::InvalidParameter {
             name: "window_fwhm",
@@ -358,7 +410,7 @@ pub fn weighted_moments(
             reason: "must be finite",
         });
     }
-    if let Some(m) = &mask
+    if let Some(m) = mask
         && m.dim() != image.dim()
     {
         return Err(KernelError::ShapeMismatch {
@@ -367,102 +419,117 @@ pub fn weighted_moments(
             got: m.dim(),
         });
     }
-    let sigma = fwhm_to_sigma(window_fwhm);
-    let reach = p.extent_sigma * sigma;
-    let cap = p.max_shift_fwhm * window_fwhm;
-    let stamp = image.dim();
-    let margin = reach + cap + 1.0;
-    let mut result = Moments {
-        x: x0,
-        y: y0,
-        flux_w: 0.0,
-        i11: f64::NAN,
-        i22: f64::NAN,
-        i12: f64::NAN,
-        shape: Shape::nan(),
-        iterations: 0,
-        flags: MomentFlags::empty(),
-    };
-    let region_about = |c: (f64, f64)| {
-        Region::new(
-            &image,
-            mask.as_ref(),
-            (x0 - margin, x0 + margin),
-            (y0 - margin, y0 + margin),
-            c,
-        )
-    };
-    let Some(mut region) = region_about((x0, y0)) else {
-        result.flags = MomentFlags::WINDOW_OFF_STAMP | MomentFlags::NON_POSITIVE_FLUX;
-        return Ok(result);
-    };
-    let iterate = |region: &Region, start: (f64, f64)| {
+    Ok(())
+}
+
+impl Moments {
+    /// No measurement yet at (x, y): NaN moments and shape, no flags.
+    fn unmeasured(x: f64, y: f64) -> Moments {
+        Moments {
+            x,
+            y,
+            flux_w: 0.0,
+            i11: f64::NAN,
+            i22: f64::NAN,
+            i12: f64::NAN,
+            shape: Shape::nan(),
+            iterations: 0,
+            flags: MomentFlags::empty(),
+        }
+    }
+}
+
+/// The Gaussian window of one measurement: σ (px), the reach of its sums (px), how far the
+/// centroid may move from `start` (px), and the stamp's shape.
+struct Window<'a> {
+    sigma: f64,
+    reach: f64,
+    cap: f64,
+    start: (f64, f64),
+    stamp: (usize, usize),
+    p: &'a MomentParams,
+}
+
+/// Where a centroid iteration ended.
+struct Iteration {
+    x: f64,
+    y: f64,
+    converged: bool,
+    flags: MomentFlags,
+    iterations: u32,
+}
+
+impl Window<'_> {
+    /// The windowed centroid iterated from `start` by the module docs' step
+    /// x ← x + 2·Σ W·I·(x_i − x) / Σ W·I, until a step is below the tolerance, the centroid
+    /// leaves the cap about the window's start (flagged), or the flux is not positive.
+    fn iterate(&self, region: &Region, start: (f64, f64)) -> Iteration {
+        let (x0, y0) = self.start;
         let (mut xc, mut yc) = start;
         let mut converged = false;
         let mut flags = MomentFlags::empty();
         let mut iterations = 0;
-        for it in 0..p.max_iterations.max(1) {
-            let s = region.sums(xc, yc, sigma, reach, stamp);
+        for it in 0..self.p.max_iterations.max(1) {
+            let s = region.sums(xc, yc, self.sigma, self.reach, self.stamp);
             iterations = it as u32 + 1;
             if !(s.s0 > 0.0) {
-                break; // flagged below from the final sums
+                break; // flagged by `finish` from the final sums
             }
             let dx = 2.0 * s.sx / s.s0;
             let dy = 2.0 * s.sy / s.s0;
-            if (xc + dx - x0).hypot(yc + dy - y0) > cap {
+            if (xc + dx - x0).hypot(yc + dy - y0) > self.cap {
                 flags |= MomentFlags::CENTROID_WANDERED;
                 break;
             }
             xc += dx;
             yc += dy;
-            if dx.hypot(dy) < p.tolerance_px {
+            if dx.hypot(dy) < self.p.tolerance_px {
                 converged = true;
                 break;
             }
         }
-        (xc, yc, converged, flags, iterations)
-    };
-    let (mut xc, mut yc, mut converged, mut flags, mut its) = iterate(&region, (x0, y0));
-    // Masked pixels were filled by symmetry about the start; if the centroid moved, fill them
-    // again about the centroid and iterate once more from there.
-    if region.bad.is_some() && (xc - x0).hypot(yc - y0) > 0.01 && xc.is_finite() && yc.is_finite() {
-        if let Some(r) = region_about((xc, yc)) {
-            region = r;
-            let again = iterate(&region, (xc, yc));
-            (xc, yc, converged, flags) = (again.0, again.1, again.2, again.3);
-            its += again.4;
+        Iteration {
+            x: xc,
+            y: yc,
+            converged,
+            flags,
+            iterations,
         }
     }
-    result.iterations = its;
-    let s = region.sums(xc, yc, sigma, reach, stamp);
-    if !converged && !flags.contains(MomentFlags::CENTROID_WANDERED) && s.s0 > 0.0 {
-        flags |= MomentFlags::NOT_CONVERGED;
+
+    /// The moments and flags from the final sums at the iteration's centroid.
+    fn finish(&self, region: &Region, it: Iteration) -> Moments {
+        let mut result = Moments::unmeasured(it.x, it.y);
+        result.iterations = it.iterations;
+        let mut flags = it.flags;
+        let s = region.sums(it.x, it.y, self.sigma, self.reach, self.stamp);
+        if !it.converged && !flags.contains(MomentFlags::CENTROID_WANDERED) && s.s0 > 0.0 {
+            flags |= MomentFlags::NOT_CONVERGED;
+        }
+        if s.off_stamp {
+            flags |= MomentFlags::WINDOW_OFF_STAMP;
+        }
+        if s.masked {
+            flags |= MomentFlags::MASKED_IN_WINDOW;
+        }
+        result.flux_w = s.s0;
+        if !(s.s0 > 0.0) {
+            result.flags = flags | MomentFlags::NON_POSITIVE_FLUX;
+            return result;
+        }
+        result.i11 = s.sxx / s.s0;
+        result.i22 = s.syy / s.s0;
+        result.i12 = s.sxy / s.s0;
+        result.shape = Shape::from_moments(result.i11, result.i22, result.i12);
+        if result.shape.e.is_nan() {
+            flags |= MomentFlags::DEGENERATE;
+        }
+        if flags.contains(MomentFlags::CENTROID_WANDERED) {
+            result.shape = Shape::nan();
+        }
+        result.flags = flags;
+        result
     }
-    if s.off_stamp {
-        flags |= MomentFlags::WINDOW_OFF_STAMP;
-    }
-    if s.masked {
-        flags |= MomentFlags::MASKED_IN_WINDOW;
-    }
-    result.x = xc;
-    result.y = yc;
-    result.flux_w = s.s0;
-    if !(s.s0 > 0.0) {
-        result.flags = flags | MomentFlags::NON_POSITIVE_FLUX;
-        return Ok(result);
-    }
-    result.i11 = s.sxx / s.s0;
-    result.i22 = s.syy / s.s0;
-    result.i12 = s.sxy / s.s0;
-    result.shape = Shape::from_moments(result.i11, result.i22, result.i12);
-    if result.shape.e.is_nan() {
-        flags |= MomentFlags::DEGENERATE;
-    }
-    if flags.contains(MomentFlags::CENTROID_WANDERED) {
-        result.shape = Shape::nan();
-    }
-    result.flags = flags;
-    Ok(result)
 }
 
 /// Unweighted (plain) first and second moments over every finite pixel of `image`:
