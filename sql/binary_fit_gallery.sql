@@ -11,20 +11,31 @@
 --          and the two fitted models, DN) and stamp_sigma (each pixel's noise as the fit
 --          weighed it, DN): row-major lists of stamp_width² values, null where no fit may
 --          use the pixel.
-WITH best AS (
-    SELECT
-        f.*,
-        row_number() OVER (
-            PARTITION BY f.target_id ORDER BY f.p_single, f.delta_chi2 DESC, f.image_id
-        ) AS k
+-- Written without a window partitioned by target: the best hit of a target is the one no
+-- other hit of it beats (an anti join), which answers the same rows and, unlike a
+-- partitioned window over no rows, answers on Ballista 55 when no hit kept its stamps
+-- (`simulate tables`' tables; README, "The SQL catalog on a cluster"). delta_chi2 is never
+-- NULL where p_single is not (p_single calibrates it).
+WITH hits AS (
+    SELECT f.*
     FROM binary_fit f JOIN binary_fit_anomalies a ON f.row = a.row
     WHERE a.anomalous AND f.stamp_data IS NOT NULL
+),
+best AS (
+    SELECT h.* FROM hits h
+    WHERE NOT EXISTS (
+        SELECT 1 FROM hits g
+        WHERE g.target_id = h.target_id
+          AND (g.p_single < h.p_single
+               OR (g.p_single = h.p_single AND g.delta_chi2 > h.delta_chi2)
+               OR (g.p_single = h.p_single AND g.delta_chi2 = h.delta_chi2
+                   AND g.image_id < h.image_id))
+    )
 )
 SELECT
     row_number() OVER (ORDER BY p_single, delta_chi2 DESC, image_id) AS rank,
     target_id, image_id, p_single, delta_chi2, separation_px, delta_mag,
     stamp_x0, stamp_y0, stamp_width, stamp_data, stamp_single, stamp_binary, stamp_sigma
 FROM best
-WHERE k = 1
 ORDER BY rank
 LIMIT 12;
