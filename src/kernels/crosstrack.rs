@@ -131,14 +131,16 @@ pub fn crosstrack_profile(
     let c = 0.5 * (n as f64 - 1.0);
     let (sn, cs) = motion_angle.sin_cos();
     let mut raw = vec![f64::NAN; n];
-    let mut row = vec![0.0; n];
+    let (mut xs, mut ys, mut row) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
     for (r, raw_r) in raw.iter_mut().enumerate() {
         let v = r as f64 - c;
-        for (q, slot) in row.iter_mut().enumerate() {
+        for (q, (x, y)) in xs.iter_mut().zip(&mut ys).enumerate() {
             let uu = q as f64 - c;
             // Output (u along the motion, v across it) ← position in the upscaled cutout.
-            *slot = spline.at(c_in + uu * cs - v * sn, c_in + uu * sn + v * cs);
+            (*x, *y) = (c_in + uu * cs - v * sn, c_in + uu * sn + v * cs);
         }
+        // One row's points at once: bit for bit `spline.at` at each, in less time.
+        spline.at_each(&xs, &ys, &mut row);
         *raw_r = median_in_place(&mut row);
     }
     Ok(Profile {

@@ -250,11 +250,16 @@ pub fn bspline_derivative_weights(t: f64) -> [f64; 4] {
 }
 
 /// ⌊x⌋ as an integer without a libm call (baseline x86-64 has no rounding instruction, and
-/// `f64::floor` becomes a function call in this hot loop). Saturates far outside ±2⁶³.
+/// `f64::floor` becomes a function call in this hot loop). Saturates far outside ±2⁶³ and
+/// at ±∞ (NaN gives 0), so that no coordinate makes the index arithmetic overflow.
 #[inline]
 fn fast_floor(x: f64) -> isize {
     let t = x as isize;
-    if (t as f64) > x { t - 1 } else { t }
+    if (t as f64) > x {
+        t.saturating_sub(1)
+    } else {
+        t
+    }
 }
 
 /// The first of the four coefficients the cubic B-spline reads at `x` (⌊x⌋ − 1, possibly
@@ -263,7 +268,7 @@ fn fast_floor(x: f64) -> isize {
 #[inline]
 pub fn taps(x: f64) -> (isize, [f64; 4]) {
     let fx = fast_floor(x);
-    (fx - 1, bspline_weights(x - fx as f64))
+    (fx.saturating_sub(1), bspline_weights(x - fx as f64))
 }
 
 /// [`taps`] with the derivative weights ([`bspline_derivative_weights`]) at the same phase:
@@ -272,7 +277,11 @@ pub fn taps(x: f64) -> (isize, [f64; 4]) {
 pub fn taps_with_derivative(x: f64) -> (isize, [f64; 4], [f64; 4]) {
     let fx = fast_floor(x);
     let t = x - fx as f64;
-    (fx - 1, bspline_weights(t), bspline_derivative_weights(t))
+    (
+        fx.saturating_sub(1),
+        bspline_weights(t),
+        bspline_derivative_weights(t),
+    )
 }
 
 /// The interior sum of [`interpolate_with_gradient`]: value and derivatives (per coefficient
@@ -369,11 +378,11 @@ fn strided_sum(
     }
     let mut cols = [0usize; 4];
     for (k, c) in cols.iter_mut().enumerate() {
-        *c = mirror_index(ix + k as isize, nx);
+        *c = mirror_index(ix.saturating_add(k as isize), nx);
     }
     let mut acc = 0.0;
     for (a, &wya) in wy.iter().enumerate() {
-        let row = coef.row(mirror_index(iy + a as isize, ny));
+        let row = coef.row(mirror_index(iy.saturating_add(a as isize), ny));
         let r = wx[0] * row[cols[0]]
             + wx[1] * row[cols[1]]
             + wx[2] * row[cols[2]]
@@ -417,6 +426,98 @@ impl<'a> Interpolator<'a> {
     }
 }
 
+/// Points per batch of [`Interpolator::at_each`]: the batch's taps (5 × 64 f64 per axis) stay
+/// in L1 between the pass that computes them and the pass that sums.
+const BATCH: usize = 64;
+
+/// ⌊x⌋ as an f64 for |x| < 2⁵¹ by rounding to the nearest integer with 2⁵² (the default
+/// rounding mode) and stepping down where that rounded up: the same value as [`fast_floor`]
+/// there, and branch-free so a batch of them vectorises. Elsewhere (huge, infinite, NaN) the
+/// result is not ⌊x⌋; [`Interpolator::at_each`] never takes such a point as interior.
+#[inline]
+fn batch_floor(x: f64) -> f64 {
+    const TWO52: f64 = 4_503_599_627_370_496.0;
+    let r = (x + TWO52) - TWO52;
+    if r > x { r - 1.0 } else { r }
+}
+
+/// One axis's taps for a batch of points, laid out per weight (structure of arrays), so that
+/// computing them is one vectorised loop instead of one scalar [`taps`] call per point.
+struct BatchTaps {
+    floor: [f64; BATCH],
+    w: [[f64; BATCH]; 4],
+}
+
+impl BatchTaps {
+    /// The taps of the (at most [`BATCH`]) coordinates `xs`: ⌊x⌋ ([`batch_floor`]) and the
+    /// [`bspline_weights`] at x − ⌊x⌋, the same arithmetic as [`taps`].
+    #[inline]
+    fn of(xs: &[f64]) -> Self {
+        let mut t = BatchTaps {
+            floor: [0.0; BATCH],
+            w: [[0.0; BATCH]; 4],
+        };
+        for (f, &x) in t.floor.iter_mut().zip(xs) {
+            *f = batch_floor(x);
+        }
+        for (k, &x) in xs.iter().enumerate() {
+            let w = bspline_weights(x - t.floor[k]);
+            for (a, wa) in w.into_iter().enumerate() {
+                t.w[a][k] = wa;
+            }
+        }
+        t
+    }
+
+    #[inline]
+    fn weights(&self, k: usize) -> [f64; 4] {
+        [self.w[0][k], self.w[1][k], self.w[2][k], self.w[3][k]]
+    }
+}
+
+impl Interpolator<'_> {
+    /// [`Interpolator::at`] at the points (`xs[k]`, `ys[k]`) into `out[k]`, bit for bit the
+    /// same values (test `at_each_is_at_bit_for_bit`), faster where many points share one grid
+    /// (a rotated aperture, [`super::crosstrack::crosstrack_profile`]): the taps of 64 points
+    /// at a time are computed as arrays, which vectorises the weights' divisions that limit
+    /// one-point evaluation, then summed per point. Points whose 4×4 support is not inside a
+    /// row-major grid (edges, NaN, ±∞, |x| ≥ 2⁵¹) go through [`Interpolator::at`].
+    ///
+    /// Panics if the three slices differ in length (a caller's bug, never user input).
+    pub fn at_each(&self, xs: &[f64], ys: &[f64], out: &mut [f64]) {
+        assert!(
+            xs.len() == ys.len() && ys.len() == out.len(),
+            "at_each: {} x, {} y and {} outputs",
+            xs.len(),
+            ys.len(),
+            out.len()
+        );
+        let Some(flat) = self.flat else {
+            for ((o, &x), &y) in out.iter_mut().zip(xs).zip(ys) {
+                *o = self.at(x, y);
+            }
+            return;
+        };
+        let (ny, nx) = self.coef.dim();
+        let (nxf, nyf) = (nx as f64, ny as f64);
+        let chunks = xs.chunks(BATCH).zip(ys.chunks(BATCH));
+        for ((xs, ys), out) in chunks.zip(out.chunks_mut(BATCH)) {
+            let (tx, ty) = (BatchTaps::of(xs), BatchTaps::of(ys));
+            for (k, o) in out.iter_mut().enumerate() {
+                let (fx, fy) = (tx.floor[k], ty.floor[k]);
+                // ⌊x⌋ − 1 ≥ 0 and ⌊x⌋ − 1 + 3 < nx, as in `at`; false for NaN.
+                *o = if fx >= 1.0 && fy >= 1.0 && fx + 2.0 < nxf && fy + 2.0 < nyf {
+                    let (ix, iy) = (fx as usize - 1, fy as usize - 1);
+                    let rows = [0, 1, 2, 3].map(|a| (iy + a) * nx + ix);
+                    interior_sum(flat, rows, &tx.weights(k), &ty.weights(k))
+                } else {
+                    self.at(xs[k], ys[k])
+                };
+            }
+        }
+    }
+}
+
 /// Value and gradient `[s, ∂s/∂x, ∂s/∂y]` at (x, y) of the spline of [`interpolate`] (same
 /// conventions; derivatives per coefficient-grid sample). One pass over the 4×4
 /// coefficients serves all three: about the cost of two [`interpolate`] calls, where central
@@ -435,7 +536,7 @@ pub fn interpolate_with_gradient(coef: &ArrayView2<f64>, x: f64, y: f64) -> [f64
         if interior {
             i as usize + k
         } else {
-            mirror_index(i + k as isize, n)
+            mirror_index(i.saturating_add(k as isize), n)
         }
     };
     let cols: [usize; 4] = std::array::from_fn(|k| index(ix, k, nx));
@@ -522,6 +623,51 @@ mod tests {
                 }
                 let got = fast.at(x, y);
                 assert!((got - want).abs() < 1e-12, "({x}, {y}): {got} vs {want}");
+            }
+        }
+    }
+
+    /// `at_each` gives `at`'s bits at every point: random points inside, near and past the
+    /// edges of a row-major and a transposed grid, and NaN, ±∞, huge and −0 coordinates; any
+    /// number of points (batches full and partial).
+    #[test]
+    fn at_each_is_at_bit_for_bit() {
+        use rand::{Rng, SeedableRng};
+        let img = Array2::from_shape_fn((23, 31), |(i, j)| ((i * 31 + j * 17) % 11) as f64 - 3.2);
+        let c = prefilter(img.view());
+        let mut rng = rand::rngs::StdRng::seed_from_u64(7);
+        let special = [
+            f64::NAN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            1e300,
+            -1e300,
+            2f64.powi(51) + 0.5,
+            -0.0,
+            0.0,
+            1.0,
+            0.999_999_999_999_999_9,
+            27.999_999_999_999_996,
+            28.0,
+        ];
+        for coef in [c.view(), c.t()] {
+            let spline = Interpolator::new(coef);
+            for n in [0, 1, 63, 64, 65, 300] {
+                let mut pick = |hi: f64| -> f64 {
+                    if rng.random_bool(0.1) {
+                        special[rng.random_range(0..special.len())]
+                    } else {
+                        rng.random_range(-3.0..hi + 3.0)
+                    }
+                };
+                let pts: Vec<(f64, f64)> = (0..n).map(|_| (pick(31.0), pick(23.0))).collect();
+                let (xs, ys): (Vec<f64>, Vec<f64>) = pts.iter().copied().unzip();
+                let mut out = vec![0.0; n];
+                spline.at_each(&xs, &ys, &mut out);
+                for (k, &(x, y)) in pts.iter().enumerate() {
+                    let want = spline.at(x, y);
+                    assert_eq!(out[k].to_bits(), want.to_bits(), "({x}, {y}): {}", out[k]);
+                }
             }
         }
     }
