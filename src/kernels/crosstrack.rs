@@ -130,19 +130,20 @@ pub fn crosstrack_profile(
     let c_in = 0.5 * (n_in as f64 - 1.0);
     let c = 0.5 * (n as f64 - 1.0);
     let (sn, cs) = motion_angle.sin_cos();
-    let mut raw = vec![f64::NAN; n];
-    let (mut xs, mut ys, mut row) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
-    for (r, raw_r) in raw.iter_mut().enumerate() {
+    // Output (u along the motion, v across it) ← position in the upscaled cutout, row by
+    // row; all n² points at once through the spline (bit for bit `spline.at` at each).
+    let (mut xs, mut ys) = (Vec::with_capacity(n * n), Vec::with_capacity(n * n));
+    for r in 0..n {
         let v = r as f64 - c;
-        for (q, (x, y)) in xs.iter_mut().zip(&mut ys).enumerate() {
+        for q in 0..n {
             let uu = q as f64 - c;
-            // Output (u along the motion, v across it) ← position in the upscaled cutout.
-            (*x, *y) = (c_in + uu * cs - v * sn, c_in + uu * sn + v * cs);
+            xs.push(c_in + uu * cs - v * sn);
+            ys.push(c_in + uu * sn + v * cs);
         }
-        // One row's points at once: bit for bit `spline.at` at each, in less time.
-        spline.at_each(&xs, &ys, &mut row);
-        *raw_r = median_in_place(&mut row);
     }
+    let mut samples = vec![0.0; n * n];
+    spline.at_each(&xs, &ys, &mut samples);
+    let raw: Vec<f64> = samples.chunks_mut(n).map(median_in_place).collect();
     Ok(Profile {
         values: moving_average(&raw, p.smoothing_px),
         upscale: u,

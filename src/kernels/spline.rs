@@ -99,14 +99,18 @@ pub fn prefilter_replicated(image: ArrayView2<f64>, u: usize) -> Array2<f64> {
         let up = Array2::from_shape_fn((ny, nx), |(j, i)| image[[j / u, i / u]]);
         return prefilter(up.view());
     }
-    let replicated_row = |k: usize| {
-        image
-            .row(k)
-            .into_iter()
-            .flat_map(move |&v| std::iter::repeat_n(v, u))
+    // Row k of the image, each value u times, appended to `out` (a loop per value: nested
+    // `flat_map` iterators were 7 % of a 75×75 profile).
+    let replicate_row = |k: usize, out: &mut Vec<f64>| {
+        for &v in image.row(k) {
+            out.extend(std::iter::repeat_n(v, u));
+        }
     };
     // The four-row kernel on every distinct row (padded to whole blocks of four).
-    let mut filtered: Vec<f64> = (0..ny0).flat_map(replicated_row).collect();
+    let mut filtered: Vec<f64> = Vec::with_capacity(ny0.next_multiple_of(4) * nx);
+    for k in 0..ny0 {
+        replicate_row(k, &mut filtered);
+    }
     filtered.resize(ny0.next_multiple_of(4) * nx, 0.0);
     prefilter_row_blocks(&mut filtered, nx);
     let by_line = ny - ny % 4;
@@ -119,7 +123,8 @@ pub fn prefilter_replicated(image: ArrayView2<f64>, u: usize) -> Array2<f64> {
             continue;
         }
         if line.as_ref().is_none_or(|(at, _)| *at != k) {
-            let mut v: Vec<f64> = replicated_row(k).collect();
+            let mut v = Vec::with_capacity(nx);
+            replicate_row(k, &mut v);
             prefilter_line(&mut v);
             line = Some((k, v));
         }
@@ -449,24 +454,27 @@ struct BatchTaps {
 }
 
 impl BatchTaps {
-    /// The taps of the (at most [`BATCH`]) coordinates `xs`: ⌊x⌋ ([`batch_floor`]) and the
-    /// [`bspline_weights`] at x − ⌊x⌋, the same arithmetic as [`taps`].
-    #[inline]
-    fn of(xs: &[f64]) -> Self {
-        let mut t = BatchTaps {
+    fn new() -> Self {
+        BatchTaps {
             floor: [0.0; BATCH],
             w: [[0.0; BATCH]; 4],
-        };
-        for (f, &x) in t.floor.iter_mut().zip(xs) {
+        }
+    }
+
+    /// The taps of the (at most [`BATCH`]) coordinates `xs`, in place (a batch's arrays are
+    /// reused, not zeroed and moved per batch): ⌊x⌋ ([`batch_floor`]) and the
+    /// [`bspline_weights`] at x − ⌊x⌋, the same arithmetic as [`taps`].
+    #[inline]
+    fn fill(&mut self, xs: &[f64]) {
+        for (f, &x) in self.floor.iter_mut().zip(xs) {
             *f = batch_floor(x);
         }
         for (k, &x) in xs.iter().enumerate() {
-            let w = bspline_weights(x - t.floor[k]);
+            let w = bspline_weights(x - self.floor[k]);
             for (a, wa) in w.into_iter().enumerate() {
-                t.w[a][k] = wa;
+                self.w[a][k] = wa;
             }
         }
-        t
     }
 
     #[inline]
@@ -500,9 +508,11 @@ impl Interpolator<'_> {
         };
         let (ny, nx) = self.coef.dim();
         let (nxf, nyf) = (nx as f64, ny as f64);
+        let (mut tx, mut ty) = (BatchTaps::new(), BatchTaps::new());
         let chunks = xs.chunks(BATCH).zip(ys.chunks(BATCH));
         for ((xs, ys), out) in chunks.zip(out.chunks_mut(BATCH)) {
-            let (tx, ty) = (BatchTaps::of(xs), BatchTaps::of(ys));
+            tx.fill(xs);
+            ty.fill(ys);
             for (k, o) in out.iter_mut().enumerate() {
                 let (fx, fy) = (tx.floor[k], ty.floor[k]);
                 // ⌊x⌋ − 1 ≥ 0 and ⌊x⌋ − 1 + 3 < nx, as in `at`; false for NaN.
