@@ -11,26 +11,17 @@
 --          and the two fitted models, DN) and stamp_sigma (each pixel's noise as the fit
 --          weighed it, DN): row-major lists of stamp_width² values, null where no fit may
 --          use the pixel.
--- Written without a window partitioned by target: the best hit of a target is the one no
--- other hit of it beats (an anti join), which answers the same rows and, unlike a
--- partitioned window over no rows, answers on Ballista 55 when no hit kept its stamps
--- (`simulate tables`' tables; README, "The SQL catalog on a cluster"). delta_chi2 is never
--- NULL where p_single is not (p_single calibrates it).
-WITH hits AS (
-    SELECT f.*
+-- Written without a window partitioned by target: a target's best hit is its first row in
+-- that order (DISTINCT ON, an aggregate in DataFusion), which answers the same rows, reads
+-- the hits once, and, unlike a partitioned window over no rows, answers on Ballista 55 when
+-- no hit kept its stamps (`simulate tables`' tables; README, "The SQL catalog on a
+-- cluster"). delta_chi2 is never NULL where p_single is not (p_single calibrates it), so
+-- the engines' different NULL orders do not matter.
+WITH best AS (
+    SELECT DISTINCT ON (f.target_id) f.*
     FROM binary_fit f JOIN binary_fit_anomalies a ON f.row = a.row
     WHERE a.anomalous AND f.stamp_data IS NOT NULL
-),
-best AS (
-    SELECT h.* FROM hits h
-    WHERE NOT EXISTS (
-        SELECT 1 FROM hits g
-        WHERE g.target_id = h.target_id
-          AND (g.p_single < h.p_single
-               OR (g.p_single = h.p_single AND g.delta_chi2 > h.delta_chi2)
-               OR (g.p_single = h.p_single AND g.delta_chi2 = h.delta_chi2
-                   AND g.image_id < h.image_id))
-    )
+    ORDER BY f.target_id, f.p_single, f.delta_chi2 DESC, f.image_id
 )
 SELECT
     row_number() OVER (ORDER BY p_single, delta_chi2 DESC, image_id) AS rank,
