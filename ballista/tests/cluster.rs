@@ -290,9 +290,11 @@ fn unions_of_constants_keep_their_rows_on_a_cluster() {
 /// Measured on Ballista 55.0.0 (one scheduler, two executors, one partition per task):
 /// `SELECT k, row_number() OVER (PARTITION BY k ORDER BY k) FROM (VALUES (1), (2)) t(k)
 /// WHERE k > 5` never answers, while the same window over rows, an unpartitioned window or
-/// a `GROUP BY` over no rows answer at once. It is why `binary_fit_gallery` (a per-target
-/// `row_number()`) never answers over tables without a hit that kept its stamps, such as
-/// `simulate tables`' (decision 61). Fails until Ballista is fixed, as the union test does.
+/// a `GROUP BY` over no rows answer at once. It was why `binary_fit_gallery`, then a
+/// per-target `row_number()`, never answered over tables without a hit that kept its
+/// stamps, such as `simulate tables`'; it now picks each target's best hit by `DISTINCT ON`
+/// (decision 61; checked in the catalog test). Fails until Ballista is fixed, as the union
+/// test does.
 #[test]
 fn a_partitioned_window_over_no_rows_answers_on_a_cluster() {
     let dir = scratch("window");
@@ -390,6 +392,7 @@ fn every_catalog_question_gives_the_in_process_rows_on_a_cluster() {
                 ),
             }
         }
+        the_gallery_answers_over_no_hits(&catalog, &remote).await;
         eprintln!("same rows: {same:?}; neither side plans: {neither:?}; differ: {differ:?}");
         assert!(differ.is_empty(), "wrong rows on the cluster: {differ:?}");
         // Questions over tables a measurement alone does not write (truth) fail on both
@@ -404,6 +407,33 @@ fn every_catalog_question_gives_the_in_process_rows_on_a_cluster() {
             assert!(n.is_some_and(|k| k > 0), "{must}: {n:?}");
         }
     });
+}
+
+/// `binary_fit_gallery` over no hits answers on the cluster, with no rows: its own SQL with
+/// every hit ruled out (the case of `simulate tables`' tables, where no hit kept stamps),
+/// which the per-target window it was written with never answered on Ballista 55
+/// (`a_partitioned_window_over_no_rows_answers_on_a_cluster`).
+async fn the_gallery_answers_over_no_hits(catalog: &QueryCatalog, remote: &Session) {
+    let q = catalog
+        .queries
+        .iter()
+        .find(|q| q.name == "binary_fit_gallery")
+        .expect("the gallery is in the catalog");
+    let hits = "WHERE a.anomalous AND f.stamp_data IS NOT NULL";
+    assert!(
+        q.sql.contains(hits),
+        "the gallery's hits are not where the test looks"
+    );
+    let none = q.sql.replace(hits, &format!("{hits} AND f.p_single < 0"));
+    let run = tokio::time::timeout(Duration::from_secs(60), remote.run(&none));
+    match run.await {
+        Err(_) => panic!("binary_fit_gallery over no hits: no answer on the cluster in 60 s"),
+        Ok(r) => {
+            let batches = r.expect("binary_fit_gallery over no hits");
+            let n: usize = batches.iter().map(|b| b.num_rows()).sum();
+            assert_eq!(n, 0, "binary_fit_gallery over no hits: {n} rows");
+        }
+    }
 }
 
 /// The rows of `binast-ballista sql` output (CSV with a header), sorted, as cells: ties of
