@@ -435,10 +435,12 @@ impl<'a> Interpolator<'a> {
 /// in L1 between the pass that computes them and the pass that sums.
 const BATCH: usize = 64;
 
-/// ⌊x⌋ as an f64 for |x| < 2⁵¹ by rounding to the nearest integer with 2⁵² (the default
-/// rounding mode) and stepping down where that rounded up: the same value as [`fast_floor`]
-/// there, and branch-free so a batch of them vectorises. Elsewhere (huge, infinite, NaN) the
-/// result is not ⌊x⌋; [`Interpolator::at_each`] never takes such a point as interior.
+/// ⌊x⌋ as an f64 for 0 ≤ x < 2⁵² by rounding to the nearest integer with 2⁵² (the default
+/// rounding mode; above 2⁵² doubles are integers 1 apart) and stepping down where that
+/// rounded up: the same value as [`fast_floor`] there, and branch-free so a batch of them
+/// vectorises. Elsewhere the result is not ⌊x⌋ (below 0, x + 2⁵² falls where doubles are ½
+/// apart, so −0.3 gives −0.5; NaN stays NaN), and [`Interpolator::at_each`] never takes
+/// such a point as interior (that needs ⌊x⌋ ≥ 1 and ⌊x⌋ + 2 < n).
 #[inline]
 fn batch_floor(x: f64) -> f64 {
     const TWO52: f64 = 4_503_599_627_370_496.0;
@@ -489,7 +491,7 @@ impl Interpolator<'_> {
     /// (a rotated aperture, [`super::crosstrack::crosstrack_profile`]): the taps of 64 points
     /// at a time are computed as arrays, which vectorises the weights' divisions that limit
     /// one-point evaluation, then summed per point. Points whose 4×4 support is not inside a
-    /// row-major grid (edges, NaN, ±∞, |x| ≥ 2⁵¹) go through [`Interpolator::at`].
+    /// row-major grid (edges, outside, NaN, ±∞) go through [`Interpolator::at`].
     ///
     /// Panics if the three slices differ in length (a caller's bug, never user input).
     pub fn at_each(&self, xs: &[f64], ys: &[f64], out: &mut [f64]) {
