@@ -2,10 +2,11 @@
 //! a cross-track profile of a 75×75 upscaled aperture, the star model + χ², trailed-PSF
 //! rendering, photon noise, one Monte Carlo baseline iteration, and technique (iii)'s trailed
 //! template and single-versus-binary fit (the fit once per target and 24 times per image for
-//! its null). `benches/reference/compare.py` runs the numpy/scipy/sep reference on the same
+//! its null), and the sky background of a whole 1400×1400 warp. `benches/reference/compare.py` runs the numpy/scipy/sep reference on the same
 //! inputs and prints both side by side with their ratio.
 
 use binast::core::config::{CrossTrackParams, MomentParams};
+use binast::kernels::background::estimate_background;
 use binast::kernels::binary_fit::{FitParams, Frame, TrailedPsf, fit_single_and_binary};
 use binast::kernels::crosstrack::{build_star_model, crosstrack_profile, fit_target};
 use binast::kernels::epsf::{Epsf, gaussian_nodes};
@@ -16,6 +17,8 @@ use binast::sim::baseline::{BaselineSpec, draw_single};
 use binast::sim::{StampSpec, noisy_stamp};
 use criterion::{Criterion, criterion_main};
 use ndarray::Array2;
+use rand::Rng;
+use rand_distr::{Distribution, Normal};
 use std::hint::black_box;
 
 const PS1: NoiseModel = NoiseModel {
@@ -117,6 +120,11 @@ fn bench(c: &mut Criterion) {
         })
     });
 
+    let (sky, bad) = warp_sky(1400, 300);
+    c.bench_function("background_1400x1400", |b| {
+        b.iter(|| estimate_background(black_box(sky.view()), bad.view(), 64, 3, 3.0).unwrap())
+    });
+
     let src = spec(31).source();
     let rp = RenderParams::default();
     let mut out = Array2::zeros((31, 31));
@@ -126,6 +134,43 @@ fn bench(c: &mut Criterion) {
             render(&mut out.view_mut(), black_box(&src), &rp);
         })
     });
+}
+
+/// A PS1-like warp's sky for the background bench: 2000 DN with a 2 % gradient, Gaussian
+/// noise of its photons (gain 1.3 e⁻/DN), `n_stars` Gaussian stars of FWHM 5 px and 10²–10⁵
+/// DN peak, values rounded to f32 as a warp stores them; no bad pixels.
+fn warp_sky(size: usize, n_stars: u64) -> (Array2<f64>, Array2<bool>) {
+    let mut rng = item_rng(17, 0);
+    let noise = Normal::new(0.0, (PS1.background_dn / PS1.gain_e_per_dn).sqrt()).unwrap();
+    let mut sky = Array2::from_shape_fn((size, size), |(y, x)| {
+        PS1.background_dn * (1.0 + 0.02 * (x + y) as f64 / (2 * size) as f64)
+    });
+    sky.mapv_inplace(|v| v + noise.sample(&mut rng));
+    let s2 = (5.0f64 / 2.3548).powi(2);
+    for k in 0..n_stars {
+        let mut r = item_rng(18, k);
+        let (x0, y0) = (
+            r.random::<f64>() * size as f64,
+            r.random::<f64>() * size as f64,
+        );
+        let peak = 10f64.powf(2.0 + 3.0 * r.random::<f64>());
+        let (xa, xb) = (
+            (x0 - 15.0).max(0.0) as usize,
+            ((x0 + 15.0) as usize).min(size),
+        );
+        let (ya, yb) = (
+            (y0 - 15.0).max(0.0) as usize,
+            ((y0 + 15.0) as usize).min(size),
+        );
+        for y in ya..yb {
+            for x in xa..xb {
+                let d2 = (x as f64 - x0).powi(2) + (y as f64 - y0).powi(2);
+                sky[[y, x]] += peak * (-0.5 * d2 / s2).exp();
+            }
+        }
+    }
+    sky.mapv_inplace(|v| v as f32 as f64);
+    (sky, Array2::from_elem((size, size), false))
 }
 
 // criterion_group! generates an undocumented public function.

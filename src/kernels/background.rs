@@ -67,50 +67,48 @@ fn median_of_keys(k: &mut [i64]) -> f64 {
 }
 
 /// The median of the values (keys `v`) within `lim` of `med`, where `v` is as
-/// [`median_of_keys`] left it when it found `med` (every key before index n/2 ≤ every key
-/// from it on); `None` when none is kept. The kept keys keep that split, so the median is
-/// an order statistic of one side only: selected there, among about half the values. Keeps
-/// only the kept keys in `v`.
-fn kept_median(v: &mut Vec<i64>, med: f64, lim: f64) -> Option<f64> {
+/// [`median_of_keys`] left it when it found `med` (v[..n/2] ≤ v[n/2] ≤ v[n/2 + 1..]);
+/// `None` when none is kept. The kept values are a run of the sorted values (|x − med| is
+/// monotone on each side of `med`), so with r₀ values below the run and m in it their
+/// median is the order statistic of rank r₀ + ⌊m/2⌋ (and, m even, the one before it) of
+/// all the values: selected on one side of the split, found by counting, with no kept value
+/// moved out first.
+fn kept_median(v: &mut [i64], med: f64, lim: f64) -> Option<f64> {
     let half = v.len() / 2;
-    let lower = compact(v, |k, x| {
-        let keep = (key_value(x) - med).abs() <= lim;
-        (keep, keep & (k < half))
-    });
-    let m = v.len();
+    let keep = |k: i64| (key_value(k) - med).abs() <= lim;
+    // Every value below `med` lies before the split; `med` itself is always kept.
+    let under = v[..half]
+        .iter()
+        .filter(|&&k| !keep(k) && key_value(k) < med)
+        .count();
+    let m = v.iter().filter(|&&k| keep(k)).count();
     if m == 0 {
         return None;
     }
-    let r = m / 2;
-    let (lo_side, hi_side) = v.split_at_mut(lower);
-    let largest = |s: &[i64], from: f64| s.iter().map(|&k| key_value(k)).fold(from, f64::max);
-    // The order statistic of rank `r` of the kept values, and the largest below it.
-    let (hi, below) = if r < lower {
-        let (below, at, _) = lo_side.select_nth_unstable(r);
-        (key_value(*at), largest(below, f64::NEG_INFINITY))
+    let (at, before) = ranked(v, under + m / 2);
+    Some(if m % 2 == 1 {
+        key_value(at)
     } else {
-        let (below, at, _) = hi_side.select_nth_unstable(r - lower);
-        let below = largest(below, f64::NEG_INFINITY);
-        (key_value(*at), largest(lo_side, below))
-    };
-    Some(if m % 2 == 1 { hi } else { 0.5 * (below + hi) })
+        0.5 * (key_value(before) + key_value(at))
+    })
 }
 
-/// Keeps, in order, the elements of `v` for which `test(index, value)` says so (as
-/// `Vec::retain`), and returns how many of them the test's second answer counts. Branch
-/// free: every element is written to the next free slot and the slot advances only when
-/// kept, since in a mesh cell which values a clip keeps is not predictable.
-fn compact(v: &mut Vec<i64>, mut test: impl FnMut(usize, i64) -> (bool, bool)) -> usize {
-    let (mut w, mut counted) = (0, 0);
-    for r in 0..v.len() {
-        let x = v[r];
-        let (keep, count) = test(r, x);
-        v[w] = x;
-        w += usize::from(keep);
-        counted += usize::from(count);
+/// The keys of ranks `g` ≥ 1 and g − 1 in `v`, split at n/2 as [`median_of_keys`] leaves
+/// it: selected on the side that holds rank g (at most half the keys).
+fn ranked(v: &mut [i64], g: usize) -> (i64, i64) {
+    let half = v.len() / 2;
+    let (lo, rest) = v.split_at_mut(half);
+    let (&mut mid, hi) = rest.split_first_mut().expect("a split cell has a median");
+    let largest = |s: &[i64], or: i64| s.iter().copied().max().unwrap_or(or);
+    if g < half {
+        let (below, &mut at, _) = lo.select_nth_unstable(g);
+        (at, largest(below, i64::MIN))
+    } else if g == half {
+        (mid, largest(lo, i64::MIN))
+    } else {
+        let (below, &mut at, _) = hi.select_nth_unstable(g - half - 1);
+        (at, largest(below, mid))
     }
-    v.truncate(w);
-    counted
 }
 
 /// σ-clipped (level, σ) of `v` (see the module docs); `None` for fewer than 3 values.
@@ -120,57 +118,205 @@ pub fn clipped_stats(v: &[f64], clip: f64) -> Option<(f64, f64)> {
 
 /// [`clipped_stats`] of the values whose [`order_key`]s are `v` (reorders and shortens `v`).
 fn clipped_stats_of_keys(v: &mut Vec<i64>, clip: f64) -> Option<(f64, f64)> {
-    if v.len() < 3 {
-        return None;
+    let mut c = Clipping::start(v, &mut Vec::new())?;
+    while !c.over {
+        c.update(pass_sums(v, c.med, c.lim(clip)));
     }
-    let med = median_of_keys(v);
-    let mut dev: Vec<i64> = v
-        .iter()
-        .map(|&k| order_key((key_value(k) - med).abs()))
+    Some(c.finish(v, clip))
+}
+
+/// [`clipped_stats_of_keys`] of every cell in `cells` (`None` where a cell is skipped or
+/// has fewer than 3 values), the same values bit for bit, with the clipping passes of
+/// [`LANES`] cells at a time in one loop. A pass is a running sum, whose order is fixed
+/// (each addition waits for the one before); the cells' sums are independent, so side by
+/// side they fill the processor's vector lanes and pipelines that one cell leaves idle.
+fn clipped_stats_of_cells(
+    cells: &mut [Vec<i64>],
+    skip: impl Fn(usize) -> bool,
+    clip: f64,
+) -> Vec<Option<(f64, f64)>> {
+    let mut out = vec![None; cells.len()];
+    let mut dev = Vec::new();
+    let mut state: Vec<Option<Clipping>> = cells
+        .iter_mut()
+        .enumerate()
+        .map(|(i, v)| {
+            if skip(i) {
+                None
+            } else {
+                Clipping::start(v, &mut dev)
+            }
+        })
         .collect();
-    let mut sigma = 1.4826 * median_of_keys(&mut dev);
-    let mut kept = v.len();
-    let (mut mean, mut std) = (med, sigma);
-    for pass in 0..8 {
-        let lim = clip * sigma.max(f64::MIN_POSITIVE);
-        // One pass counts and sums the values within the limit (the sums are used only
-        // when the count says the set changed).
-        let (mut n, mut s, mut s2) = (0usize, 0.0, 0.0);
-        for &k in v.iter() {
-            let d = key_value(k) - med;
-            if d.abs() <= lim {
-                n += 1;
-                s += d;
-                s2 += d * d;
+    let started: Vec<usize> = (0..cells.len()).filter(|&i| state[i].is_some()).collect();
+    let mut queue = started.into_iter();
+    let mut lanes: [Option<usize>; LANES] = [None; LANES];
+    loop {
+        for lane in lanes.iter_mut().filter(|l| l.is_none()) {
+            *lane = queue.next();
+        }
+        let Some(first) = lanes.iter().flatten().next().copied() else {
+            break;
+        };
+        // A lane with no cell left repeats another's pass; its sums are not used.
+        let at: [usize; LANES] = lanes.map(|l| l.unwrap_or(first));
+        let c = at.map(|i| state[i].as_ref().expect("a queued cell has a state"));
+        let sums = pass_sums_lanes(
+            at.map(|i| &cells[i][..]),
+            c.map(|c| c.med),
+            c.map(|c| c.lim(clip)),
+        );
+        for (lane, sums) in lanes.iter_mut().zip(sums) {
+            let Some(i) = *lane else { continue };
+            let c = state[i].as_mut().expect("a queued cell has a state");
+            c.update(sums);
+            if c.over {
+                let c = state[i].take().expect("a queued cell has a state");
+                out[i] = Some(c.finish(&mut cells[i], clip));
+                *lane = None;
             }
         }
-        if n < 3 {
-            break;
+    }
+    out
+}
+
+/// Cells clipped side by side in [`clipped_stats_of_cells`].
+const LANES: usize = 4;
+
+/// One cell's σ-clipping between passes (see the module docs). From [`Clipping::start`]
+/// to [`Clipping::finish`] the cell's keys hold its values' bits instead (`f64::to_bits`,
+/// in the order the median's selection left the keys, which every pass sums in): the
+/// passes read values, and no second buffer per cell is allocated.
+struct Clipping {
+    med: f64,
+    sigma: f64,
+    kept: usize,
+    mean: f64,
+    std: f64,
+    pass: usize,
+    /// No pass is left to do.
+    over: bool,
+}
+
+impl Clipping {
+    /// The median and the MAD's σ of the values whose keys are `v` (`dev`: scratch);
+    /// `None` for fewer than 3 values. Leaves the values' bits in `v`.
+    fn start(v: &mut [i64], dev: &mut Vec<i64>) -> Option<Clipping> {
+        if v.len() < 3 {
+            return None;
         }
-        // The kept sets are nested in `lim`: the same count is the same set as the last
-        // pass, whose sums (the same values in the same order) gave `mean` and `std`.
-        if pass > 0 && n == kept {
-            break;
+        let med = median_of_keys(v);
+        dev.clear();
+        dev.extend(v.iter().map(|&k| order_key((key_value(k) - med).abs())));
+        let sigma = 1.4826 * median_of_keys(dev);
+        for k in v.iter_mut() {
+            *k = key_value(*k).to_bits() as i64;
+        }
+        Some(Clipping {
+            med,
+            sigma,
+            kept: v.len(),
+            mean: med,
+            std: sigma,
+            pass: 0,
+            over: false,
+        })
+    }
+
+    /// The next pass's limit on |x − median|.
+    fn lim(&self, clip: f64) -> f64 {
+        clip * self.sigma.max(f64::MIN_POSITIVE)
+    }
+
+    /// Takes a pass's count and sums of (x − median) and (x − median)² within the limit.
+    fn update(&mut self, (n, s, s2): (usize, f64, f64)) {
+        let pass = self.pass;
+        self.pass += 1;
+        // The kept sets are nested in the limit: the same count is the same set as the
+        // last pass, whose sums (the same values in the same order) gave `mean` and `std`.
+        if n < 3 || (pass > 0 && n == self.kept) {
+            self.over = true;
+            return;
         }
         let m = s / n as f64;
-        mean = med + m;
-        std = (s2 / n as f64 - m * m).max(0.0).sqrt();
-        let done = n == kept;
-        kept = n;
-        sigma = std;
-        if done || sigma == 0.0 {
-            break;
+        self.mean = self.med + m;
+        self.std = (s2 / n as f64 - m * m).max(0.0).sqrt();
+        let done = n == self.kept;
+        self.kept = n;
+        self.sigma = self.std;
+        self.over = done || self.sigma == 0.0 || self.pass == 8;
+    }
+
+    /// (level, σ): the mode estimate from the kept values' median (`v` as
+    /// [`Clipping::start`] left it, keys again after) and mean, or that median in a crowded
+    /// cell.
+    fn finish(self, v: &mut Vec<i64>, clip: f64) -> (f64, f64) {
+        for k in v.iter_mut() {
+            *k = order_key(value(*k));
+        }
+        let kmed = kept_median(v, self.med, self.lim(clip)).unwrap_or(self.med);
+        let level = if self.std > 0.0 && (self.mean - kmed).abs() < 0.3 * self.std {
+            2.5 * kmed - 1.5 * self.mean
+        } else {
+            kmed
+        };
+        (level, self.std)
+    }
+}
+
+/// The value whose bits [`Clipping::start`] left in a cell.
+#[inline]
+fn value(bits: i64) -> f64 {
+    f64::from_bits(bits as u64)
+}
+
+/// One clipping pass: the count and the sums, in order, of d = x − `med` and d² over the
+/// values x (bits, as [`Clipping::start`] leaves them) with |d| ≤ `lim`.
+fn pass_sums(values: &[i64], med: f64, lim: f64) -> (usize, f64, f64) {
+    pass_sums_from(values, med, lim, (0, 0.0, 0.0))
+}
+
+/// [`pass_sums`] added on to a count and sums already made.
+fn pass_sums_from(
+    values: &[i64],
+    med: f64,
+    lim: f64,
+    (mut n, mut s, mut s2): (usize, f64, f64),
+) -> (usize, f64, f64) {
+    for &x in values {
+        let d = value(x) - med;
+        if d.abs() <= lim {
+            n += 1;
+            s += d;
+            s2 += d * d;
         }
     }
-    // Median of the kept set, for the mode estimate.
-    let lim = clip * sigma.max(f64::MIN_POSITIVE);
-    let kmed = kept_median(v, med, lim).unwrap_or(med);
-    let level = if std > 0.0 && (mean - kmed).abs() < 0.3 * std {
-        2.5 * kmed - 1.5 * mean
-    } else {
-        kmed
-    };
-    Some((level, std))
+    (n, s, s2)
+}
+
+/// [`pass_sums`] of [`LANES`] cells in one loop, each cell's sums bit for bit its own: a
+/// value left out adds +0.0, which changes no sum (a running sum from +0.0 is never −0.0,
+/// and every d is finite).
+fn pass_sums_lanes(
+    values: [&[i64]; LANES],
+    med: [f64; LANES],
+    lim: [f64; LANES],
+) -> [(usize, f64, f64); LANES] {
+    let m = values.iter().map(|v| v.len()).min().unwrap_or(0);
+    let [a, b, c, d] = values.map(|v| &v[..m]);
+    let (mut n, mut s, mut s2) = ([0usize; LANES], [0.0f64; LANES], [0.0f64; LANES]);
+    for (((&xa, &xb), &xc), &xd) in a.iter().zip(b).zip(c).zip(d) {
+        let x = [xa, xb, xc, xd];
+        for k in 0..LANES {
+            let d = value(x[k]) - med[k];
+            let keep = d.abs() <= lim[k];
+            n[k] += usize::from(keep);
+            s[k] += if keep { d } else { 0.0 };
+            s2[k] += if keep { d * d } else { 0.0 };
+        }
+    }
+    // Each cell's values beyond the shortest one's, summed on from its first m.
+    std::array::from_fn(|k| pass_sums_from(&values[k][m..], med[k], lim[k], (n[k], s[k], s2[k])))
 }
 
 /// Median filter of size `k` (odd) over a small 2-D mesh, NaN-aware, edges truncated.
@@ -272,22 +418,14 @@ pub fn estimate_background(
             let (row, flags) = (super::row_slice(image.row(y)), super::row_slice(bad.row(y)));
             for (cj, buf) in cells.iter_mut().enumerate() {
                 let (x0, x1) = (cj * box_px, ((cj + 1) * box_px).min(nx));
-                // Branch free, as `compact`: every key is written, the usable ones kept.
-                let mut w = buf.len();
-                buf.resize(w + (x1 - x0), 0);
-                for (&v, &b) in row[x0..x1].iter().zip(&flags[x0..x1]) {
-                    buf[w] = order_key(v);
-                    w += usize::from(v.is_finite() & !b);
-                }
-                buf.truncate(w);
+                gather_usable(buf, &row[x0..x1], &flags[x0..x1]);
             }
         }
-        for (cj, buf) in cells.iter_mut().enumerate() {
-            let area = (y1 - y0) * (((cj + 1) * box_px).min(nx) - cj * box_px);
-            if buf.len() * 2 < area {
-                continue;
-            }
-            if let Some((l, s)) = clipped_stats_of_keys(buf, clip) {
+        let area = |cj: usize| (y1 - y0) * (((cj + 1) * box_px).min(nx) - cj * box_px);
+        let lens: Vec<usize> = cells.iter().map(Vec::len).collect();
+        let stats = clipped_stats_of_cells(&mut cells, |cj| lens[cj] * 2 < area(cj), clip);
+        for (cj, st) in stats.into_iter().enumerate() {
+            if let Some((l, s)) = st {
                 level[[ci, cj]] = l;
                 rms[[ci, cj]] = s;
             }
@@ -311,6 +449,26 @@ pub fn estimate_background(
         global_level,
         global_rms,
     })
+}
+
+/// Appends the keys of the usable pixels (finite, not `bad`) of a row segment to `buf`. A
+/// segment is usually all usable: its keys are then converted in one vectorised pass. One
+/// that is not is compacted branch free (every key is written, the slot advances past
+/// usable ones only), since which pixels are usable is not predictable.
+fn gather_usable(buf: &mut Vec<i64>, row: &[f64], bad: &[bool]) {
+    let usable = |(&v, &b): (&f64, &bool)| v.is_finite() & !b;
+    let all = row.iter().zip(bad).fold(true, |all, p| all & usable(p));
+    if all {
+        buf.extend(row.iter().map(|&v| order_key(v)));
+        return;
+    }
+    let mut w = buf.len();
+    buf.resize(w + row.len(), 0);
+    for p in row.iter().zip(bad) {
+        buf[w] = order_key(*p.0);
+        w += usize::from(usable(p));
+    }
+    buf.truncate(w);
 }
 
 impl Background {
@@ -544,6 +702,83 @@ mod tests {
                 "case {case}: {got:?} against {want:?}"
             );
         }
+    }
+
+    /// The cells clipped side by side are each clipped alone, bit for bit: cells of
+    /// different lengths (the shorter's end, the lanes left without a cell at the end),
+    /// skipped cells, cells too small to clip, and clip widths that end after one pass or
+    /// many.
+    #[test]
+    fn cells_clipped_side_by_side_are_each_clipped_alone() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(23);
+        let sky = Normal::new(100.0, 12.0).unwrap();
+        for case in 0..40 {
+            let n_cells = 1 + case % 11;
+            let cells: Vec<Vec<i64>> = (0..n_cells)
+                .map(|c| {
+                    let len = [0, 2, 3, 17, 640, 4096, 4000, 1][(c + case) % 8];
+                    (0..len)
+                        .map(|i| {
+                            let x: f64 = sky.sample(&mut rng);
+                            let x = if i % (5 + c) == 0 { x + 900.0 } else { x };
+                            order_key(if case % 3 == 0 { x.round() } else { x })
+                        })
+                        .collect()
+                })
+                .collect();
+            let clip = [3.0, 2.0, 0.3, 1e6][case % 4];
+            let skip = |c: usize| (c + case) % 5 == 4;
+            let got = clipped_stats_of_cells(&mut cells.clone(), skip, clip);
+            let want: Vec<_> = (0..n_cells)
+                .map(|c| {
+                    (!skip(c))
+                        .then(|| clipped_stats_of_keys(&mut cells[c].clone(), clip))
+                        .flatten()
+                })
+                .collect();
+            let bits = |r: &[Option<(f64, f64)>]| -> Vec<_> {
+                r.iter()
+                    .map(|r| r.map(|(a, b)| (a.to_bits(), b.to_bits())))
+                    .collect()
+            };
+            assert_eq!(bits(&got), bits(&want), "case {case}");
+        }
+    }
+
+    /// The usable pixels of a row segment are gathered as filtering would: a clean
+    /// segment, one with bad pixels, one with NaN and ±∞.
+    #[test]
+    fn a_segment_gives_the_keys_of_its_usable_pixels() {
+        let row = [
+            1.0,
+            f64::NAN,
+            -2.5,
+            f64::INFINITY,
+            0.0,
+            -0.0,
+            f64::NEG_INFINITY,
+            7.0,
+        ];
+        for bad in [
+            [false; 8],
+            [true, false, false, false, true, false, false, true],
+        ] {
+            let mut buf = vec![42];
+            gather_usable(&mut buf, &row, &bad);
+            let want: Vec<i64> = std::iter::once(42)
+                .chain(
+                    row.iter()
+                        .zip(&bad)
+                        .filter(|(v, b)| v.is_finite() && !**b)
+                        .map(|(&v, _)| order_key(v)),
+                )
+                .collect();
+            assert_eq!(buf, want);
+        }
+        let clean = [3.0, -1.0, 2.0];
+        let mut buf = Vec::new();
+        gather_usable(&mut buf, &clean, &[false; 3]);
+        assert_eq!(buf, clean.map(order_key).to_vec());
     }
 
     /// The background as first interpolated, pixel by pixel: along y between the mesh rows,
