@@ -113,11 +113,14 @@ fn ranked(v: &mut [i64], g: usize) -> (i64, i64) {
 
 /// σ-clipped (level, σ) of `v` (see the module docs); `None` for fewer than 3 values.
 pub fn clipped_stats(v: &[f64], clip: f64) -> Option<(f64, f64)> {
-    clipped_stats_of_keys(&mut v.iter().map(|&x| order_key(x)).collect(), clip)
+    clipped_stats_of_keys(
+        &mut v.iter().map(|&x| order_key(x)).collect::<Vec<_>>(),
+        clip,
+    )
 }
 
-/// [`clipped_stats`] of the values whose [`order_key`]s are `v` (reorders and shortens `v`).
-fn clipped_stats_of_keys(v: &mut Vec<i64>, clip: f64) -> Option<(f64, f64)> {
+/// [`clipped_stats`] of the values whose [`order_key`]s are `v` (reorders `v`).
+fn clipped_stats_of_keys(v: &mut [i64], clip: f64) -> Option<(f64, f64)> {
     let mut c = Clipping::start(v, &mut Vec::new())?;
     while !c.over {
         c.update(pass_sums(v, c.med, c.lim(clip)));
@@ -250,7 +253,7 @@ impl Clipping {
     /// (level, σ): the mode estimate from the kept values' median (`v` as
     /// [`Clipping::start`] left it, keys again after) and mean, or that median in a crowded
     /// cell.
-    fn finish(self, v: &mut Vec<i64>, clip: f64) -> (f64, f64) {
+    fn finish(self, v: &mut [i64], clip: f64) -> (f64, f64) {
         for k in v.iter_mut() {
             *k = order_key(value(*k));
         }
