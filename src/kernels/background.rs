@@ -93,8 +93,9 @@ fn kept_median(v: &mut [i64], med: f64, lim: f64) -> Option<f64> {
     })
 }
 
-/// The keys of ranks `g` ≥ 1 and g − 1 in `v`, split at n/2 as [`median_of_keys`] leaves
-/// it: selected on the side that holds rank g (at most half the keys).
+/// The key of rank `g` in `v`, split at n/2 as [`median_of_keys`] leaves it, and the key of
+/// rank g − 1 (`i64::MIN` for g = 0): selected on the side that holds rank g (at most half
+/// the keys).
 fn ranked(v: &mut [i64], g: usize) -> (i64, i64) {
     let half = v.len() / 2;
     let (lo, rest) = v.split_at_mut(half);
