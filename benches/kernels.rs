@@ -2,8 +2,9 @@
 //! a cross-track profile of a 75×75 upscaled aperture, the star model + χ², trailed-PSF
 //! rendering, photon noise, one Monte Carlo baseline iteration, and technique (iii)'s trailed
 //! template and single-versus-binary fit (the fit once per target and 24 times per image for
-//! its null), and the sky background of a whole 1400×1400 warp. `benches/reference/compare.py` runs the numpy/scipy/sep reference on the same
-//! inputs and prints both side by side with their ratio.
+//! its null), and the sky background of a whole 1400×1400 warp.
+//! `benches/reference/compare.py` runs the numpy/scipy/sep reference on the same inputs and
+//! prints both side by side with their ratio.
 
 use binast::core::config::{CrossTrackParams, MomentParams};
 use binast::kernels::background::estimate_background;

@@ -5,6 +5,8 @@ Runs, on inputs of the same size and content type as `benches/kernels.rs`:
   * sep.winpos (SExtractor's windowed centroid; centroid only) when `sep` is installed,
   * the paper's cross-track profile with scipy (kron ×5, ndimage.rotate order 3, row median,
     5-sample moving average),
+  * sep.Background (SExtractor's mesh: 64-px cells, σ-clipped mode, 3×3 median filter; its
+    mode from a histogram, ours from the clipped values) on a 1400×1400 PS1-like sky,
 then reads criterion's estimates for binast from the cargo target directory and prints
 time per call and the ratio. Usage (after `cargo bench --bench kernels`):
 
@@ -33,6 +35,23 @@ def stamp(n, fwhm=5.0, trail=2.0, angle=0.4, amp=5000.0, seed=1):
     img *= amp
     gain, sky = 1.3, 2000.0
     return rng.poisson((img + sky) * gain) / gain - sky
+
+
+def warp_sky(size=1400, n_stars=300, seed=17):
+    """A PS1-like warp's sky, as `warp_sky` in benches/kernels.rs: 2000 DN with a 2 % gradient,
+    Gaussian noise of its photons (gain 1.3), Gaussian stars of FWHM 5 px and 10²–10⁵ DN peak,
+    stored as float32 and read as float64."""
+    rng = np.random.default_rng(seed)
+    y, x = np.mgrid[0:size, 0:size].astype(float)
+    img = 2000.0 * (1 + 0.02 * (x + y) / (2 * size)) + rng.normal(0, np.sqrt(2000 / 1.3), (size, size))
+    s2 = (5.0 / 2.3548) ** 2
+    for x0, y0, u in rng.random((n_stars, 3)):
+        x0, y0, peak = x0 * size, y0 * size, 10 ** (2 + 3 * u)
+        xa, xb = int(max(x0 - 15, 0)), int(min(x0 + 15, size))
+        ya, yb = int(max(y0 - 15, 0)), int(min(y0 + 15, size))
+        yy, xx = np.mgrid[ya:yb, xa:xb]
+        img[ya:yb, xa:xb] += peak * np.exp(-0.5 * ((xx - x0) ** 2 + (yy - y0) ** 2) / s2)
+    return img.astype(np.float32).astype(np.float64)
 
 
 def moments_numpy(img, x0, y0, fwhm, max_iter=16, tol=1e-4, extent=4.0):
@@ -105,6 +124,9 @@ def main():
         sig = np.array([5.0 / 2.3548200450309493])
         t = best_of(lambda: sep.winpos(data, xs, ys, sig), 500)
         rows.append(("windowed centroid 31×31", "moments_31x31", "sep.winpos (centroid only)", t))
+        sky = warp_sky()
+        t = best_of(lambda: sep.Background(sky, bw=64, bh=64, fw=3, fh=3), 3)
+        rows.append(("sky background 1400×1400", "background_1400x1400", "sep.Background", t))
     except ImportError:
         pass
     t = best_of(lambda: crosstrack_scipy(big, 20.3, 19.8, 0.4, 5.0), 20)
