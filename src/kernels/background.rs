@@ -77,11 +77,12 @@ fn kept_median(v: &mut [i64], med: f64, lim: f64) -> Option<f64> {
     let half = v.len() / 2;
     let keep = |k: i64| (key_value(k) - med).abs() <= lim;
     // Every value below `med` lies before the split; `med` itself is always kept.
-    let under = v[..half]
-        .iter()
-        .filter(|&&k| !keep(k) && key_value(k) < med)
-        .count();
-    let m = v.iter().filter(|&&k| keep(k)).count();
+    let (mut under, mut m) = (0, 0);
+    for (i, &k) in v.iter().enumerate() {
+        let kept = keep(k);
+        m += usize::from(kept);
+        under += usize::from(!kept & (i < half) && key_value(k) < med);
+    }
     if m == 0 {
         return None;
     }
@@ -129,14 +130,15 @@ fn clipped_stats_of_keys(v: &mut [i64], clip: f64) -> Option<(f64, f64)> {
     Some(c.finish(v, clip))
 }
 
-/// [`clipped_stats_of_keys`] of every cell in `cells` (`None` where a cell is skipped or
-/// has fewer than 3 values), the same values bit for bit, with the clipping passes of
-/// [`LANES`] cells at a time in one loop. A pass is a running sum, whose order is fixed
-/// (each addition waits for the one before); the cells' sums are independent, so side by
-/// side they fill the processor's vector lanes and pipelines that one cell leaves idle.
+/// [`clipped_stats_of_keys`] of every cell in `cells` (`None` where `skip(index, length)`
+/// says so or a cell has fewer than 3 values), the same values bit for bit, with the
+/// clipping passes of [`LANES`] cells at a time in one loop. A pass is a running sum, whose
+/// order is fixed (each addition waits for the one before); the cells' sums are
+/// independent, so side by side they fill the processor's vector lanes and pipelines that
+/// one cell leaves idle.
 fn clipped_stats_of_cells(
     cells: &mut [Vec<i64>],
-    skip: impl Fn(usize) -> bool,
+    skip: impl Fn(usize, usize) -> bool,
     clip: f64,
 ) -> Vec<Option<(f64, f64)>> {
     let mut out = vec![None; cells.len()];
@@ -145,7 +147,7 @@ fn clipped_stats_of_cells(
         .iter_mut()
         .enumerate()
         .map(|(i, v)| {
-            if skip(i) {
+            if skip(i, v.len()) {
                 None
             } else {
                 Clipping::start(v, &mut dev)
@@ -210,12 +212,14 @@ impl Clipping {
             return None;
         }
         let med = median_of_keys(v);
+        // One pass: each value's deviation for the MAD, and its bits left in place.
         dev.clear();
-        dev.extend(v.iter().map(|&k| order_key((key_value(k) - med).abs())));
+        dev.extend(v.iter_mut().map(|k| {
+            let x = key_value(*k);
+            *k = x.to_bits() as i64;
+            order_key((x - med).abs())
+        }));
         let sigma = 1.4826 * median_of_keys(dev);
-        for k in v.iter_mut() {
-            *k = key_value(*k).to_bits() as i64;
-        }
         Some(Clipping {
             med,
             sigma,
@@ -426,8 +430,7 @@ pub fn estimate_background(
             }
         }
         let area = |cj: usize| (y1 - y0) * (((cj + 1) * box_px).min(nx) - cj * box_px);
-        let lens: Vec<usize> = cells.iter().map(Vec::len).collect();
-        let stats = clipped_stats_of_cells(&mut cells, |cj| lens[cj] * 2 < area(cj), clip);
+        let stats = clipped_stats_of_cells(&mut cells, |cj, len| len * 2 < area(cj), clip);
         for (cj, st) in stats.into_iter().enumerate() {
             if let Some((l, s)) = st {
                 level[[ci, cj]] = l;
@@ -731,11 +734,11 @@ mod tests {
                 })
                 .collect();
             let clip = [3.0, 2.0, 0.3, 1e6][case % 4];
-            let skip = |c: usize| (c + case) % 5 == 4;
+            let skip = |c: usize, _len: usize| (c + case) % 5 == 4;
             let got = clipped_stats_of_cells(&mut cells.clone(), skip, clip);
             let want: Vec<_> = (0..n_cells)
                 .map(|c| {
-                    (!skip(c))
+                    (!skip(c, cells[c].len()))
                         .then(|| clipped_stats_of_keys(&mut cells[c].clone(), clip))
                         .flatten()
                 })
