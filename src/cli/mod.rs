@@ -11,6 +11,7 @@ mod report_cmd;
 mod simulate;
 mod sql_cmd;
 mod sql_prompt;
+mod star_nulls;
 mod verify_cmd;
 
 use clap::{Parser, Subcommand};
@@ -36,6 +37,9 @@ enum Command {
     Manifest(manifest_cmd::ManifestArgs),
     /// Measure every manifest image → images, stars, major_axis, crosstrack tables.
     Measure(measure::MeasureArgs),
+    /// Technique (iii)'s calibration on real stars: isolated stars of each image measured as
+    /// targets → star_nulls table and how uniform their p_single are.
+    StarNulls(star_nulls::StarNullsArgs),
     /// Check that a measurement folder is complete: every manifest row once, every part
     /// whole, every shard run.
     Verify(verify_cmd::VerifyArgs),
@@ -59,6 +63,7 @@ pub fn run() -> anyhow::Result<()> {
         Command::Baseline(a) => baseline::run(a),
         Command::Manifest(a) => manifest_cmd::run(a),
         Command::Measure(a) => measure::run_cmd(a),
+        Command::StarNulls(a) => star_nulls::run(a),
         Command::Verify(a) => verify_cmd::run(a),
         Command::Sql(a) => sql_cmd::run(a),
         Command::Report(a) => report_cmd::run(a),

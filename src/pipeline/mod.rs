@@ -7,6 +7,7 @@ pub mod manifest;
 pub mod measure;
 pub mod publish;
 pub mod run;
+pub mod star_nulls;
 pub mod static_sources;
 pub mod verify;
 

@@ -10,6 +10,7 @@ pub mod columns;
 pub mod io;
 pub mod measurements;
 pub mod runs;
+pub mod star_nulls;
 pub mod status;
 
 pub use io::{

@@ -24,6 +24,7 @@ mod recovery;
 mod s3_server;
 mod sextractor;
 mod slt;
+mod star_nulls;
 mod store;
 mod survey;
 mod util;

@@ -113,9 +113,6 @@ fn locus_count(widths: &[f64]) -> Option<(f64, usize)> {
 /// A candidate star before its moments: peak, own FWHM, distance to the target.
 type Candidate = (Peak, f64, f64);
 
-/// The candidates, the seeing, what it rests on, and the brightest detections' locus.
-type Candidates = (Vec<Candidate>, f64, &'static str, Option<(f64, usize)>);
-
 /// Stage *field stars*: detection, the seeing, the qualifying stars and their moments.
 pub fn select(
     sky: &Sky,
@@ -125,64 +122,117 @@ pub fn select(
     place: &Placement,
     cfg: &Config,
 ) -> Result<FieldStars, Rejection> {
-    let det = &cfg.detection;
-    let peaks = local_maxima(sky.sub.view(), bad.map.view(), det.detect_snr * sky.rms, 2);
     let nominal = cfg.survey.seeing_fwhm_arcsec / wcs.pixel_scale_arcsec();
-    let (cands, fwhm, fwhm_source, locus) = candidates(sky, bad, l, &peaks, place, nominal, cfg);
-    let stars = cands
-        .into_iter()
-        .map(|(peak, fwhm_px, dist_target_px)| {
-            let moments = weighted_moments(
-                sky.sub.view(),
-                Some(bad.map.view()),
-                peak.x as f64,
-                peak.y as f64,
-                fwhm,
-                &cfg.moments,
-            )
-            .map_err(|e| Rejection::new(Status::MeasurementFailed, e.to_string()))?;
-            Ok(FieldStar {
-                peak,
-                fwhm_px,
-                dist_target_px,
-                moments,
-            })
-        })
-        .collect::<Result<Vec<_>, Rejection>>()?;
-    Ok(FieldStars {
-        stars,
-        fwhm,
-        fwhm_source,
-        locus,
-        n_detections: peaks.len(),
-        peaks,
-    })
+    Detections::find(sky, bad, l, nominal, cfg).around(sky, bad, place, cfg)
 }
 
-/// Bright, linear, isolated peaks with a measurable width, away from the target, of about
-/// the seeing's width and with a clean cutout, nearest the target first; and the seeing.
-///
-/// Peaks narrower than `detection.min_star_fwhm_px` (cosmic rays, hot pixels) are never
-/// stars. The seeing is found in three steps so that neither the target nor blends set it: the
-/// stellar locus (`kernels::fwhm::locus_width`, the densest cluster of widths, so a galaxy
-/// nucleus among few stars cannot move it) of the brightest [`FIRST_SEEING_STARS`]
-/// (isolation and target exclusion are scaled by it), then of the isolated ones, then the
-/// paper's median width of those within `fwhm_outlier_factor` of it that are kept.
-fn candidates(
-    sky: &Sky,
-    bad: &BadPixels,
-    l: &Loaded,
-    peaks: &[Peak],
-    place: &Placement,
-    nominal_fwhm: f64,
-    cfg: &Config,
-) -> Candidates {
+/// An image's detections and what of them does not depend on where the target is: the
+/// bright peaks' widths, the first seeing and the isolation of each peak. One detection pass
+/// serves any number of targets (`around`), as the star nulls need.
+#[derive(Debug, Clone)]
+pub struct Detections {
+    /// Every peak above the detection threshold.
+    peaks: Vec<Peak>,
+    /// The bright, linear peaks with a star's width: (index into `peaks`, FWHM px).
+    bright: Vec<(usize, f64)>,
+    /// Whether no bright peak had a width.
+    no_widths: bool,
+    /// The stellar locus of the brightest peaks' widths and how many lie on it.
+    locus0: Option<(f64, usize)>,
+    /// The first seeing: that locus, else the nominal seeing, px.
+    fwhm0: f64,
+    /// Per peak, whether it is isolated at the first seeing.
+    iso: Vec<bool>,
+}
+
+impl Detections {
+    /// Detects the peaks of `sky` and measures what every target's field stars share.
+    /// `nominal_fwhm` (px) is the seeing used when no bright peak has a width.
+    pub fn find(
+        sky: &Sky,
+        bad: &BadPixels,
+        l: &Loaded,
+        nominal_fwhm: f64,
+        cfg: &Config,
+    ) -> Detections {
+        let det = &cfg.detection;
+        let peaks = local_maxima(sky.sub.view(), bad.map.view(), det.detect_snr * sky.rms, 2);
+        let bright = bright_widths(sky, l, &peaks, cfg);
+        let mut by_brightness: Vec<(f64, f64)> =
+            bright.iter().map(|&(i, f)| (peaks[i].value, f)).collect();
+        by_brightness.sort_by(|a, b| b.0.total_cmp(&a.0));
+        let brightest: Vec<f64> = by_brightness
+            .iter()
+            .take(FIRST_SEEING_STARS)
+            .map(|x| x.1)
+            .collect();
+        let locus0 = locus_count(&brightest);
+        let fwhm0 = locus0.map_or(nominal_fwhm, |l| l.0);
+        let iso = isolated(
+            &peaks,
+            det.isolation_fwhm * fwhm0,
+            det.isolation_peak_fraction,
+        );
+        Detections {
+            no_widths: by_brightness.is_empty(),
+            peaks,
+            bright,
+            locus0,
+            fwhm0,
+            iso,
+        }
+    }
+
+    /// The qualifying field stars of a target at `place` (nearest first), the seeing they
+    /// give and their windowed moments.
+    pub fn around(
+        &self,
+        sky: &Sky,
+        bad: &BadPixels,
+        place: &Placement,
+        cfg: &Config,
+    ) -> Result<FieldStars, Rejection> {
+        let (cands, fwhm, fwhm_source) = self.candidates(bad, place, cfg);
+        let stars = cands
+            .into_iter()
+            .map(|(peak, fwhm_px, dist_target_px)| {
+                let moments = weighted_moments(
+                    sky.sub.view(),
+                    Some(bad.map.view()),
+                    peak.x as f64,
+                    peak.y as f64,
+                    fwhm,
+                    &cfg.moments,
+                )
+                .map_err(|e| Rejection::new(Status::MeasurementFailed, e.to_string()))?;
+                Ok(FieldStar {
+                    peak,
+                    fwhm_px,
+                    dist_target_px,
+                    moments,
+                })
+            })
+            .collect::<Result<Vec<_>, Rejection>>()?;
+        Ok(FieldStars {
+            stars,
+            fwhm,
+            fwhm_source,
+            locus: self.locus0,
+            n_detections: self.peaks.len(),
+            peaks: self.peaks.clone(),
+        })
+    }
+}
+
+/// The peaks at least `star_min_snr` σ high, below the linearity limit and with a
+/// measurable width no sharper than `min_star_fwhm_px`: (index into `peaks`, FWHM px). Each
+/// peak's width is measured once.
+fn bright_widths(sky: &Sky, l: &Loaded, peaks: &[Peak], cfg: &Config) -> Vec<(usize, f64)> {
     let det = &cfg.detection;
     let linear_limit = cfg
         .linearity_dn()
         .min(l.meta.saturate_dn.unwrap_or(f64::INFINITY));
-    // Each peak's width is measured once: (index into `peaks`, FWHM).
-    let bright: Vec<(usize, f64)> = peaks
+    peaks
         .iter()
         .enumerate()
         .filter(|(_, p)| {
@@ -193,55 +243,87 @@ fn candidates(
         // Cosmic rays and hot pixels are sharper than any PSF; a handful of them must not
         // set the seeing.
         .filter(|&(_, f)| f >= det.min_star_fwhm_px)
-        .collect();
-    let mut by_brightness: Vec<(f64, f64)> =
-        bright.iter().map(|&(i, f)| (peaks[i].value, f)).collect();
-    by_brightness.sort_by(|a, b| b.0.total_cmp(&a.0));
-    let brightest: Vec<f64> = by_brightness
-        .iter()
-        .take(FIRST_SEEING_STARS)
-        .map(|x| x.1)
-        .collect();
-    let locus0 = locus_count(&brightest);
-    let fwhm0 = locus0.map_or(nominal_fwhm, |l| l.0);
-    let iso = isolated(
-        peaks,
-        det.isolation_fwhm * fwhm0,
-        det.isolation_peak_fraction,
-    );
-    let excl = det.target_exclusion_fwhm * fwhm0;
-    let mut cands: Vec<Candidate> = bright
-        .iter()
-        .filter(|&&(i, _)| iso[i])
-        .filter_map(|&(i, f)| {
-            let p = peaks[i];
+        .collect()
+}
+
+impl Detections {
+    /// Bright, linear, isolated peaks with a measurable width, away from the target, of
+    /// about the seeing's width and with a clean cutout, nearest the target first; the
+    /// seeing, and what it rests on.
+    ///
+    /// Peaks narrower than `detection.min_star_fwhm_px` (cosmic rays, hot pixels) are never
+    /// stars. The seeing is found in three steps so that neither the target nor blends set
+    /// it: the stellar locus (`kernels::fwhm::locus_width`, the densest cluster of widths,
+    /// so a galaxy nucleus among few stars cannot move it) of the brightest
+    /// [`FIRST_SEEING_STARS`] (isolation and target exclusion are scaled by it), then of
+    /// the isolated ones, then the paper's median width of those within
+    /// `fwhm_outlier_factor` of it that are kept.
+    fn candidates(
+        &self,
+        bad: &BadPixels,
+        place: &Placement,
+        cfg: &Config,
+    ) -> (Vec<Candidate>, f64, &'static str) {
+        let excl = cfg.detection.target_exclusion_fwhm * self.fwhm0;
+        let (mut cands, fwhm) = self.qualifying(bad, cfg, |p| {
             let d = (p.x as f64 - place.x).hypot(p.y as f64 - place.y);
-            (d >= excl).then_some((p, f, d))
-        })
-        .collect();
-    let fwhm = locus_or(cands.iter().map(|c| c.1), fwhm0);
-    let k = det.fwhm_outlier_factor;
-    let h = cutout_half(fwhm, cfg.crosstrack.aperture_fwhm_factor);
-    cands.retain(|(p, f, _)| {
-        *f <= fwhm * k && *f >= fwhm / k && clean_box(&bad.map, p.x as isize, p.y as isize, h)
-    });
-    cands.sort_by(|a, b| {
-        a.2.total_cmp(&b.2)
-            .then(a.0.y.cmp(&b.0.y))
-            .then(a.0.x.cmp(&b.0.x))
-    });
-    cands.truncate(det.max_stars);
-    let source = match (cands.is_empty(), by_brightness.is_empty()) {
-        (false, _) => "stars",
-        (true, false) => "peaks",
-        (true, true) => "nominal",
-    };
-    // The paper's seeing: the median width of the field stars kept.
-    let mut kept: Vec<f64> = cands.iter().map(|c| c.1).collect();
-    let fwhm = if kept.is_empty() {
-        fwhm
-    } else {
-        median_finite(&mut kept)
-    };
-    (cands, fwhm, source, locus0)
+            (d >= excl).then_some(d)
+        });
+        cands.sort_by(|a, b| {
+            a.2.total_cmp(&b.2)
+                .then(a.0.y.cmp(&b.0.y))
+                .then(a.0.x.cmp(&b.0.x))
+        });
+        cands.truncate(cfg.detection.max_stars);
+        let source = match (cands.is_empty(), self.no_widths) {
+            (false, _) => "stars",
+            (true, false) => "peaks",
+            (true, true) => "nominal",
+        };
+        // The paper's seeing: the median width of the field stars kept.
+        let mut kept: Vec<f64> = cands.iter().map(|c| c.1).collect();
+        let fwhm = if kept.is_empty() {
+            fwhm
+        } else {
+            median_finite(&mut kept)
+        };
+        (cands, fwhm, source)
+    }
+
+    /// The stars that could stand in for a target: every bright, linear, isolated peak of
+    /// the seeing's width with a clean cutout (the field stars' rules, no target to keep
+    /// away from), in row then column order; with the seeing of the stellar locus.
+    pub fn star_targets(&self, bad: &BadPixels, cfg: &Config) -> (Vec<(Peak, f64)>, f64) {
+        let (mut cands, fwhm) = self.qualifying(bad, cfg, |_| Some(0.0));
+        cands.sort_by(|a, b| a.0.y.cmp(&b.0.y).then(a.0.x.cmp(&b.0.x)));
+        (cands.into_iter().map(|(p, f, _)| (p, f)).collect(), fwhm)
+    }
+
+    /// The bright isolated peaks that `dist` keeps (it gives the distance to the target),
+    /// within `fwhm_outlier_factor` of the stellar locus of their widths and with a clean
+    /// cutout; and that locus, px.
+    fn qualifying(
+        &self,
+        bad: &BadPixels,
+        cfg: &Config,
+        dist: impl Fn(&Peak) -> Option<f64>,
+    ) -> (Vec<Candidate>, f64) {
+        let det = &cfg.detection;
+        let mut cands: Vec<Candidate> = self
+            .bright
+            .iter()
+            .filter(|&&(i, _)| self.iso[i])
+            .filter_map(|&(i, f)| {
+                let p = self.peaks[i];
+                dist(&p).map(|d| (p, f, d))
+            })
+            .collect();
+        let fwhm = locus_or(cands.iter().map(|c| c.1), self.fwhm0);
+        let k = det.fwhm_outlier_factor;
+        let h = cutout_half(fwhm, cfg.crosstrack.aperture_fwhm_factor);
+        cands.retain(|(p, f, _)| {
+            *f <= fwhm * k && *f >= fwhm / k && clean_box(&bad.map, p.x as isize, p.y as isize, h)
+        });
+        (cands, fwhm)
+    }
 }

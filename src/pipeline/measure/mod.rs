@@ -18,6 +18,7 @@ mod exposure;
 mod field_stars;
 pub mod rows;
 mod sky;
+pub mod star_nulls;
 mod target;
 mod techniques;
 
@@ -257,7 +258,7 @@ fn run_stages(
         m.row as u64,
         cfg,
     );
-    out.binary_fit = Some(rows::binary_fit_row(m, &b, &wcs, &motion));
+    out.binary_fit = Some(rows::binary_fit_row(m, &b, Some(&wcs), &motion));
     // The image's arrays are dropped after this, while the lap still runs.
     lap.next(Stage::Release);
     Ok(())

@@ -228,11 +228,12 @@ pub fn crosstrack_row(
     }
 }
 
-/// The `binary_fit` row (technique (iii)); `wcs` gives arcseconds and the sky angle.
+/// The `binary_fit` row (technique (iii)); `wcs`, when the image has one, gives arcseconds
+/// and the sky angle.
 pub fn binary_fit_row(
     m: &ManifestRow,
     b: &BinaryStage,
-    wcs: &Wcs,
+    wcs: Option<&Wcs>,
     motion: &Motion,
 ) -> BinaryFitRow {
     let mut row = BinaryFitRow {
@@ -258,13 +259,15 @@ pub fn binary_fit_row(
             let (p1, p2) = (&f.primary, &f.companion);
             row.separation_px = finite(f.separation_px.0);
             row.separation_err_px = finite(f.separation_px.1);
-            row.separation_arcsec = finite(f.separation_px.0 * wcs.pixel_scale_arcsec());
             row.pa_image_rad = finite(f.position_angle_rad.0);
             row.pa_err_rad = finite(f.position_angle_rad.1);
             row.pa_motion_rad = finite(wrap_pi(f.position_angle_rad.0 - motion.angle_rad));
-            let (r1, d1) = wcs.pixel_to_world(p1.x, p1.y);
-            let (r2, d2) = wcs.pixel_to_world(p2.x, p2.y);
-            row.pa_sky_deg = finite(position_angle_deg(r1, d1, r2, d2));
+            if let Some(wcs) = wcs {
+                row.separation_arcsec = finite(f.separation_px.0 * wcs.pixel_scale_arcsec());
+                let (r1, d1) = wcs.pixel_to_world(p1.x, p1.y);
+                let (r2, d2) = wcs.pixel_to_world(p2.x, p2.y);
+                row.pa_sky_deg = finite(position_angle_deg(r1, d1, r2, d2));
+            }
             row.delta_mag = finite(f.delta_mag.0);
             row.delta_mag_err = finite(f.delta_mag.1);
         }
