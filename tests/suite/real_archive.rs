@@ -205,6 +205,16 @@ fn every_real_image_is_measured_or_rejected_by_name() {
             fwhm: None,
         },
     );
+    // The Spitzer GLIMPSE mosaic is in Galactic plate carrée (GLON-CAR), which binast does
+    // not read: a named rejection, not a guess (its stars are used by `star_nulls`).
+    add(
+        "spitzer_glimpse".into(),
+        Row::plain(test_data("spitzer/glimpse_i2_l18.fits.gz"), (275.9, -13.25)),
+        Expect {
+            statuses: &["unsupported_wcs"],
+            fwhm: None,
+        },
+    );
     let cfht = real.join("astroquery_images/cfht_megaprime_SA110_g_cutout.fits");
     let radec = radec_of(&cfht, 50.0, 50.0);
     add(

@@ -1,7 +1,8 @@
 //! `binast star-nulls`: technique (iii)'s calibration on stars measured as targets. On
 //! simulated warps, where every star is single and its neighbours are known, the isolated
 //! stars' p_single must be uniform — and a model that cannot describe the PSF must fail the
-//! same check. On real images, what the archive at hand allows (see each test).
+//! same check, and the table must not depend on the thread count. On real images, what the
+//! archive at hand allows (see each test).
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -16,16 +17,22 @@ use crate::pipeline::{floats, ints, scratch, strings, values};
 use datafusion::arrow::datatypes::Int32Type;
 
 /// Runs `binast star-nulls` on `manifest` (optionally with a configuration written to a
-/// file) and returns its table.
-fn star_nulls(manifest: &Path, per_image: usize, config: Option<&str>) -> Vec<RecordBatch> {
+/// file) and returns its file.
+fn star_nulls_file(
+    manifest: &Path,
+    per_image: usize,
+    config: Option<&str>,
+    threads: usize,
+) -> PathBuf {
     let dir = manifest.parent().unwrap();
-    let out = dir.join(format!("star_nulls-{}.parquet", config.is_some()));
+    let out = dir.join(format!("star_nulls-{}-{threads}.parquet", config.is_some()));
     let mut c = Command::new(env!("CARGO_BIN_EXE_binast"));
     c.args(["star-nulls", "--manifest"])
         .arg(manifest)
         .arg("--out")
         .arg(&out)
         .args(["--stars-per-image", &per_image.to_string()])
+        .args(["--threads", &threads.to_string()])
         .arg("--allow-outside-paths")
         .stdout(Stdio::null());
     if let Some(text) = config {
@@ -34,7 +41,14 @@ fn star_nulls(manifest: &Path, per_image: usize, config: Option<&str>) -> Vec<Re
         c.arg("--config").arg(path);
     }
     assert!(c.status().unwrap().success());
-    read_parquet(&out).unwrap().1
+    out
+}
+
+/// The table of `binast star-nulls` on all cores.
+fn star_nulls(manifest: &Path, per_image: usize, config: Option<&str>) -> Vec<RecordBatch> {
+    read_parquet(&star_nulls_file(manifest, per_image, config, 0))
+        .unwrap()
+        .1
 }
 
 /// (manifest row, x, y, p_single) of every star measured to a p.
@@ -69,7 +83,14 @@ fn stars_of_simulated_warps_get_a_uniform_p_single() {
     };
     write_warp_set(&spec, &dir, &|| {}).unwrap();
     let manifest = dir.join("manifest.csv");
-    let stars = measured(&star_nulls(&manifest, 30, None));
+    let all_cores = star_nulls_file(&manifest, 30, None, 0);
+    let one = star_nulls_file(&manifest, 30, None, 1);
+    assert_eq!(
+        std::fs::read(&all_cores).unwrap(),
+        std::fs::read(&one).unwrap(),
+        "the table depends on the thread count"
+    );
+    let stars = measured(&read_parquet(&all_cores).unwrap().1);
     // Truth: a star is single and alone unless another source (a star or the trailed target)
     // lies within 3 FWHM at ≥ 1 % of its amplitude — such a pair is a real blend, and a low p
     // for it is right.
