@@ -51,6 +51,8 @@ enum Cmd {
 
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
+    // Silent unless RUST_LOG asks: a scheduler's or an executor's warnings and task errors.
+    env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("off")).init();
     let rt = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()?;

@@ -114,7 +114,12 @@ fn rows(batches: &[RecordBatch]) -> (Vec<String>, Vec<Vec<Cell>>) {
             .schema()
             .fields()
             .iter()
-            .map(|f| format!("{} {}", f.name(), f.data_type()))
+            // A cluster session reads Parquet strings as Utf8 (Ballista's configuration),
+            // an in-process one as Utf8View: the same values.
+            .map(|f| match f.data_type() {
+                DataType::Utf8View => format!("{} {}", f.name(), DataType::Utf8),
+                t => format!("{} {t}", f.name()),
+            })
             .collect();
         for i in 0..b.num_rows() {
             let row = b
@@ -516,4 +521,71 @@ fn every_catalog_question_reads_a_bucket_on_a_cluster() {
         let n = same.iter().find(|(n, _)| n == must).map(|(_, k)| *k);
         assert!(n.is_some_and(|k| k > 1), "{must}: {n:?}");
     }
+}
+
+/// A sorted answer of long strings comes back from the cluster whole. A sort's output batch
+/// of string views points into every input batch's buffers, and Ballista 55's shuffle
+/// writes each batch with all the buffers it points into, which is why Ballista's session
+/// configuration reads Parquet strings as plain Utf8 (`schema_force_view_types = false`).
+/// binast's listing tables once took the Parquet format's defaults instead (views): 250 000
+/// image ids of 25 characters sorted made 279 MB of shuffle files, and `target_epochs`
+/// (510 000 rows) died on the client (out of memory at 23 GB, or past the 16 MiB Flight
+/// message limit). Here 600 000 ids of 30 characters (18 MB) sorted on the cluster: every
+/// row back, in order (with views: "encoded message length too large: found 21963681
+/// bytes").
+#[test]
+fn a_sorted_answer_of_long_strings_comes_back_from_a_cluster() {
+    use datafusion::arrow::array::{Int64Array, StringArray};
+    use datafusion::arrow::datatypes::{Field, Schema};
+    use std::sync::Arc;
+
+    let dir = scratch("long-strings");
+    // Beside the demo's tables: a folder without a run record gets a default `runs` table
+    // in memory, which no plan can carry to a cluster.
+    let data = demo_tables(&dir);
+    let table = data.join("ids");
+    std::fs::create_dir_all(&table).unwrap();
+    let n = 600_000i64;
+    // Rows in a scrambled order (a multiplicative permutation of 0..n), so the sort moves
+    // every one of them.
+    let keys: Vec<i64> = (0..n).map(|i| (i * 7_919) % n).collect();
+    let ids: Vec<String> = keys
+        .iter()
+        .map(|k| format!("warps/T{k:07}/{k:012}.fits"))
+        .collect();
+    let schema = Arc::new(Schema::new(vec![
+        Field::new("k", DataType::Int64, false),
+        Field::new("id", DataType::Utf8, false),
+    ]));
+    let batch = RecordBatch::try_new(
+        schema.clone(),
+        vec![
+            Arc::new(Int64Array::from(keys)),
+            Arc::new(StringArray::from(ids)),
+        ],
+    )
+    .unwrap();
+    binast::table::write_parquet_atomic(&table.join("part-0.parquet"), schema, &[batch]).unwrap();
+    let cluster = Cluster::start(&dir, &[]);
+    runtime().block_on(async {
+        let remote = remote_session(&cluster.url, data.to_str().unwrap())
+            .await
+            .unwrap();
+        let run = remote.run("SELECT k, id FROM ids ORDER BY id");
+        let batches = tokio::time::timeout(Duration::from_secs(120), run)
+            .await
+            .expect("no answer in 120 s")
+            .unwrap();
+        let mut next = 0i64;
+        for b in &batches {
+            let k = b
+                .column(0)
+                .as_primitive::<datafusion::arrow::datatypes::Int64Type>();
+            for i in 0..b.num_rows() {
+                assert_eq!(k.value(i), next, "row {next} out of order");
+                next += 1;
+            }
+        }
+        assert_eq!(next, n, "{next} of {n} rows came back");
+    });
 }

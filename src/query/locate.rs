@@ -180,8 +180,13 @@ pub(crate) async fn register(
     };
     match t.kind {
         Kind::Folder { partitioned } => {
-            let mut opts = ListingOptions::new(Arc::new(ParquetFormat::default()))
-                .with_file_extension(".parquet");
+            // The session's Parquet options, not the format's defaults: Ballista's turn
+            // string views off (its shuffle writes a sorted batch of views with every
+            // buffer it points into: `target_epochs` could not come back from a cluster),
+            // an in-process session keeps DataFusion's views.
+            let parquet = ctx.state().default_table_options().parquet;
+            let format = ParquetFormat::default().with_options(parquet);
+            let mut opts = ListingOptions::new(Arc::new(format)).with_file_extension(".parquet");
             if partitioned {
                 opts = opts.with_table_partition_cols(vec![(
                     PARTITION_COLUMN.to_string(),
