@@ -42,6 +42,10 @@ pub struct StarNullsArgs {
 }
 
 pub fn run(a: StarNullsArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        a.stars_per_image > 0,
+        "--stars-per-image must be at least 1"
+    );
     let cfg = load_config(a.config.as_ref())?;
     let manifest = Manifest::open(&a.manifest)?;
     let catalog = a

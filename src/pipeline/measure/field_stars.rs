@@ -292,11 +292,11 @@ impl Detections {
 
     /// The stars that could stand in for a target: every bright, linear, isolated peak of
     /// the seeing's width with a clean cutout (the field stars' rules, no target to keep
-    /// away from), in row then column order; with the seeing of the stellar locus.
-    pub fn star_targets(&self, bad: &BadPixels, cfg: &Config) -> (Vec<(Peak, f64)>, f64) {
-        let (mut cands, fwhm) = self.qualifying(bad, cfg, |_| Some(0.0));
+    /// away from), with its own FWHM (px), in row then column order.
+    pub fn star_targets(&self, bad: &BadPixels, cfg: &Config) -> Vec<(Peak, f64)> {
+        let (mut cands, _) = self.qualifying(bad, cfg, |_| Some(0.0));
         cands.sort_by(|a, b| a.0.y.cmp(&b.0.y).then(a.0.x.cmp(&b.0.x)));
-        (cands.into_iter().map(|(p, f, _)| (p, f)).collect(), fwhm)
+        cands.into_iter().map(|(p, f, _)| (p, f)).collect()
     }
 
     /// The bright isolated peaks that `dist` keeps (it gives the distance to the target),

@@ -111,9 +111,9 @@ fn read_field(m: &ManifestRow, ctx: &Context) -> Result<Field, Rejection> {
     })
 }
 
-/// Up to `per_image` of the image's target-quality stars, every k-th in row order.
+/// Up to `per_image` (≥ 1) of the image's target-quality stars, every k-th in row order.
 fn choose(field: &Field, per_image: usize, ctx: &Context) -> Vec<StarTarget> {
-    let (stars, _) = field.detections.star_targets(&field.bad, ctx.config);
+    let stars = field.detections.star_targets(&field.bad, ctx.config);
     let step = stars.len().div_ceil(per_image.max(1)).max(1);
     stars
         .into_iter()
