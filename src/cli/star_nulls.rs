@@ -5,7 +5,7 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use binast::kernels::stats::{ks_uniform, median_finite};
-use binast::pipeline::star_nulls::star_null_rows;
+use binast::pipeline::star_nulls::{images, star_null_rows};
 use binast::pipeline::{Manifest, StaticSources};
 use binast::table::star_nulls::{StarNullRow, star_nulls};
 use clap::Args;
@@ -53,7 +53,7 @@ pub fn run(a: StarNullsArgs) -> anyhow::Result<()> {
         .as_ref()
         .map(|p| StaticSources::read_csv(p))
         .transpose()?;
-    let pb = bar(manifest.rows.len() as u64, "stars as targets");
+    let pb = bar(images(&manifest).len() as u64, "stars as targets");
     let rows = with_threads(a.threads, || {
         star_null_rows(
             &manifest,

@@ -6,7 +6,7 @@ use std::panic::{AssertUnwindSafe, catch_unwind};
 
 use rayon::prelude::*;
 
-use super::manifest::{Manifest, ManifestRow};
+use super::manifest::{Manifest, ManifestRow, RowError};
 use super::measure::{Context, star_nulls::star_nulls};
 use super::run::panic_message;
 use super::static_sources::StaticSources;
@@ -16,7 +16,7 @@ use crate::table::star_nulls::StarNullRow;
 
 /// The star-null rows of every image of `manifest`: up to `per_image` stars each, or one row
 /// saying why an image (or a manifest row that fails validation) gave none. `on_image` is
-/// called once per image measured, from any thread.
+/// called once per entry of [`images`], from any thread.
 pub fn star_null_rows(
     manifest: &Manifest,
     cfg: &Config,
@@ -32,16 +32,7 @@ pub fn star_null_rows(
         baselines: None,
         allow_outside_paths,
     };
-    let mut seen = HashSet::new();
-    let rows: Vec<_> = manifest
-        .rows
-        .iter()
-        .filter(|r| match r {
-            Ok(m) => seen.insert(m.image_id.as_str()),
-            Err(_) => true,
-        })
-        .collect();
-    let per_row: Vec<Vec<StarNullRow>> = rows
+    let per_row: Vec<Vec<StarNullRow>> = images(manifest)
         .par_iter()
         .map(|r| {
             let out = match r {
@@ -60,6 +51,20 @@ pub fn star_null_rows(
         })
         .collect();
     per_row.into_iter().flatten().collect()
+}
+
+/// The manifest rows star nulls measures: the first valid row of each `image_id`, and every
+/// row that fails validation (each becomes a row saying so).
+pub fn images(manifest: &Manifest) -> Vec<&Result<ManifestRow, RowError>> {
+    let mut seen = HashSet::new();
+    manifest
+        .rows
+        .iter()
+        .filter(|r| match r {
+            Ok(m) => seen.insert(m.image_id.as_str()),
+            Err(_) => true,
+        })
+        .collect()
 }
 
 /// The row of an image whose measurement panicked (a bug, reported, not fatal).

@@ -609,12 +609,8 @@ fn a_moffat_neighbours_reach_comes_from_the_images_own_psf() {
 /// One-sample Kolmogorov–Smirnov test of `ps` against U(0, 1) at the 5 % level.
 fn assert_uniform(mut ps: Vec<f64>) {
     let n = ps.len() as f64;
+    let (d, _) = binast::kernels::stats::ks_uniform(&ps).expect("no finite p");
     ps.sort_by(f64::total_cmp);
-    let d = ps
-        .iter()
-        .enumerate()
-        .map(|(i, &p)| (p - i as f64 / n).max((i + 1) as f64 / n - p))
-        .fold(0.0, f64::max);
     assert!(d < 1.36 / n.sqrt(), "KS distance {d:.3} for p = {ps:?}");
 }
 
